@@ -1,0 +1,1 @@
+"""usdface benchmarks: ``python -m benchmarks`` (or ``make bench``) runs them all."""

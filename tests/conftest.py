@@ -1,0 +1,50 @@
+"""Shared fixtures: where the reference assets are, and how to run the CLI."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import usdface  # noqa: F401  (registers the schema before any test touches USD)
+
+REPO = Path(__file__).resolve().parent.parent
+SHARED = REPO.parent / "shared"
+ICT_FACEXMODEL = SHARED / "assets" / "ict-facekit" / "FaceXModel"
+
+
+@pytest.fixture(scope="session")
+def ict_dir() -> Path:
+    """The ICT-FaceKit FaceXModel folder from ../shared; skips when it is absent."""
+    if not (ICT_FACEXMODEL / "generic_neutral_mesh.obj").is_file():
+        pytest.skip(f"ICT-FaceKit reference asset not present at {ICT_FACEXMODEL}")
+    return ICT_FACEXMODEL
+
+
+def usdface_command() -> list[str]:
+    """The installed console script, or the module entry point beside this Python."""
+    script = Path(sys.executable).parent / "usdface"
+    return [str(script)] if script.is_file() else [sys.executable, "-m", "usdface"]
+
+
+@pytest.fixture
+def run_cli():
+    """Run the ``usdface`` command line; returns the CompletedProcess."""
+
+    def run(*args: str, check: bool = True, env: dict[str, str] | None = None, cwd: Path | None = None):
+        result = subprocess.run(
+            [*usdface_command(), *args],
+            capture_output=True,
+            text=True,
+            env=env if env is not None else dict(os.environ),
+            cwd=cwd,
+            timeout=600,
+        )
+        if check and result.returncode != 0:
+            raise AssertionError(f"usdface {' '.join(args)} failed ({result.returncode}):\n{result.stdout}\n{result.stderr}")
+        return result
+
+    return run

@@ -1,0 +1,93 @@
+"""Atomic file writes: every writer in usdface goes through here.
+
+A file is written to a temporary sibling in the same directory and renamed
+over the target only once complete, so a crash or a full disk never leaves a
+half-written file where a good one was.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO
+
+from .errors import OutputError
+
+
+def _temporary_sibling(target: Path) -> Path:
+    """Create (and close) an empty temporary file next to ``target``."""
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(
+            prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent
+        )
+    except OSError as exc:
+        raise OutputError(f"cannot write into {target.parent}: {exc.strerror}") from exc
+    os.close(fd)
+    return Path(name)
+
+
+@contextlib.contextmanager
+def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary path to write; rename it onto ``target`` on success.
+
+    The temporary path keeps ``target``'s suffix, so format-sniffing writers
+    (USD, OpenImageIO, soundfile) pick the right format. On any exception the
+    temporary file is removed and ``target`` is left untouched.
+
+    >>> import tempfile, pathlib
+    >>> out = pathlib.Path(tempfile.mkdtemp()) / "hello.txt"
+    >>> with atomic_path(out) as tmp:
+    ...     _ = tmp.write_text("hi")
+    >>> out.read_text()
+    'hi'
+    """
+    target = Path(target)
+    tmp = _temporary_sibling(target)
+    try:
+        yield tmp
+        if target.exists():
+            # Keep the permissions a person gave the file being replaced.
+            os.chmod(tmp, target.stat().st_mode & 0o7777)
+        else:
+            os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
+
+
+@contextlib.contextmanager
+def atomic_open(target: str | os.PathLike[str], mode: str = "w", **kwargs: object) -> Iterator[IO]:
+    """Open a file for writing that appears at ``target`` only when closed cleanly."""
+    if not any(flag in mode for flag in "wx"):
+        raise ValueError(f"atomic_open writes new files; got mode {mode!r}")
+    with atomic_path(target) as tmp:
+        with open(tmp, mode.replace("x", "w"), **kwargs) as handle:  # type: ignore[call-overload]
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+
+
+def atomic_write_text(target: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``target`` atomically and return the path."""
+    with atomic_open(target, "w", encoding="utf-8") as handle:
+        handle.write(text)
+    return Path(target)
+
+
+def atomic_write_bytes(target: str | os.PathLike[str], data: bytes) -> Path:
+    """Write ``data`` to ``target`` atomically and return the path."""
+    with atomic_open(target, "wb") as handle:
+        handle.write(data)
+    return Path(target)
+
+
+def _umask() -> int:
+    current = os.umask(0)
+    os.umask(current)
+    return current

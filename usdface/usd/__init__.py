@@ -1,0 +1,1 @@
+"""USD helpers shared by every part of usdface: saving, validating, time samples."""

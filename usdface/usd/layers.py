@@ -1,0 +1,44 @@
+"""Saving and opening USD layers safely.
+
+USD's own ``Save``/``Export`` writes in place; :func:`save_layer` exports to
+a temporary sibling and renames it over the target, so a crash never leaves
+a half-written layer, and readers of the old file are never disturbed.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from pxr import Sdf, Tf, Usd
+
+from ..errors import OutputError, StageError
+from ..fileio import atomic_path
+
+
+def save_layer(layer: Sdf.Layer, path: str | os.PathLike[str] | None = None) -> Path:
+    """Write ``layer`` to ``path`` (default: its own file) atomically."""
+    if path is None and not layer.realPath:
+        raise OutputError(f"layer {layer.identifier} has no file to save to")
+    target = Path(path if path is not None else layer.realPath)
+    with atomic_path(target) as tmp:
+        if not layer.Export(str(tmp)):
+            raise OutputError(f"USD could not write {target}")
+    if Path(layer.realPath or "") == target.resolve():
+        # The layer is backed by the file just replaced: it now matches disk.
+        layer.Reload(force=True)
+    return target
+
+
+def open_stage(path: str | os.PathLike[str], load: Usd.Stage.InitialLoadSet = Usd.Stage.LoadAll) -> Usd.Stage:
+    """Open a stage from disk, turning USD's failures into :class:`StageError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise StageError(f"no USD file at {path}")
+    try:
+        stage = Usd.Stage.Open(str(path), load)
+    except Tf.ErrorException as exc:
+        raise StageError(f"cannot open {path} as USD: {exc}") from exc
+    if stage is None:
+        raise StageError(f"cannot open {path} as USD")
+    return stage
