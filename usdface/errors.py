@@ -62,3 +62,11 @@ class OutputError(UsdFaceError):
 
 class RenderError(UsdFaceError):
     """Rendering a frame failed."""
+
+
+class RenderSettingsError(UsdFaceError):
+    """Render options are invalid (frame range, resolution, camera, look, light rig)."""
+
+
+class PhonemeError(UsdFaceError):
+    """A phoneme name or an engine's phone symbol is unknown."""
