@@ -15,6 +15,7 @@ import typer
 from .. import __version__
 from ..errors import UsdFaceError
 from . import env as _env
+from . import face as _face
 
 app = typer.Typer(
     name="usdface",
@@ -24,6 +25,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.command("env")(_env.env)
+app.add_typer(_face.face_app, name="face")
 
 
 def _version(value: bool) -> None:

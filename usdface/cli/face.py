@@ -1,0 +1,74 @@
+"""``usdface face``: write the built-in face or an ICT-FaceKit face as a USD asset, and describe assets."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from ..errors import FaceModelError
+
+face_app = typer.Typer(help="Face assets: the built-in head, ICT-FaceKit import, asset info.", no_args_is_help=True)
+
+
+def _parse_pca(text: str) -> list[float]:
+    try:
+        return [float(item) for item in text.split(",") if item.strip()]
+    except ValueError as exc:
+        raise FaceModelError(f"--pca takes comma-separated numbers, got {text!r}") from exc
+
+
+@face_app.command("builtin")
+def builtin(
+    output: Path = typer.Option(..., "--output", "-o", help="Face asset to write (.usda, .usdc or .usd)."),
+    variant: int = typer.Option(0, "--variant", help="0 = the generic head, 1.. = specific heads."),
+    modifier: float = typer.Option(1.0, "--modifier", help="Articulation modifier M of eq. 7.3 (scales every target)."),
+) -> None:
+    """Write the built-in procedural face (16 fd16 visemes, blink, browRaise, smileClosed)."""
+    from ..face import builtin_face, write_face_asset
+
+    path = write_face_asset(builtin_face(variant), output, modifier=modifier)
+    typer.echo(str(path))
+
+
+@face_app.command("import-ict")
+def import_ict(
+    directory: Path = typer.Argument(..., help="The ICT-FaceKit FaceXModel folder."),
+    output: Path = typer.Option(..., "--output", "-o", help="Face asset to write (.usda, .usdc or .usd)."),
+    identity: int | None = typer.Option(None, "--identity", help="Use identityKKK.obj as the specific head."),
+    pca: str | None = typer.Option(None, "--pca", help="Comma-separated PCA coefficients c1,c2,... over the identity shapes."),
+    modifier: float = typer.Option(1.0, "--modifier", help="Articulation modifier M of eq. 7.3."),
+    visemes: str = typer.Option("arkit", "--visemes", help="arkit: the 53 ARKit shapes only; blendshapes: add fd16 viseme and expression shapes."),
+) -> None:
+    """Import an ICT-FaceKit model (generic, an identity or a PCA head) as a face asset."""
+    from ..face import import_ict as read_ict
+    from ..face import write_face_asset
+
+    model = read_ict(directory, identity=identity, pca=_parse_pca(pca) if pca is not None else None, visemes=visemes)
+    typer.echo(str(write_face_asset(model, output, modifier=modifier)))
+
+
+@face_app.command("info")
+def info(
+    asset: Path = typer.Argument(..., help="A face asset (or any stage holding a face SkelRoot)."),
+    output_format: str = typer.Option("text", "--format", help="text or json."),
+) -> None:
+    """Describe a face asset: its parts, targets and vertex counts."""
+    from ..face.asset_info import describe_face_asset
+    from ..usd.layers import open_stage
+
+    if output_format not in ("text", "json"):
+        raise FaceModelError(f"--format must be text or json, got {output_format!r}")
+    summary = describe_face_asset(open_stage(asset))
+    if output_format == "json":
+        typer.echo(json.dumps(summary, indent=2))
+        return
+    typer.echo(f"{asset}: face {summary['root']}, {summary['points']} points, {summary['faces']} faces, "
+               f"up {summary['up_axis']}, {summary['meters_per_unit']} m/unit")
+    typer.echo("parts:")
+    for mesh in summary["meshes"]:
+        typer.echo(f"  {mesh['path']:<32} {mesh['part']:<7} {mesh['points']:>7} points {mesh['faces']:>7} faces {mesh['blend_shapes']:>3} shapes")
+    typer.echo(f"targets ({len(summary['targets'])}):")
+    for name, paths in summary["targets"].items():
+        typer.echo(f"  {name:<20} on {len(paths)} mesh(es): {', '.join(path.rsplit('/', 1)[-1] for path in paths)}")

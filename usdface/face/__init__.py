@@ -1,0 +1,47 @@
+"""Face assets: face models, generic → specific offsets, USD authoring, evaluation.
+
+- :func:`builtin_face` — the procedural built-in head (variant 0 generic, 1.. specific heads)
+- :func:`import_ict` — an ICT-FaceKit ``FaceXModel`` folder as a face model
+- :func:`specialise` — the thesis's eq. 7.3: generic targets on a specific neutral
+- :func:`write_face_asset` — a face model as a UsdSkel asset (BlendShapes per part)
+- :class:`FaceEvaluator` — deformed points for many frames from a face stage
+- :mod:`usdface.face.recipes` — fd16 visemes and expressions as ARKit weights
+"""
+
+from __future__ import annotations
+
+from .authoring import write_face_asset
+from .builtin import builtin_face, builtin_variants
+from .evaluator import FaceEvaluator, MeshData
+from .ict import import_ict
+from .landmarks import FaceProbe
+from .model import FaceModel, FacePart, FaceTarget, Inbetween, PartLook
+from .names import EXPRESSION_SHAPES, FD16_VISEMES, PART_KINDS, REST_VISEME
+from .recipes import arkit_name, expression_recipes, recipes_for_channels, viseme_recipes
+from .transfer import check_same_topology, sparse_offsets, specialise
+
+__all__ = [
+    "EXPRESSION_SHAPES",
+    "FD16_VISEMES",
+    "PART_KINDS",
+    "REST_VISEME",
+    "FaceEvaluator",
+    "FaceModel",
+    "FacePart",
+    "FaceProbe",
+    "FaceTarget",
+    "Inbetween",
+    "MeshData",
+    "PartLook",
+    "arkit_name",
+    "builtin_face",
+    "builtin_variants",
+    "check_same_topology",
+    "expression_recipes",
+    "import_ict",
+    "recipes_for_channels",
+    "sparse_offsets",
+    "specialise",
+    "viseme_recipes",
+    "write_face_asset",
+]

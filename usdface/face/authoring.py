@@ -1,0 +1,264 @@
+"""Writing a :class:`~usdface.face.model.FaceModel` as a UsdSkel face asset.
+
+Layout (see the project README): the default prim is a ``SkelRoot``
+(kind component) holding a joint-less ``Skeleton`` "Skel" bound to a
+``SkelAnimation`` "Anim" (all weights 0), one ``Mesh`` per part with
+``SkelBindingAPI``, ``skel:blendShapes``/``skel:blendShapeTargets`` and
+sparse ``BlendShape`` children (offsets, pointIndices, normalOffsets,
+inbetweens), a ``usdface:part`` token and a UsdPreviewSurface material per
+part. A target that moves several parts gets one BlendShape of the same
+name on each mesh it moves. Landmarks and regions are stored on the mesh
+holding them as ``usdface:landmark:<name>`` / ``usdface:region:<name>``
+(local point indices).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
+
+from ..usd.layers import save_layer
+from .names import LANDMARK_PREFIX, PART_ATTRIBUTE, REGION_PREFIX
+from .model import FaceModel, FacePart, FaceTarget, triangulate, vertex_normals
+from .transfer import scale_targets
+
+log = logging.getLogger(__name__)
+
+ROOT_NAME = "Face"
+SKELETON_NAME = "Skel"
+ANIMATION_NAME = "Anim"
+LOOKS_NAME = "Looks"
+METERS_PER_UNIT = 0.01
+#: Normal offsets smaller than this are not stored.
+NORMAL_TOLERANCE = 1e-3
+
+
+@dataclass(frozen=True)
+class _MeshPiece:
+    """One part's local arrays, ready to author."""
+
+    part: FacePart
+    points: np.ndarray
+    counts: np.ndarray
+    indices: np.ndarray
+    triangles: np.ndarray
+    normals: np.ndarray | None  # None: leave normals out
+    computed_normals: np.ndarray | None
+    uvs: np.ndarray | None
+    uv_indices: np.ndarray | None
+
+
+def write_face_asset(
+    model: FaceModel,
+    path: str | os.PathLike[str],
+    modifier: float = 1.0,
+    per_target_modifier: Mapping[str, float] | None = None,
+    normals: bool | None = None,
+) -> Path:
+    """Write ``model`` as a face asset at ``path`` (.usda/.usdc/.usd), offsets scaled by M (eq. 7.3).
+
+    ``normals``: author vertex normals and BlendShape ``normalOffsets``
+    (True: computed when the model has none), or leave them out so viewers
+    and renderers derive normals from the deformed points (False); by
+    default only when the model carries normals of its own. Returns the
+    path written; the file appears atomically.
+    """
+    model = scale_targets(model, modifier, per_target_modifier)
+    stage = Usd.Stage.CreateInMemory()
+    with_normals = model.normals is not None if normals is None else bool(normals)
+    build_face_stage(stage, model, modifier=modifier, normals=with_normals)
+    target = save_layer(stage.GetRootLayer(), path)
+    log.info("wrote face asset %s (%d parts, %d targets)", target, len(model.parts), len(model.targets))
+    return target
+
+
+def build_face_stage(stage: Usd.Stage, model: FaceModel, modifier: float = 1.0, normals: bool = False) -> UsdSkel.Root:
+    """Author ``model`` (offsets as they are) into ``stage``'s edit target; returns the SkelRoot."""
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, METERS_PER_UNIT)
+    layer = stage.GetRootLayer()
+    layer.documentation = f"usdface face asset: {model.name}"
+    layer.customLayerData = {"usdface": {"faceModel": model.name, "modifier": float(modifier), **dict(model.metadata)}}
+    root_path = Sdf.Path.absoluteRootPath.AppendChild(ROOT_NAME)
+    root = UsdSkel.Root.Define(stage, root_path)
+    Usd.ModelAPI(root.GetPrim()).SetKind(Kind.Tokens.component)
+    stage.SetDefaultPrim(root.GetPrim())
+
+    skeleton = UsdSkel.Skeleton.Define(stage, root_path.AppendChild(SKELETON_NAME))
+    skeleton.CreateJointsAttr().Set(Vt.TokenArray([]))
+    animation = UsdSkel.Animation.Define(stage, root_path.AppendChild(ANIMATION_NAME))
+    animation.CreateBlendShapesAttr().Set(Vt.TokenArray(list(model.target_names)))
+    animation.CreateBlendShapeWeightsAttr().Set(Vt.FloatArray(len(model.targets)))
+    UsdSkel.BindingAPI.Apply(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets([animation.GetPath()])
+
+    looks = UsdGeom.Scope.Define(stage, root_path.AppendChild(LOOKS_NAME))
+    pieces = [_piece(model, part, normals) for part in model.parts]
+    owner = model.vertex_parts()
+    orphan_part = _first_skin_part(model)
+    lows, highs = [], []
+    for number, piece in enumerate(pieces):
+        mesh = _author_mesh(stage, root_path, piece, skeleton, looks.GetPath())
+        shapes = []
+        for target in model.targets:
+            local = _local_target(target, piece, owner, number)
+            if local is None and not target.indices.size and number == orphan_part:
+                local = _empty_target(target, piece.points.shape[0])
+            if local is not None:
+                shapes.append(_author_blend_shape(stage, mesh, piece, local))
+        binding = UsdSkel.BindingAPI(mesh.GetPrim())
+        binding.CreateBlendShapesAttr().Set(Vt.TokenArray([name for name, _ in shapes]))
+        binding.CreateBlendShapeTargetsRel().SetTargets([shape_path for _, shape_path in shapes])
+        _author_labels(mesh.GetPrim(), model, piece)
+        lows.append(piece.points.min(axis=0))
+        highs.append(piece.points.max(axis=0))
+    extent = Vt.Vec3fArray([Gf.Vec3f(*np.min(lows, axis=0).tolist()), Gf.Vec3f(*np.max(highs, axis=0).tolist())])
+    UsdGeom.ModelAPI(root.GetPrim()).SetExtentsHint(extent)
+    return root
+
+
+def _first_skin_part(model: FaceModel) -> int:
+    for number, part in enumerate(model.parts):
+        if part.kind == "skin":
+            return number
+    return 0
+
+
+def _piece(model: FaceModel, part: FacePart, normals: bool) -> _MeshPiece:
+    faces = model.part_faces(part)
+    corner_mask = np.repeat(np.isin(np.arange(model.face_vertex_counts.size), faces), model.face_vertex_counts)
+    counts = model.face_vertex_counts[faces]
+    indices = np.searchsorted(part.vertices, model.face_vertex_indices[corner_mask])
+    points = model.points[part.vertices]
+    triangles = triangulate(counts, indices)
+    computed = vertex_normals(points, triangles) if normals else None
+    rest_normals = (model.normals[part.vertices] if model.normals is not None else computed) if normals else None
+    uvs = uv_indices = None
+    if model.uvs is not None:
+        if model.uv_indices is None:
+            uvs = model.uvs[part.vertices]
+        else:
+            used, uv_indices = np.unique(model.uv_indices[corner_mask], return_inverse=True)
+            uvs = model.uvs[used]
+    return _MeshPiece(part, points, counts, indices, triangles, rest_normals, computed, uvs, uv_indices)
+
+
+def _author_mesh(stage: Usd.Stage, root_path: Sdf.Path, piece: _MeshPiece, skeleton: UsdSkel.Skeleton, looks_path: Sdf.Path) -> UsdGeom.Mesh:
+    part = piece.part
+    mesh = UsdGeom.Mesh.Define(stage, root_path.AppendChild(part.name))
+    mesh.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(piece.points.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(piece.counts.astype(np.int32)))
+    mesh.CreateFaceVertexIndicesAttr().Set(Vt.IntArray.FromNumpy(piece.indices.astype(np.int32)))
+    if piece.normals is not None:
+        mesh.CreateNormalsAttr().Set(Vt.Vec3fArray.FromNumpy(piece.normals.astype(np.float32)))
+        mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    mesh.CreateSubdivisionSchemeAttr().Set(UsdGeom.Tokens.none)
+    mesh.CreateDoubleSidedAttr().Set(part.kind in ("lashes", "mouth"))
+    low, high = piece.points.min(axis=0), piece.points.max(axis=0)
+    mesh.CreateExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*low.tolist()), Gf.Vec3f(*high.tolist())]))
+    if piece.uvs is not None:
+        primvars = UsdGeom.PrimvarsAPI(mesh)
+        interpolation = UsdGeom.Tokens.vertex if piece.uv_indices is None else UsdGeom.Tokens.faceVarying
+        st = primvars.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, interpolation)
+        st.Set(Vt.Vec2fArray.FromNumpy(piece.uvs.astype(np.float32)))
+        if piece.uv_indices is not None:
+            st.SetIndices(Vt.IntArray.FromNumpy(piece.uv_indices.astype(np.int32)))
+    prim = mesh.GetPrim()
+    prim.CreateAttribute(PART_ATTRIBUTE, Sdf.ValueTypeNames.Token, custom=True, variability=Sdf.VariabilityUniform).Set(part.kind)
+    binding = UsdSkel.BindingAPI.Apply(prim)
+    binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
+    material = _author_material(stage, looks_path, piece.part)
+    UsdShade.MaterialBindingAPI.Apply(prim).Bind(material)
+    return mesh
+
+
+def _author_material(stage: Usd.Stage, looks_path: Sdf.Path, part: FacePart) -> UsdShade.Material:
+    material = UsdShade.Material.Define(stage, looks_path.AppendChild(f"{part.name}Look"))
+    shader = UsdShade.Shader.Define(stage, material.GetPath().AppendChild("Surface"))
+    shader.CreateIdAttr("UsdPreviewSurface")
+    look = part.look
+    shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*look.diffuse))
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(float(look.roughness))
+    shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+    shader.CreateInput("opacity", Sdf.ValueTypeNames.Float).Set(float(look.opacity))
+    if look.clearcoat:
+        shader.CreateInput("clearcoat", Sdf.ValueTypeNames.Float).Set(float(look.clearcoat))
+    material.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+    return material
+
+
+@dataclass(frozen=True)
+class _LocalTarget:
+    name: str
+    indices: np.ndarray  # local point indices
+    offsets: np.ndarray  # dense over the mesh (n, 3)
+    inbetweens: tuple[tuple[float, np.ndarray], ...]  # (weight, dense offsets)
+
+
+def _local_target(target: FaceTarget, piece: _MeshPiece, owner: np.ndarray, number: int) -> _LocalTarget | None:
+    inside = owner[target.indices] == number
+    if not inside.any():
+        return None
+    local = np.searchsorted(piece.part.vertices, target.indices[inside])
+    count = piece.points.shape[0]
+
+    def dense(offsets: np.ndarray) -> np.ndarray:
+        full = np.zeros((count, 3))
+        full[local] = offsets[inside]
+        return full
+
+    return _LocalTarget(target.name, local, dense(target.offsets), tuple((b.weight, dense(b.offsets)) for b in target.inbetweens))
+
+
+def _empty_target(target: FaceTarget, count: int) -> _LocalTarget:
+    """A target that moves nothing still gets a (one-point, zero) BlendShape so its channel exists."""
+    return _LocalTarget(target.name, np.array([0]), np.zeros((count, 3)), ())
+
+
+def _author_blend_shape(stage: Usd.Stage, mesh: UsdGeom.Mesh, piece: _MeshPiece, target: _LocalTarget) -> tuple[str, Sdf.Path]:
+    shape = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(target.name))
+    dense_shapes = [target.offsets, *(offsets for _, offsets in target.inbetweens)]
+    changed = np.zeros(piece.points.shape[0], dtype=bool)
+    changed[target.indices] = True
+    normal_offsets: list[np.ndarray | None] = [None] * len(dense_shapes)
+    if piece.computed_normals is not None:
+        normal_offsets = [vertex_normals(piece.points + offsets, piece.triangles) - piece.computed_normals for offsets in dense_shapes]
+        for values in normal_offsets:
+            changed |= np.abs(values).max(axis=1) > NORMAL_TOLERANCE
+    indices = np.flatnonzero(changed)
+    shape.CreatePointIndicesAttr().Set(Vt.IntArray.FromNumpy(indices.astype(np.int32)))
+    shape.CreateOffsetsAttr().Set(Vt.Vec3fArray.FromNumpy(dense_shapes[0][indices].astype(np.float32)))
+    if normal_offsets[0] is not None:
+        shape.CreateNormalOffsetsAttr().Set(Vt.Vec3fArray.FromNumpy(normal_offsets[0][indices].astype(np.float32)))
+    for (weight, offsets), normals in zip(target.inbetweens, normal_offsets[1:]):
+        inbetween = shape.CreateInbetween(_inbetween_name(weight))
+        inbetween.SetWeight(float(weight))
+        inbetween.SetOffsets(Vt.Vec3fArray.FromNumpy(offsets[indices].astype(np.float32)))
+        if normals is not None:
+            inbetween.SetNormalOffsets(Vt.Vec3fArray.FromNumpy(normals[indices].astype(np.float32)))
+    return target.name, shape.GetPath()
+
+
+def _inbetween_name(weight: float) -> str:
+    """A valid attribute name for an inbetween at ``weight`` (e.g. ``w0p5``, ``wm0p25``)."""
+    text = f"{weight:g}".replace("-", "m").replace(".", "p")
+    return f"w{text}"
+
+
+def _author_labels(prim: Usd.Prim, model: FaceModel, piece: _MeshPiece) -> None:
+    vertices = piece.part.vertices
+    for name, index in model.landmarks.items():
+        position = np.searchsorted(vertices, index)
+        if position < vertices.size and vertices[position] == index:
+            attribute = prim.CreateAttribute(LANDMARK_PREFIX + name, Sdf.ValueTypeNames.Int, custom=True, variability=Sdf.VariabilityUniform)
+            attribute.Set(int(position))
+    for name, region in model.regions.items():
+        inside = region[np.isin(region, vertices)]
+        if inside.size:
+            attribute = prim.CreateAttribute(REGION_PREFIX + name, Sdf.ValueTypeNames.IntArray, custom=True, variability=Sdf.VariabilityUniform)
+            attribute.Set(Vt.IntArray.FromNumpy(np.searchsorted(vertices, inside).astype(np.int32)))
