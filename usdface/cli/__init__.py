@@ -16,6 +16,7 @@ from .. import __version__
 from ..errors import UsdFaceError
 from . import env as _env
 from . import face as _face
+from . import phonemes as _phonemes
 
 app = typer.Typer(
     name="usdface",
@@ -26,6 +27,7 @@ app = typer.Typer(
 )
 app.command("env")(_env.env)
 app.add_typer(_face.face_app, name="face")
+app.command("phonemes")(_phonemes.phonemes)
 
 
 def _version(value: bool) -> None:

@@ -1,0 +1,194 @@
+"""Forced alignment and phone recognition on real audio written to disk."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import soundfile
+
+from usdface.errors import AudioError, TextError
+from usdface.speech import align, phonemes_for_audio, recognize, synthesize
+from usdface.speech.audio import load_audio
+from usdface.speech.chunking import speech_chunks
+from usdface.speech.recognize import NO_SPEECH_WARNING
+from usdface.track import SILENCE, PhonemeTrack
+
+SENTENCE = "The birch canoe slid on the smooth planks of the quiet harbour."
+OOV_SENTENCE = "The zorblatt gave seven quibberfloops to Mister Vantravistan."
+TESTDATA = Path("/usr/share/pocketsphinx/test/data")
+
+
+def _word_starts(track: PhonemeTrack) -> list[float]:
+    starts: dict[int, float] = {}
+    for segment in track.speech():
+        starts.setdefault(segment.word_index, segment.start)
+    return [starts[i] for i in sorted(starts)]
+
+
+def _assert_covers(track: PhonemeTrack) -> None:
+    assert track.segments[0].start == 0.0
+    assert track.segments[-1].end == pytest.approx(track.duration, abs=1e-9)
+    for before, after in zip(track.segments, track.segments[1:]):
+        assert before.end == pytest.approx(after.start, abs=1e-9)
+
+
+@pytest.fixture(scope="module")
+def spoken(tmp_path_factory):
+    """A flite sentence on disk: (ground-truth TTS track, its alignment)."""
+    wav = tmp_path_factory.mktemp("align") / "birch.wav"
+    truth = synthesize(SENTENCE, wav, engine="flite")
+    return truth, align(wav, SENTENCE)
+
+
+def test_alignment_recovers_the_words_in_order_near_the_truth(spoken):
+    truth, aligned = spoken
+    assert aligned.source == "alignment" and not aligned.warnings
+    assert aligned.engine.startswith("pocketsphinx ")
+    assert aligned.words() == truth.words()
+    assert aligned.duration == pytest.approx(truth.duration, abs=1e-3)
+    _assert_covers(aligned)
+    errors = np.abs(np.array(_word_starts(aligned)) - np.array(_word_starts(truth)))
+    assert np.median(errors) < 0.03 and errors.max() < 0.1
+    assert all(0.0 <= s.confidence <= 1.0 for s in aligned)
+    assert np.median([s.confidence for s in aligned.speech()]) > 0.5
+    canoe = [s for s in aligned if s.word == "canoe"]
+    assert [s.phoneme for s in canoe] == ["K", "AH", "N", "UW"] and [s.stress for s in canoe] == [-1, 0, -1, 1]
+
+
+def test_out_of_dictionary_words_align(tmp_path):
+    wav = tmp_path / "oov.wav"
+    truth = synthesize(OOV_SENTENCE, wav, engine="flite")
+    aligned = align(wav, OOV_SENTENCE)
+    assert aligned.source == "alignment" and not aligned.warnings
+    assert aligned.words() == ["the", "zorblatt", "gave", "seven", "quibberfloops", "to", "mister", "vantravistan"]
+    for word in ("zorblatt", "quibberfloops", "vantravistan"):
+        segments = [s for s in aligned if s.word == word]
+        assert len(segments) >= 5
+        assert sum(s.duration for s in segments) > 0.25
+    errors = np.abs(np.array(_word_starts(aligned)) - np.array(_word_starts(truth)))
+    assert np.median(errors) < 0.04
+
+
+def test_a_wrong_transcript_falls_back_to_recognition_with_a_warning(spoken):
+    truth, _ = spoken
+    for wrong in ("Now is the winter of our discontent made glorious summer by this sun of York.", "hello",
+                  "A black cat sat on a red mat by the door today."):
+        track = align(truth.audio, wrong)
+        assert track.source == "recognition"
+        assert len(track.warnings) == 1 and "recognised without the transcript" in track.warnings[0]
+        assert track.words() == []
+        assert len(track.speech()) > 10
+        _assert_covers(track)
+
+
+def test_recognition_without_a_transcript(spoken):
+    truth, _ = spoken
+    track = phonemes_for_audio(truth.audio)
+    assert track.source == "recognition" and track.words() == [] and not track.warnings
+    _assert_covers(track)
+    said = [s.phoneme for s in truth.speech()]
+    heard = [s.phoneme for s in track.speech()]
+    assert 0.6 * len(said) < len(heard) < 1.5 * len(said)
+    assert _edit_distance(said, heard) / len(said) < 0.6  # allphone mode: a rough but related phone string
+
+
+def _edit_distance(a: list[str], b: list[str]) -> int:
+    row = list(range(len(b) + 1))
+    for i, x in enumerate(a, 1):
+        previous, row[0] = row[0], i
+        for j, y in enumerate(b, 1):
+            previous, row[j] = row[j], min(row[j] + 1, row[j - 1] + 1, previous + (x != y))
+    return row[-1]
+
+
+def test_silence_only_audio_gives_an_all_silence_track(tmp_path):
+    path = tmp_path / "room_tone.flac"
+    soundfile.write(path, np.zeros(3 * 44100, dtype=np.float32), 44100, format="FLAC")
+    for track in (recognize(path), align(path, "hello there")):
+        assert [s.phoneme for s in track] == [SILENCE]
+        assert track.duration == pytest.approx(3.0) and track.warnings == (NO_SPEECH_WARNING,)
+
+
+def test_bad_inputs_raise_typed_errors(tmp_path, spoken):
+    truth, _ = spoken
+    with pytest.raises(AudioError):
+        align(tmp_path / "missing.wav", "hello")
+    broken = tmp_path / "broken.wav"
+    broken.write_bytes(b"RIFF\x00\x00garbage" * 10)
+    with pytest.raises(AudioError):
+        recognize(broken)
+    for empty in ("", "  ...  "):
+        with pytest.raises(TextError):
+            align(truth.audio, empty)
+
+
+def test_long_audio_is_aligned_in_pieces(tmp_path):
+    sentences = [
+        "Glue the sheet to the dark blue background.",
+        "It is easy to tell the depth of a well.",
+        "These days a chicken leg is a rare dish.",
+        "Rice is often served in round bowls.",
+        "The juice of lemons makes fine punch.",
+        "The box was thrown beside the parked truck.",
+        "Four hours of steady work faced us.",
+        "A large size in stockings is hard to sell.",
+    ]
+    pieces, truths = [], []
+    rate = None
+    for index, sentence in enumerate(sentences):
+        track = synthesize(sentence, tmp_path / f"s{index}.wav", engine="flite")
+        samples, rate = soundfile.read(track.audio, dtype="float32")
+        pieces.append(samples)
+        truths.append(track)
+    pause = np.zeros(int(0.7 * rate), dtype=np.float32)
+    order = [i % len(sentences) for i in range(24)]
+    audio_parts, transcript, expected_starts, clock = [], [], [], 0.0
+    for index in order:
+        audio_parts += [pieces[index], pause]
+        transcript.append(sentences[index])
+        expected_starts += [clock + t for t in _word_starts(truths[index])]
+        clock += (pieces[index].size + pause.size) / rate
+    long_path = tmp_path / "long.wav"
+    soundfile.write(long_path, np.concatenate(audio_parts), rate)
+    assert 60 < clock < 120
+    assert len(speech_chunks(load_audio(long_path))) >= 3
+
+    aligned = align(long_path, " ".join(transcript))
+
+    assert aligned.source == "alignment" and not aligned.warnings
+    assert aligned.words() == [w for s in order for w in truths[s].words()]
+    errors = np.abs(np.array(_word_starts(aligned)) - np.array(expected_starts))
+    assert np.median(errors) < 0.03 and np.percentile(errors, 95) < 0.1
+    _assert_covers(aligned)
+
+
+def _testdata_transcripts(folder: str, transcription: str) -> list[tuple[Path, str]]:
+    base = TESTDATA / folder
+    if not (base / transcription).is_file():
+        pytest.skip(f"pocketsphinx-testdata is not installed ({base} missing); apt install pocketsphinx-testdata")
+    items = []
+    for line in (base / transcription).read_text().splitlines():
+        words = line.replace("<s>", "").replace("</s>", "").strip()
+        text, _, name = words.rpartition("(")
+        items.append((base / f"{name.strip(') ')}.wav", text.strip()))
+    return items
+
+
+@pytest.mark.parametrize(("folder", "transcription", "picks"), [("librivox", "transcription", (1, 4)), ("cards", "cards.transcription", (0, 4))])
+def test_recorded_human_speech_aligns(folder, transcription, picks):
+    items = _testdata_transcripts(folder, transcription)
+    for index in picks:
+        path, text = items[index]
+        track = align(path, text)
+        assert track.source == "alignment" and not track.warnings, track.warnings
+        assert track.words() == text.split()
+        assert track.duration == pytest.approx(soundfile.info(path).duration, abs=1e-3)
+        _assert_covers(track)
+        spans: dict[int, list[float]] = {}
+        for segment in track.speech():
+            spans.setdefault(segment.word_index, []).append(segment.duration)
+            assert segment.duration >= 0.005
+        for durations in spans.values():
+            assert 0.03 <= sum(durations) <= 1.5

@@ -1,0 +1,153 @@
+"""Text-to-speech engines: real audio on disk with the engines' own phoneme timing."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+import soundfile
+
+from usdface import phonemes
+from usdface.errors import SpeechEngineError, TextError, UsdFaceError
+from usdface.speech import engines, get_engine, synthesize
+from usdface.speech.espeak import EspeakEngine
+from usdface.speech.flite import parse_psdur
+from usdface.track import SILENCE
+
+SENTENCE = "Hello world, the fire is here. I paid $5 for 2 books."
+
+
+def _assert_exact_cover(track) -> None:
+    """Segments tile 0..duration without gaps, and the duration is the WAV's length."""
+    info = soundfile.info(track.audio)
+    assert track.duration == info.frames / info.samplerate
+    assert track.segments[0].start == 0.0
+    assert track.segments[-1].end == track.duration
+    for before, after in zip(track.segments, track.segments[1:]):
+        assert before.end == after.start
+        assert not (before.is_silence and after.is_silence)
+    assert sum(s.duration for s in track) == pytest.approx(track.duration, abs=1e-9)
+    assert all(s.duration > 0 for s in track)
+    assert all(phonemes.is_phoneme(s.phoneme) for s in track)
+
+
+@pytest.fixture(scope="module")
+def espeak_track(tmp_path_factory):
+    return synthesize(SENTENCE, tmp_path_factory.mktemp("espeak") / "line.wav")
+
+
+@pytest.fixture(scope="module")
+def flite_track(tmp_path_factory):
+    return synthesize(SENTENCE, tmp_path_factory.mktemp("flite") / "line.wav", engine="flite")
+
+
+def test_registry_lists_engines_with_voices():
+    assert {"espeak-ng", "flite"} <= set(engines())
+    assert "en-us" in get_engine("espeak-ng").voices()
+    assert {"slt", "awb", "rms", "kal"} <= set(get_engine("flite").voices())
+    with pytest.raises(SpeechEngineError):
+        get_engine("sapi")
+
+
+@pytest.mark.parametrize("fixture", ["espeak_track", "flite_track"])
+def test_tracks_cover_the_audio_exactly_with_words_in_order(request, fixture):
+    track = request.getfixturevalue(fixture)
+    _assert_exact_cover(track)
+    assert track.source == "tts"
+    assert track.words() == ["hello", "world", "the", "fire", "is", "here", "i", "paid", "five", "dollars", "for", "two", "books"]
+    assert track.transcript.startswith("Hello world, the fire is here.")
+    speech = track.speech()
+    assert [s.phoneme for s in speech[:4]] == ["HH", "AH", "L", "OW"]
+    assert [s.stress for s in speech[:4]] == [-1, 0, -1, 1]
+    assert all(s.stress in (0, 1, 2) for s in speech if phonemes.is_vowel(s.phoneme))
+    assert all(s.stress == -1 for s in speech if not phonemes.is_vowel(s.phoneme))
+    assert any(s.is_silence and s.duration > 0.05 for s in track.segments[1:-1])  # the pause at the comma or full stop
+
+
+def test_espeak_reports_engine_voice_and_splits_two_phone_mnemonics(espeak_track):
+    assert espeak_track.engine.startswith("espeak-ng ") and espeak_track.engine.endswith("voice en-us")
+    fire = [s.phoneme for s in espeak_track if s.word == "fire"]
+    assert fire == ["F", "AY", "ER"]  # espeak's aI3
+
+
+def test_espeak_is_deterministic_and_safe_from_threads(tmp_path, espeak_track):
+    results: dict[int, object] = {}
+    errors: list[BaseException] = []
+
+    def speak(index: int) -> None:
+        try:
+            results[index] = synthesize(SENTENCE, tmp_path / f"t{index}.wav")
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=speak, args=(i,)) for i in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert not errors
+    reference = [(s.phoneme, s.start, s.end, s.word, s.stress) for s in espeak_track]
+    for index in range(4):
+        assert [(s.phoneme, s.start, s.end, s.word, s.stress) for s in results[index]] == reference
+        assert (tmp_path / f"t{index}.wav").read_bytes() == espeak_track.audio.read_bytes()
+
+
+def test_espeak_rate_voice_and_marks(tmp_path):
+    slow = synthesize("Good morning to you all", tmp_path / "slow.wav", rate=120)
+    fast = synthesize("Good morning to you all", tmp_path / "fast.wav", rate=300)
+    assert fast.duration < 0.7 * slow.duration
+    british = synthesize("Good morning to you all", tmp_path / "gb.wav", voice="en-gb")
+    assert "voice en-gb" in british.engine
+    result = EspeakEngine().synthesize('One <mark name="middle"/> two <mark name="end"/> three', tmp_path / "m.wav")
+    assert [m.name for m in result.marks] == ["middle", "end"]
+    two = next(s for s in result.track if s.word == "two")
+    three = next(s for s in result.track if s.word == "three")
+    assert result.marks[0].time <= two.start + 1e-6 and result.marks[1].time <= three.start + 1e-6
+    assert result.marks[0].time < result.marks[1].time
+    assert result.track.words() == ["one", "two", "three"]
+    with pytest.raises(SpeechEngineError):
+        synthesize("hello", tmp_path / "x.wav", voice="no-such-voice")
+    with pytest.raises(SpeechEngineError):
+        synthesize("hello", tmp_path / "x.wav", rate=5)
+
+
+def test_temporary_output_still_gives_real_timing():
+    track = synthesize("Quick test")
+    try:
+        _assert_exact_cover(track)
+        assert track.audio.name.startswith("usdface-espeak-")
+    finally:
+        track.audio.unlink()
+
+
+def test_flite_voices_and_kal_overshoot_is_clamped(tmp_path):
+    for voice in ("kal", "awb"):
+        track = synthesize("The birch canoe slid on the smooth planks.", tmp_path / f"{voice}.wav", engine="flite", voice=voice)
+        _assert_exact_cover(track)
+        assert track.words() == ["the", "birch", "canoe", "slid", "on", "the", "smooth", "planks"]
+        assert f"voice {voice}" in track.engine
+    louder = synthesize("Smooth planks", tmp_path / "loud.wav", engine="flite", volume=150)
+    quieter = synthesize("Smooth planks", tmp_path / "quiet.wav", engine="flite", volume=50)
+    assert abs(soundfile.read(louder.audio)[0]).max() > 2 * abs(soundfile.read(quieter.audio)[0]).max()
+    with pytest.raises(SpeechEngineError):
+        synthesize("hello", tmp_path / "x.wav", engine="flite", voice="nobody")
+
+
+def test_parse_psdur_ignores_noise():
+    assert parse_psdur("pau:0.1 junk hh:0.2 x:y\n") == [("pau", 0.1), ("hh", 0.2)]
+
+
+@pytest.mark.parametrize("engine", ["espeak-ng", "flite"])
+@pytest.mark.parametrize("text", ["", "   ", "?!.", "日本語"])
+def test_unpronounceable_text_raises_and_writes_nothing(tmp_path, engine, text):
+    out = tmp_path / "never.wav"
+    with pytest.raises(TextError) as caught:
+        synthesize(text, out, engine=engine)
+    assert isinstance(caught.value, UsdFaceError)
+    assert not out.exists()
+
+
+def test_silence_segments_have_no_words(espeak_track):
+    for segment in espeak_track:
+        if segment.phoneme == SILENCE:
+            assert segment.word == "" and segment.word_index == -1

@@ -1,0 +1,65 @@
+"""``usdface phonemes``: the timed phonemes of text (synthesised) or of a recording."""
+
+from __future__ import annotations
+
+import enum
+from pathlib import Path
+
+import typer
+
+
+class OutputFormat(str, enum.Enum):
+    json = "json"
+    tsv = "tsv"
+
+
+def _transcript_text(value: str | None) -> str | None:
+    """A transcript given as a file path (read) or as the text itself."""
+    if value is None:
+        return None
+    candidate = Path(value)
+    try:
+        if candidate.is_file():
+            return candidate.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise typer.BadParameter(f"cannot read transcript file {value}: {exc}") from exc
+    return value
+
+
+def phonemes(
+    audio: Path | None = typer.Argument(None, help="A recording to align (with --transcript) or recognise.", show_default=False),
+    text: str | None = typer.Option(None, "--text", "-t", help="Text to synthesise instead of reading a recording."),
+    transcript: str | None = typer.Option(None, "--transcript", help="What the recording says: a text file or the text itself."),
+    engine: str = typer.Option("espeak-ng", "--engine", "-e", help="TTS engine for --text: espeak-ng or flite."),
+    voice: str | None = typer.Option(None, "--voice", help="TTS voice (see --list-voices)."),
+    rate: float | None = typer.Option(None, "--rate", help="Speaking rate in words per minute (80-450)."),
+    pitch: float | None = typer.Option(None, "--pitch", help="Pitch 0-100 (50 normal)."),
+    volume: float | None = typer.Option(None, "--volume", help="Volume 0-200 (100 normal)."),
+    output: Path | None = typer.Option(None, "--output", "-o", help="Where --text writes its WAV (default: a temporary file)."),
+    output_format: OutputFormat = typer.Option(OutputFormat.json, "--format", "-f", help="json or tsv."),
+    list_voices: bool = typer.Option(False, "--list-voices", help="List the voices of --engine and exit."),
+) -> None:
+    """Print a PhonemeTrack (ARPAbet phonemes with start/end seconds, words, stress, confidence).
+
+    Examples: usdface phonemes --text "Hello there" -o hello.wav;
+    usdface phonemes take1.flac --transcript take1.txt --format tsv
+    """
+    from .. import speech
+
+    if list_voices:
+        for name in speech.get_engine(engine).voices():
+            typer.echo(name)
+        return
+    if (text is None) == (audio is None):
+        raise typer.BadParameter("give either --text or an AUDIO file (not both)")
+    if text is not None:
+        if transcript is not None:
+            raise typer.BadParameter("--transcript goes with an AUDIO file, not with --text")
+        track = speech.synthesize(text, output, engine=engine, voice=voice, rate=rate, pitch=pitch, volume=volume)
+    else:
+        if output is not None:
+            raise typer.BadParameter("-o/--output goes with --text; a recording is read, not written")
+        track = speech.phonemes_for_audio(audio, _transcript_text(transcript))
+    for warning in track.warnings:
+        typer.echo(f"usdface: warning: {warning}", err=True)
+    typer.echo(track.to_json() if output_format is OutputFormat.json else track.to_tsv().rstrip("\n"))

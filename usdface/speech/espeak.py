@@ -1,0 +1,233 @@
+"""espeak-ng through its C library: audio with sample-exact phoneme events.
+
+:mod:`usdface.speech.espeak_native` binds ``libespeak-ng.so.1`` with ctypes
+(synchronous mode, phoneme events). One synthesis collects the 22,050 Hz
+16-bit PCM and the PHONEME / WORD / SENTENCE / MARK events; a phoneme starts
+at its event's ``sample`` and ends where the next one starts, so the
+durations sum exactly to the audio. Stress is not in the events: it comes
+from ``espeak_TextToPhonemes`` for the same text, matched phoneme by phoneme.
+
+The library is process-global state. Synthesis runs in a fresh worker
+process per call (the library's internal state would otherwise carry from
+one call to the next and change the result); text-to-phonemes and the voice
+list use the library in this process, serialised by :data:`_LOCK`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import logging
+import os
+import subprocess
+import sys
+import threading
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from .. import phonemes
+from ..errors import ConfigurationError, SpeechEngineError, TextError
+from ..track import NO_STRESS, SILENCE, PhonemeSegment, PhonemeTrack
+from . import espeak_native
+from . import text as text_module
+from .engines import Mark, Synthesis, cover, output_path, write_wav
+
+log = logging.getLogger(__name__)
+
+DEFAULT_VOICE = "en-us"
+_STRESS_MARKS = {"'": 1, ",": 2}
+_WORKER_TIMEOUT_S = 3600
+
+_LOCK = threading.RLock()
+_library: espeak_native.Library | None = None
+
+
+@dataclass(frozen=True)
+class Event:
+    """One espeak-ng event: ``kind`` is phoneme, word, sentence or mark."""
+
+    kind: str
+    sample: int
+    text_position: int = 0
+    length: int = 0
+    value: str = ""
+
+
+@dataclass(frozen=True)
+class RawSynthesis:
+    """The PCM samples and events of one espeak-ng synthesis."""
+
+    pcm: np.ndarray
+    sample_rate: int
+    version: str
+    events: tuple[Event, ...]
+
+
+def _typed(error: espeak_native.NativeError) -> Exception:
+    if error.kind == "configuration":
+        return ConfigurationError(str(error))
+    return SpeechEngineError(str(error))
+
+
+def library() -> espeak_native.Library:
+    """This process's libespeak-ng, loaded on first use (call with :data:`_LOCK` held)."""
+    global _library
+    if _library is None:
+        try:
+            _library = espeak_native.Library()
+        except espeak_native.NativeError as exc:
+            raise _typed(exc) from exc
+    return _library
+
+
+def raw_synthesis(text: str, voice: str, ssml: bool = False, **parameters: float | None) -> RawSynthesis:
+    """Synthesise ``text`` in a fresh worker process: PCM and events, reproducibly."""
+    request = {"text": text, "voice": voice, "ssml": ssml, "parameters": parameters}
+    try:
+        result = subprocess.run(
+            [sys.executable, "-I", espeak_native.__file__],
+            input=json.dumps(request).encode("utf-8"), capture_output=True, timeout=_WORKER_TIMEOUT_S,
+        )
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise SpeechEngineError(f"the espeak-ng worker did not run: {exc}") from exc
+    head, _, pcm = result.stdout.partition(b"\n")
+    try:
+        header = json.loads(head)
+    except ValueError:
+        detail = result.stderr.decode("utf-8", "replace").strip()[-300:]
+        raise SpeechEngineError(f"the espeak-ng worker failed ({result.returncode}): {detail}") from None
+    if "error" in header:
+        raise _typed(espeak_native.NativeError(header["error"], header["kind"]))
+    if len(pcm) != header["bytes"]:
+        raise SpeechEngineError(f"the espeak-ng worker sent {len(pcm)} of {header['bytes']} bytes of audio")
+    events = tuple(Event(*event) for event in header["events"])
+    return RawSynthesis(np.frombuffer(pcm, dtype="<i2").astype(np.int16), header["sample_rate"], header["version"], events)
+
+
+def text_to_phonemes(text: str, voice: str = DEFAULT_VOICE) -> list[list[tuple[str, int | None]]]:
+    """espeak-ng's pronunciation of ``text``: per word, (mnemonic, stress or None).
+
+    >>> text_to_phonemes("hello")
+    [[('h', None), ('@', None), ('l', None), ('oU', 1)]]
+    """
+    with _LOCK:
+        lib = library()
+        try:
+            lib.set_voice(voice)
+        except espeak_native.NativeError as exc:
+            raise _typed(exc) from exc
+        raw = lib.text_to_phonemes(text)
+    return [[_split_stress(token) for token in word] for word in raw]
+
+
+def _split_stress(token: str) -> tuple[str, int | None]:
+    stress = None
+    while token and token[0] in "',%=":
+        stress = _STRESS_MARKS.get(token[0], stress)
+        token = token[1:]
+    return token, stress
+
+
+class EspeakEngine:
+    """The espeak-ng text-to-speech engine (voices: English espeak-ng languages, ``+variant`` allowed)."""
+
+    name = "espeak-ng"
+
+    @cached_property
+    def version(self) -> str:
+        with _LOCK:
+            return library().version
+
+    def voices(self) -> tuple[str, ...]:
+        with _LOCK:
+            languages = library().languages()
+        return tuple(sorted(code for code in languages if code.split("-")[0] == "en"))
+
+    def synthesize(
+        self,
+        text: str,
+        out_wav: str | os.PathLike[str] | None = None,
+        *,
+        voice: str | None = None,
+        rate: float | None = None,
+        pitch: float | None = None,
+        volume: float | None = None,
+    ) -> Synthesis:
+        """Speak ``text``; rate in words per minute (80–450), pitch 0–100, volume 0–200."""
+        voice = voice or DEFAULT_VOICE
+        plain = text_module.normalise(text)
+        spoken = text_module.normalise_keeping_marks(text)
+        has_marks = bool(text_module.MARK_PATTERN.search(spoken))
+        raw = raw_synthesis(spoken if has_marks else plain, voice, has_marks, rate=rate, pitch=pitch, volume=volume)
+        if raw.pcm.size == 0:
+            raise TextError(f"espeak-ng produced no audio for {text!r}")
+        stress_words = text_to_phonemes(plain, voice)
+        path = write_wav(output_path(out_wav, "espeak"), raw.pcm, raw.sample_rate)
+        duration = raw.pcm.size / raw.sample_rate
+        track = PhonemeTrack(
+            cover(track_segments(raw, spoken if has_marks else plain, stress_words), duration),
+            duration,
+            "tts",
+            engine=f"espeak-ng {raw.version} voice {voice}",
+            transcript=plain,
+            audio=path,
+        )
+        marks = tuple(Mark(e.value, e.sample / raw.sample_rate) for e in raw.events if e.kind == "mark")
+        return Synthesis(track, raw.sample_rate, marks)
+
+
+def track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple[str, int | None]]]) -> list[PhonemeSegment]:
+    """The timed phonemes of a synthesis (before silence filling).
+
+    Each phoneme event runs to the next phoneme event (the last to the end of
+    the audio); two-phone mnemonics split by their time shares; dropped
+    mnemonics extend the phoneme before them.
+    """
+    phoneme_events: list[tuple[Event, int, str]] = []
+    word_index, word = -1, ""
+    for event in raw.events:
+        if event.kind == "word":
+            word_index += 1
+            word = spoken[event.text_position - 1 : event.text_position - 1 + event.length].lower()
+        elif event.kind == "phoneme":
+            phoneme_events.append((event, word_index, word))
+    stresses = _stresses([e.value for e, _, _ in phoneme_events], stress_words)
+    total = raw.pcm.size
+    segments: list[PhonemeSegment] = []
+    for index, (event, w_index, w_text) in enumerate(phoneme_events):
+        start = min(event.sample, total)
+        end = min(phoneme_events[index + 1][0].sample, total) if index + 1 < len(phoneme_events) else total
+        parts = phonemes.from_espeak(event.value)
+        if not parts:
+            if segments and end > start:
+                last = segments[-1]
+                segments[-1] = PhonemeSegment(last.phoneme, last.start, end / raw.sample_rate, last.word, last.word_index, last.stress)
+            continue
+        cursor = start
+        for part_index, (phoneme, share) in enumerate(parts):
+            part_end = end if part_index == len(parts) - 1 else cursor + int(round(share * (end - start)))
+            if phoneme == SILENCE:
+                segments.append(PhonemeSegment(SILENCE, cursor / raw.sample_rate, part_end / raw.sample_rate))
+            else:
+                stress = stresses[index] if part_index == 0 else phonemes.default_stress(phoneme)
+                if not phonemes.is_vowel(phoneme):
+                    stress = NO_STRESS
+                elif stress == NO_STRESS:
+                    stress = 0
+                segments.append(PhonemeSegment(phoneme, cursor / raw.sample_rate, part_end / raw.sample_rate, w_text, w_index, stress))
+            cursor = part_end
+    return segments
+
+
+def _stresses(event_mnemonics: list[str], stress_words: list[list[tuple[str, int | None]]]) -> list[int]:
+    """Stress per phoneme event, matched from the text-to-phonemes output."""
+    reference = [(m, s) for word in stress_words for m, s in word]
+    matcher = difflib.SequenceMatcher(None, event_mnemonics, [m for m, _ in reference], autojunk=False)
+    stresses = [NO_STRESS] * len(event_mnemonics)
+    for block in matcher.get_matching_blocks():
+        for offset in range(block.size):
+            stress = reference[block.b + offset][1]
+            stresses[block.a + offset] = 0 if stress is None else stress
+    return stresses
