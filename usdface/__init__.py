@@ -20,4 +20,15 @@ try:
 except metadata.PackageNotFoundError:  # running from a source tree without install
     __version__ = "0.0.0"
 
-__all__ = ["__version__"]
+__all__ = ["__version__", "speak", "sync"]
+
+_LAZY = {"speak": "pipeline", "sync": "pipeline", "ShotOptions": "pipeline"}
+
+
+def __getattr__(name: str) -> object:
+    """Import the heavy end-to-end API (speech engines, faces) on first use."""
+    if name in _LAZY:
+        from importlib import import_module
+
+        return getattr(import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

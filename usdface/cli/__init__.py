@@ -17,6 +17,7 @@ from ..errors import UsdFaceError
 from . import env as _env
 from . import face as _face
 from . import phonemes as _phonemes
+from . import shot as _shot
 
 app = typer.Typer(
     name="usdface",
@@ -28,6 +29,11 @@ app = typer.Typer(
 app.command("env")(_env.env)
 app.add_typer(_face.face_app, name="face")
 app.command("phonemes")(_phonemes.phonemes)
+app.command("speak")(_shot.speak)
+app.command("sync")(_shot.sync)
+app.command("track")(_shot.track)
+app.command("bake")(_shot.bake)
+app.add_typer(_shot.edit_app, name="edit")
 
 
 def _version(value: bool) -> None:

@@ -24,9 +24,11 @@ def save_layer(layer: Sdf.Layer, path: str | os.PathLike[str] | None = None) -> 
     with atomic_path(target) as tmp:
         if not layer.Export(str(tmp)):
             raise OutputError(f"USD could not write {target}")
-    if Path(layer.realPath or "") == target.resolve():
-        # The layer is backed by the file just replaced: it now matches disk.
-        layer.Reload(force=True)
+    # Layers already open on this file (this one, or one held by another
+    # stage in this process) would otherwise keep serving the old content.
+    opened = Sdf.Layer.Find(str(target.resolve()))
+    if opened is not None:
+        opened.Reload(force=True)
     return target
 
 

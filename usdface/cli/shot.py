@@ -1,0 +1,201 @@
+"""Shot commands: ``speak``, ``sync``, ``track``, ``bake`` and the ``edit`` group."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from enum import Enum
+from pathlib import Path
+
+import typer
+
+from ..errors import EditError
+
+edit_app = typer.Typer(help="Edit a shot's viseme track non-destructively (writes edits.usda only, then re-bakes).", no_args_is_help=True)
+
+
+class OutputFormat(str, Enum):
+    json = "json"
+    tsv = "tsv"
+
+
+def _options(face: str, fps: int, visemes: str | None, reduction: int, interp: str, modifier: float, seed: int, expressions: bool):
+    from ..pipeline import ShotOptions
+
+    if not 0.0 <= modifier <= 1.0:
+        raise typer.BadParameter("the modifier M must be within 0..1", param_hint="--modifier")
+    return ShotOptions(face=face, fps=fps, visemes=visemes, reduction=reduction, interpolation=interp, modifier=modifier, seed=seed, expressions=expressions)
+
+
+FACE = typer.Option("builtin", "--face", help="'builtin', 'builtin:N' (a specific built-in head) or a face asset .usd file.")
+FPS = typer.Option(24, "--fps", help="Frames per second: 24, 25, 30, 48 or 60.")
+VISEMES = typer.Option(None, "--visemes", help="Viseme set (fd16, fd10, madsen4, sapi22, oculus15, polly, preston_blair, rhubarb); default from --reduction.")
+REDUCTION = typer.Option(3, "--reduction", min=1, max=4, help="Reduction level 1-4 (1: fd16, 2: fd10, 3: fd10 + dropping rules, 4: madsen4).")
+INTERP = typer.Option("linear", "--interp", help="Interpolator (see usdface.interpolation.interpolators()).")
+MODIFIER = typer.Option(1.0, "--modifier", help="Global articulation modifier M, 0..1.")
+SEED = typer.Option(0, "--seed", help="Seed of the generated blinks and brow raises.")
+EXPRESSIONS = typer.Option(True, "--expressions/--no-expressions", help="Generate blinks and brow raises.")
+OUT = typer.Option(..., "-o", "--out", help="The shot folder to create or update.")
+
+
+def speak(
+    text: str = typer.Argument(..., help="The line to say."),
+    out: Path = OUT,
+    engine: str = typer.Option("espeak-ng", "--engine", help="Speech synthesiser: espeak-ng or flite."),
+    voice: str | None = typer.Option(None, "--voice", help="Voice of the engine."),
+    face: str = FACE, fps: int = FPS, visemes: str | None = VISEMES, reduction: int = REDUCTION,
+    interp: str = INTERP, modifier: float = MODIFIER, seed: int = SEED, expressions: bool = EXPRESSIONS,
+) -> None:
+    """Synthesise TEXT and author its lip-sync shot in OUT (edits.usda is kept)."""
+    from ..pipeline import speak as run
+
+    shot = run(text, out, engine=engine, voice=voice, options=_options(face, fps, visemes, reduction, interp, modifier, seed, expressions))
+    typer.echo(str(shot))
+
+
+def sync(
+    audio: Path = typer.Argument(..., help="The recorded dialogue (WAV, FLAC, OGG, MP3, ...)."),
+    out: Path = OUT,
+    transcript: str | None = typer.Option(None, "--transcript", help="What is said: text, or a file holding it. Without it, phones are recognised."),
+    face: str = FACE, fps: int = FPS, visemes: str | None = VISEMES, reduction: int = REDUCTION,
+    interp: str = INTERP, modifier: float = MODIFIER, seed: int = SEED, expressions: bool = EXPRESSIONS,
+) -> None:
+    """Time recorded AUDIO and author its lip-sync shot in OUT (edits.usda is kept)."""
+    from ..pipeline import sync as run
+
+    if transcript is not None and Path(transcript).is_file():
+        transcript = Path(transcript).read_text(encoding="utf-8")
+    shot = run(audio, out, transcript=transcript, options=_options(face, fps, visemes, reduction, interp, modifier, seed, expressions))
+    typer.echo(str(shot))
+
+
+def track(
+    shot: Path = typer.Argument(..., help="The shot.usda (or its folder)."),
+    output_format: OutputFormat = typer.Option(OutputFormat.json, "--format", help="json or tsv."),
+    include_deleted: bool = typer.Option(False, "--all", help="Also list deleted (inactive) markers."),
+) -> None:
+    """List the composed markers of a shot (orphaned edits are reported on stderr)."""
+    from ..usd.shot import ShotPaths, open_shot
+    from ..usd.track_prims import read_track
+
+    paths = ShotPaths.of(shot)
+    composed = read_track(open_shot(paths.shot), generated_layer=str(paths.track.resolve()))
+    records = []
+    for entry in composed.markers:
+        if not entry.active and not include_deleted:
+            continue
+        m = entry.marker
+        records.append({
+            "name": m.name, "viseme": m.viseme, "start": m.start, "duration": m.duration,
+            "phoneme": " ".join(m.phonemes), "word": m.word, "word_index": m.word_index,
+            "intensity": m.intensity, "reduction": m.reduction, "reason": m.reason,
+            "active": entry.active, "edited": bool(entry.edited_in),
+        })
+    if output_format is OutputFormat.json:
+        typer.echo(json.dumps(records, indent=2))
+    else:
+        buffer = io.StringIO()
+        if records:
+            writer = csv.DictWriter(buffer, fieldnames=list(records[0]), delimiter="\t", lineterminator="\n")
+            writer.writeheader()
+            writer.writerows(records)
+        typer.echo(buffer.getvalue(), nl=False)
+    for orphan in composed.orphans:
+        typer.echo(f"orphaned edit: {orphan.path} in {', '.join(orphan.layers)} (its marker is no longer generated; kept)", err=True)
+
+
+def bake(shot: Path = typer.Argument(..., help="The shot.usda (or its folder).")) -> None:
+    """Re-bake anim.usdc from the composed track."""
+    from ..usd.bake import bake as run
+
+    result = run(shot)
+    typer.echo(f"{result.anim}: {result.frames} frames x {len(result.channels)} channels at {result.fps:g} fps")
+
+
+def _editor(shot: Path):
+    from ..usd.edits import ShotEditor
+
+    return ShotEditor(shot)
+
+
+@edit_app.command("retime")
+def edit_retime(
+    shot: Path, marker: str,
+    start: float | None = typer.Option(None, "--start", help="New start in seconds."),
+    duration: float | None = typer.Option(None, "--duration", help="New duration in seconds."),
+) -> None:
+    """Move MARKER and/or change its duration."""
+    if start is None and duration is None:
+        raise EditError("give --start and/or --duration")
+    editor = _editor(shot)
+    editor.retime(marker, start=start, duration=duration)
+    editor.save()
+
+
+@edit_app.command("delete")
+def edit_delete(shot: Path, marker: str) -> None:
+    """Delete MARKER (deactivate it; 'restore' undoes it)."""
+    editor = _editor(shot)
+    editor.delete(marker)
+    editor.save()
+
+
+@edit_app.command("restore")
+def edit_restore(shot: Path, marker: str) -> None:
+    """Undo a delete of MARKER, or bring back a marker the reduction pass dropped."""
+    editor = _editor(shot)
+    editor.restore(marker)
+    editor.save()
+
+
+@edit_app.command("replace")
+def edit_replace(shot: Path, marker: str, viseme: str) -> None:
+    """Show VISEME for MARKER."""
+    editor = _editor(shot)
+    editor.replace_viseme(marker, viseme)
+    editor.save()
+
+
+@edit_app.command("intensity")
+def edit_intensity(shot: Path, marker: str, value: float) -> None:
+    """Set the articulation of MARKER to VALUE (0..1)."""
+    editor = _editor(shot)
+    editor.set_intensity(marker, value)
+    editor.save()
+
+
+@edit_app.command("insert")
+def edit_insert(
+    shot: Path, viseme: str,
+    start: float = typer.Option(..., "--start"), duration: float = typer.Option(..., "--duration"),
+    name: str | None = typer.Option(None, "--name", help="Prim name (default: ins_<viseme>)."),
+    intensity: float = typer.Option(1.0, "--intensity"),
+) -> None:
+    """Insert a new marker showing VISEME."""
+    from ..usd.edits import unique_name
+    from ..visemes.markers import VisemeMarker
+
+    editor = _editor(shot)
+    marker_name = name or unique_name(editor.stage, f"ins_{viseme}")
+    editor.insert(VisemeMarker(name=marker_name, viseme=viseme, start=start, duration=duration, phonemes=(), word="", word_index=-1, intensity=intensity, reduction="inserted", reason="inserted by hand"))
+    editor.save()
+    typer.echo(marker_name)
+
+
+@edit_app.command("expression")
+def edit_expression(
+    shot: Path, expression: str,
+    start: float = typer.Option(..., "--start"), duration: float = typer.Option(..., "--duration"),
+    weight: float = typer.Option(1.0, "--weight"), ramp: float = typer.Option(0.15, "--ramp"),
+    name: str | None = typer.Option(None, "--name"),
+) -> None:
+    """Add an EXPRESSION key (e.g. smileClosed, browRaise, blink)."""
+    from ..expressions import ExpressionKey
+    from ..usd.edits import unique_name
+
+    editor = _editor(shot)
+    key_name = name or unique_name(editor.stage, f"key_{expression}")
+    editor.add_expression(ExpressionKey(name=key_name, expression=expression, start=start, duration=duration, weight=weight, ramp=ramp, origin="manual"))
+    editor.save()
+    typer.echo(key_name)

@@ -1,0 +1,168 @@
+"""Baking the composed viseme track into blend-shape weights (``anim.usdc``).
+
+The composed markers (a person's edits applied) are checked, turned into
+per-frame viseme weights by the track's interpolator, mapped onto the face's
+blend-shape channels (directly, through fd16 representatives, or through
+ARKit recipes), the expression keys are added on top, and the result is
+written as time samples of ``/Shot/Face/Anim.blendShapeWeights`` in
+``anim.usdc``. Nothing is written when the track is invalid.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pxr import Sdf, Usd, UsdSkel
+
+from ..errors import EditError, VisemeSetError
+from ..expressions import expression_weights
+from ..face.recipes import arkit_name, recipes_for_channels, viseme_recipes
+from ..interpolation import viseme_weights
+from ..visemes import viseme_set
+from ..visemes.drive import drive_matrix
+from ..visemes.markers import VisemeMarker
+from .layers import save_layer
+from .shot import ANIM_PRIM, FACE_PRIM, ShotPaths, frame_count, open_shot
+from .timesamples import write_float_array_samples
+from .track_prims import ComposedTrack, read_track
+
+log = logging.getLogger(__name__)
+
+# Quiet speech still articulates: loudness scales articulation between this floor and 1.
+ARTICULATION_FLOOR = 0.6
+OVERLAP_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class BakeResult:
+    """What a bake wrote."""
+
+    anim: Path
+    channels: tuple[str, ...]
+    frames: int
+    fps: float
+    weights: np.ndarray  # (frames, channels)
+
+
+def face_channels(stage: Usd.Stage, face: Sdf.Path = FACE_PRIM) -> tuple[str, ...]:
+    """The blend-shape names of every bound mesh under ``face``, first-seen order."""
+    channels: dict[str, None] = {}
+    for prim in Usd.PrimRange(stage.GetPrimAtPath(face)):
+        if prim.HasAPI(UsdSkel.BindingAPI):
+            for name in UsdSkel.BindingAPI(prim).GetBlendShapesAttr().Get() or ():
+                channels.setdefault(str(name), None)
+    return tuple(channels)
+
+
+def check_markers(composed: ComposedTrack) -> list[VisemeMarker]:
+    """The markers to bake (active, not dropped) in time order, or a clear error.
+
+    Raises :class:`EditError` for negative durations and overlaps, naming the
+    markers and the layers that edited them, and :class:`VisemeSetError` for
+    visemes the track's set does not have.
+    """
+    known = set(viseme_set(composed.info.viseme_set).visemes)
+    edited = {c.marker.name: c.edited_in for c in composed.markers}
+    baked = []
+    for marker in composed.active_markers():
+        where = f" (edited in {', '.join(edited[marker.name])})" if edited.get(marker.name) else ""
+        if marker.viseme not in known:
+            raise VisemeSetError(
+                f"marker {marker.name}{where} shows viseme {marker.viseme!r}, which set "
+                f"{composed.info.viseme_set} does not have (known: {', '.join(sorted(known))})"
+            )
+        if marker.duration < 0 or marker.start < 0:
+            raise EditError(f"marker {marker.name}{where} has start {marker.start:g} s and duration {marker.duration:g} s")
+        if marker.reduction != "dropped" and marker.duration > 0:
+            baked.append(marker)
+    for earlier, later in zip(baked, baked[1:]):
+        if later.start < earlier.start + earlier.duration - OVERLAP_TOLERANCE:
+            names = " and ".join(f"{m.name}{' (edited in ' + ', '.join(edited[m.name]) + ')' if edited.get(m.name) else ''}" for m in (earlier, later))
+            raise EditError(
+                f"markers {names} overlap: {earlier.name} runs to {earlier.start + earlier.duration:.3f} s, "
+                f"{later.name} starts at {later.start:.3f} s; retime or delete one of them"
+            )
+    return baked
+
+
+def expression_drive(expressions: Sequence[str], channels: Sequence[str]) -> np.ndarray:
+    """(expressions x channels): an expression drives its own channel, else its ARKit recipe."""
+    matrix = np.zeros((len(expressions), len(channels)), dtype=np.float32)
+    index = {name: i for i, name in enumerate(channels)}
+    recipes = recipes_for_channels(channels)
+    for row, expression in enumerate(expressions):
+        if expression in index:
+            matrix[row, index[expression]] = 1.0
+        elif recipes.get(expression):
+            for channel, weight in recipes[expression].items():
+                matrix[row, index[channel]] = weight
+        else:
+            log.warning("expression %r has no channel or recipe on this face; ignored", expression)
+    return matrix
+
+
+def articulation_curve(composed: ComposedTrack, folder: Path, fps: float, frames: int) -> np.ndarray:
+    """Per-frame articulation: the global modifier, scaled by loudness when enabled."""
+    curve = np.full(frames, composed.info.modifier, dtype=np.float32)
+    if composed.info.level_articulation and composed.info.audio:
+        from ..speech.audio import load_audio, loudness_envelope
+
+        level = loudness_envelope(load_audio(folder / composed.info.audio), fps)[:frames]
+        level = np.pad(level, (0, frames - level.shape[0]), constant_values=0.0)
+        curve *= ARTICULATION_FLOOR + (1.0 - ARTICULATION_FLOOR) * level.astype(np.float32)
+    return curve
+
+
+def compute_weights(composed: ComposedTrack, channels: Sequence[str], fps: float, frames: int, articulation: np.ndarray) -> np.ndarray:
+    """(frames x channels) blend-shape weights of the composed track."""
+    markers = check_markers(composed)
+    visemes = viseme_set(composed.info.viseme_set).visemes
+    speech = viseme_weights(
+        markers, visemes, fps, frames, method=composed.info.interpolation,
+        articulation=articulation, viseme_set=composed.info.viseme_set,
+    )
+    drive = drive_matrix(composed.info.viseme_set, channels, recipes=viseme_recipes(), normalise=arkit_name)
+    weights = speech.astype(np.float32) @ drive.astype(np.float32)
+    if composed.expressions:
+        names = sorted({key.expression for key in composed.expressions})
+        additive = expression_weights(composed.expressions, names, fps, frames)
+        weights += additive.astype(np.float32) @ expression_drive(names, channels)
+    return np.clip(weights, 0.0, 1.0)
+
+
+def write_anim_layer(path: str | os.PathLike[str], channels: Sequence[str], weights: np.ndarray, fps: float) -> Path:
+    """Write ``anim.usdc``: the SkelAnimation with one weight sample per frame."""
+    layer = Sdf.Layer.CreateAnonymous(".usdc")
+    layer.timeCodesPerSecond = fps
+    layer.framesPerSecond = fps
+    with Sdf.ChangeBlock():
+        Sdf.CreatePrimInLayer(layer, FACE_PRIM)
+        anim = Sdf.CreatePrimInLayer(layer, ANIM_PRIM)
+        anim.specifier = Sdf.SpecifierDef
+        anim.typeName = "SkelAnimation"
+        shapes = Sdf.AttributeSpec(anim, "blendShapes", Sdf.ValueTypeNames.TokenArray, Sdf.VariabilityUniform)
+        shapes.default = list(channels)
+    write_float_array_samples(layer, ANIM_PRIM.AppendProperty("blendShapeWeights"), np.arange(weights.shape[0]), weights)
+    return save_layer(layer, path)
+
+
+def bake(shot: str | os.PathLike[str]) -> BakeResult:
+    """Re-bake ``anim.usdc`` of a shot from its composed track."""
+    paths = ShotPaths.of(shot)
+    stage = open_shot(paths.shot)
+    composed = read_track(stage, generated_layer=str(paths.track.resolve()))
+    for orphan in composed.orphans:
+        log.warning("orphaned edit %s in %s: its marker is no longer generated (kept)", orphan.path, ", ".join(orphan.layers))
+    fps = stage.GetTimeCodesPerSecond()
+    frames = frame_count(composed.info.duration, fps)
+    channels = face_channels(stage)
+    if not channels:
+        raise VisemeSetError(f"the face in {paths.shot} has no blend shapes to drive")
+    weights = compute_weights(composed, channels, fps, frames, articulation_curve(composed, paths.folder, fps, frames))
+    anim = write_anim_layer(paths.anim, channels, weights, fps)
+    return BakeResult(anim, tuple(channels), frames, fps, weights)

@@ -1,0 +1,218 @@
+"""The shot folder and its USD layer stack.
+
+A shot is a folder::
+
+    shot.usda    root layer: stage metadata, /Shot, the face reference, the audio prim
+    edits.usda   a person's overrides (strongest sublayer; never rewritten by usdface)
+    anim.usdc    SkelAnimation with baked blend-shape weights (derived, re-baked freely)
+    track.usda   the generated viseme markers and expression keys (regenerated freely)
+    face.usdc    the built-in face asset, when the shot uses it
+    dialogue.wav synthesised speech, for ``usdface speak``
+
+``shot.usda`` sublayers ``[edits.usda, anim.usdc, track.usda]`` (strongest
+first) and is rewritten only when its content would change (new audio
+length, fps or face). Folders that hold other files but no usdface shot are
+refused, so usdface never writes into a folder that is not its own.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from pxr import Sdf, Usd, UsdGeom, UsdMedia, UsdSkel
+
+from .. import __version__
+from ..errors import OutputError, StageError
+from ..fileio import atomic_write_text
+from .layers import open_stage, save_layer
+
+SHOT_PRIM = Sdf.Path("/Shot")
+FACE_PRIM = SHOT_PRIM.AppendChild("Face")
+ANIM_PRIM = FACE_PRIM.AppendChild("Anim")
+AUDIO_PRIM = SHOT_PRIM.AppendChild("Audio")
+TRACK_PRIM = SHOT_PRIM.AppendChild("VisemeTrack")
+SUPPORTED_FPS = (24, 25, 30, 48, 60)
+LAYER_DATA_KEY = "usdface"
+
+
+@dataclass(frozen=True)
+class ShotPaths:
+    """The files of one shot folder."""
+
+    folder: Path
+
+    @property
+    def shot(self) -> Path:
+        return self.folder / "shot.usda"
+
+    @property
+    def edits(self) -> Path:
+        return self.folder / "edits.usda"
+
+    @property
+    def anim(self) -> Path:
+        return self.folder / "anim.usdc"
+
+    @property
+    def track(self) -> Path:
+        return self.folder / "track.usda"
+
+    @property
+    def builtin_face(self) -> Path:
+        return self.folder / "face.usdc"
+
+    @property
+    def dialogue(self) -> Path:
+        return self.folder / "dialogue.wav"
+
+    def own_files(self) -> tuple[Path, ...]:
+        """The files usdface writes in a shot folder."""
+        return (self.shot, self.edits, self.anim, self.track, self.builtin_face, self.dialogue)
+
+    @classmethod
+    def of(cls, shot_or_folder: str | os.PathLike[str]) -> ShotPaths:
+        """The paths of the shot whose ``shot.usda`` (or folder) is given."""
+        path = Path(shot_or_folder)
+        return cls(path.parent if path.suffix in (".usda", ".usd", ".usdc") else path)
+
+
+def frame_count(duration: float, fps: float) -> int:
+    """Frames 0..N that cover ``duration`` seconds at ``fps`` (N + 1 of them)."""
+    return int(math.ceil(round(duration * fps, 6))) + 1
+
+
+def is_shot_folder(folder: Path) -> bool:
+    """Whether ``folder`` holds a shot written by usdface."""
+    shot = ShotPaths(folder).shot
+    if not shot.is_file():
+        return False
+    layer = Sdf.Layer.OpenAsAnonymous(str(shot), metadataOnly=True)
+    return layer is not None and LAYER_DATA_KEY in dict(layer.customLayerData)
+
+
+def prepare_folder(folder: str | os.PathLike[str]) -> ShotPaths:
+    """Make ``folder`` ready for a shot: create it, or check it is a usdface shot.
+
+    Raises :class:`OutputError` for a path that is a file, a folder holding
+    other files but no usdface shot, or a folder that cannot be written.
+    """
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"{folder} is a file, not a shot folder")
+    if folder.is_dir():
+        own = {p.name for p in ShotPaths(folder).own_files()}
+        entries = [p.name for p in folder.iterdir() if not p.name.startswith(".") and p.name not in own]
+        if entries and not is_shot_folder(folder):
+            shown = ", ".join(sorted(entries)[:5]) + (", ..." if len(entries) > 5 else "")
+            raise OutputError(
+                f"{folder} holds files that are not a usdface shot ({shown}); use an empty or new folder"
+            )
+        if not os.access(folder, os.W_OK):
+            raise OutputError(f"{folder} is not writable")
+    else:
+        try:
+            folder.mkdir(parents=True)
+        except OSError as exc:
+            raise OutputError(f"cannot create {folder}: {exc.strerror}") from exc
+    return ShotPaths(folder)
+
+
+@dataclass(frozen=True)
+class FaceAssetInfo:
+    """What a shot needs to know about the face asset it references."""
+
+    path: Path
+    root: Sdf.Path
+    skeleton: Sdf.Path  # in the asset's namespace
+    up_axis: str
+    meters_per_unit: float
+
+
+def inspect_face_asset(path: str | os.PathLike[str]) -> FaceAssetInfo:
+    """Find the SkelRoot and Skeleton of a face asset and its stage units."""
+    stage = open_stage(path, Usd.Stage.LoadNone)
+    root = stage.GetDefaultPrim()
+    if not root or not root.IsA(UsdSkel.Root):
+        raise StageError(f"{path}: the default prim must be a SkelRoot (found {root.GetPath() if root else 'none'})")
+    skeletons = [prim.GetPath() for prim in Usd.PrimRange(root) if prim.IsA(UsdSkel.Skeleton)]
+    if not skeletons:
+        raise StageError(f"{path}: no Skeleton under {root.GetPath()}")
+    return FaceAssetInfo(
+        Path(path), root.GetPath(), skeletons[0], UsdGeom.GetStageUpAxis(stage), UsdGeom.GetStageMetersPerUnit(stage)
+    )
+
+
+def _relative(target: Path, folder: Path) -> str:
+    """An asset path to ``target`` relative to ``folder`` (``./`` prefixed)."""
+    relative = os.path.relpath(Path(target).resolve(), folder.resolve())
+    return relative if relative.startswith("..") else f"./{relative}"
+
+
+def _uniform(spec: Sdf.PrimSpec, name: str, type_name: Sdf.ValueTypeName, value: object) -> None:
+    Sdf.AttributeSpec(spec, name, type_name, Sdf.VariabilityUniform).default = value
+
+
+def shot_layer_text(paths: ShotPaths, face: FaceAssetInfo, audio: Path, duration: float, fps: int) -> str:
+    """The text of ``shot.usda`` for these inputs (authored with Sdf: nothing is composed)."""
+    if fps not in SUPPORTED_FPS:
+        raise OutputError(f"fps must be one of {', '.join(map(str, SUPPORTED_FPS))}; got {fps}")
+    end = frame_count(duration, fps) - 1
+    layer = Sdf.Layer.CreateAnonymous(".usda")
+    layer.subLayerPaths = [f"./{paths.edits.name}", f"./{paths.anim.name}", f"./{paths.track.name}"]
+    layer.defaultPrim = SHOT_PRIM.name
+    layer.timeCodesPerSecond = fps
+    layer.framesPerSecond = fps
+    layer.startTimeCode = 0
+    layer.endTimeCode = end
+    layer.customLayerData = {LAYER_DATA_KEY: {"kind": "shot", "version": __version__}}
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, face.up_axis)
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, face.meters_per_unit)
+
+    shot = Sdf.PrimSpec(layer, SHOT_PRIM.name, Sdf.SpecifierDef, "Xform")
+    shot.kind = "assembly"
+    face_prim = Sdf.PrimSpec(shot, FACE_PRIM.name, Sdf.SpecifierDef)
+    face_prim.referenceList.Prepend(Sdf.Reference(_relative(face.path, paths.folder), face.root))
+    skeleton = Sdf.CreatePrimInLayer(layer, FACE_PRIM.AppendPath(face.skeleton.MakeRelativePath(face.root)))
+    skeleton.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=["SkelBindingAPI"]))
+    source = Sdf.RelationshipSpec(skeleton, UsdSkel.Tokens.skelAnimationSource, custom=False)
+    source.targetPathList.explicitItems = [ANIM_PRIM]
+
+    audio_prim = Sdf.PrimSpec(shot, AUDIO_PRIM.name, Sdf.SpecifierDef, "SpatialAudio")
+    _uniform(audio_prim, UsdMedia.Tokens.filePath, Sdf.ValueTypeNames.Asset, Sdf.AssetPath(_relative(audio, paths.folder)))
+    _uniform(audio_prim, UsdMedia.Tokens.auralMode, Sdf.ValueTypeNames.Token, UsdMedia.Tokens.nonSpatial)
+    _uniform(audio_prim, UsdMedia.Tokens.startTime, Sdf.ValueTypeNames.TimeCode, Sdf.TimeCode(0))
+    _uniform(audio_prim, UsdMedia.Tokens.endTime, Sdf.ValueTypeNames.TimeCode, Sdf.TimeCode(end))
+    return layer.ExportToString()
+
+
+def write_shot_layers(paths: ShotPaths, face: FaceAssetInfo, audio: Path, duration: float, fps: int) -> Path:
+    """Write ``shot.usda`` (only if it changes) and an empty ``edits.usda`` if missing."""
+    text = shot_layer_text(paths, face, audio, duration, fps)
+    if not paths.shot.is_file() or _without_header(paths.shot.read_text()) != _without_header(text):
+        atomic_write_text(paths.shot, text)
+    if not paths.edits.is_file():
+        edits = Sdf.Layer.CreateAnonymous(".usda")
+        edits.comment = "A person's overrides of the generated viseme track. usdface never rewrites this layer."
+        save_layer(edits, paths.edits)
+    if not paths.anim.is_file():
+        save_layer(Sdf.Layer.CreateAnonymous(".usdc"), paths.anim)
+    return paths.shot
+
+
+def _without_header(text: str) -> str:
+    # ExportToString puts the anonymous layer's identifier in a doc line.
+    return "\n".join(line for line in text.splitlines() if "anon:" not in line)
+
+
+def open_shot(path: str | os.PathLike[str]) -> Usd.Stage:
+    """Open a shot stage from disk, checking it is a usdface shot."""
+    paths = ShotPaths.of(path)
+    if not is_shot_folder(paths.folder):
+        raise StageError(f"{paths.shot} is not a usdface shot (no shot.usda with usdface layer data)")
+    stage = open_stage(paths.shot)
+    if not stage.GetPrimAtPath(TRACK_PRIM):
+        raise StageError(f"{paths.shot} has no viseme track at {TRACK_PRIM}")
+    return stage
