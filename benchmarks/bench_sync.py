@@ -1,0 +1,244 @@
+"""`usdface sync` (audio + transcript -> shot) vs Rhubarb Lip Sync's pocketSphinx recogniser with a dialog file, on 5 s / 40 s / 10 min clips.
+
+The clips are English lines spoken by the project's own TTS
+(``usdface.speech.synthesize``, espeak-ng) at a few speaking rates, joined
+with short pauses and padded with silence to the exact length; they are
+cached under ``benchmarks/.cache/sync/`` (keyed by what makes them) with
+their transcripts.
+
+Both sides run as child processes on the same clip in the same run:
+
+- ours: a fresh Python process that imports ``usdface`` and calls
+  ``usdface.sync(audio, out_dir, transcript=...)``; when this interpreter
+  cannot import ``usdface``, the ``usdface sync`` command of the project's
+  ``.venv/bin`` instead. ``ours_s`` is the call itself (model loading
+  included), ``ours_process_s`` the whole process (interpreter start and
+  imports included).
+- Rhubarb: ``rhubarb -r pocketSphinx --dialogFile transcript.txt clip.wav``.
+  The binary is the one named by the ``RHUBARB`` environment variable, else
+  ``rhubarb`` on ``PATH``; without either, only our numbers are reported.
+  Rhubarb is not part of this project: build it yourself (it needs its
+  ``res/`` folder beside the binary). The note records its version, and
+  says so when ``res/sphinx/acoustic-model`` holds a PTM model rather than
+  the continuous cmusphinx-en-us-5.2 model of Rhubarb's releases.
+
+``*_x_realtime`` is audio seconds / process wall seconds (higher is
+faster); ``rhubarb/ours`` is Rhubarb's process wall time over ours (the goal
+is >= 10). ``*_cpu_s`` is the child's user + system CPU time (Rhubarb
+decodes on several threads, ours on one), peak memory its maximum resident
+set, both from ``os.wait4``.
+``quick=True`` runs only the 5 s clip.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import itertools
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .harness import HERE, Row
+
+CACHE = HERE / ".cache" / "sync"
+REPO = HERE.parent
+PAUSE_S = 0.35
+RATES_WPM = (165, 180, 150, 195)
+
+LINES = (
+    "The quick brown fox jumps over the lazy dog.",
+    "She sells sea shells by the sea shore every summer morning.",
+    "Please bring the big blue box of paper to my office.",
+    "We were thinking about visiting our friends in the north.",
+    "How much wood would a woodchuck chuck if it could chuck wood?",
+    "Television pictures arrived from the moon in nineteen sixty nine.",
+    "A judge gave the young jury a very short choice.",
+    "Thank you for waiting, the doctor will see you shortly.",
+    "My father always said that patience is a virtue.",
+    "Fresh vegetables and warm bread were waiting on the table.",
+    "Which way is the train station from here, please?",
+    "Seven gray geese flew over the frozen lake at dawn.",
+    "I measured the treasure twice before we shared it.",
+    "Our new yellow umbrella kept us dry through the storm.",
+    "Could you help me choose a gift for my mother?",
+    "The children laughed and played until the sun went down.",
+    "Good morning, everyone.",
+    "Yes, of course.",
+)
+
+# (case name, audio seconds, timed repeats: the best is kept)
+CLIPS = (("5 s", 5.0, 3), ("40 s", 40.0, 2), ("10 min", 600.0, 1))
+
+_DRIVER = """\
+import json, sys, time
+import usdface
+transcript = open(sys.argv[3], encoding="utf-8").read()
+start = time.perf_counter()
+usdface.sync(sys.argv[1], sys.argv[2], transcript=transcript)
+print(json.dumps({"sync_s": time.perf_counter() - start}))
+"""
+
+
+@dataclass(frozen=True)
+class Clip:
+    """A cached test clip: the WAV, its transcript file and its length."""
+
+    wav: Path
+    transcript: Path
+    seconds: float
+
+
+@dataclass(frozen=True)
+class ChildRun:
+    """One timed child process: wall and CPU seconds, peak resident MiB and its stdout."""
+
+    wall_s: float
+    cpu_s: float
+    peak_mib: float
+    stdout: str
+
+
+def run(quick: bool) -> list[Row]:
+    rhubarb = _find_rhubarb()
+    note = _rhubarb_note(rhubarb)
+    rows = []
+    for name, seconds, repeat in CLIPS[:1] if quick else CLIPS:
+        clip = make_clip(seconds)
+        call_s, ours = min((_run_ours(clip) for _ in range(repeat)), key=lambda run: run[1].wall_s)
+        metrics = {
+            "audio_s": clip.seconds,
+            "ours_s": call_s,
+            "ours_process_s": ours.wall_s,
+            "ours_x_realtime": clip.seconds / ours.wall_s,
+            "ours_cpu_s": ours.cpu_s,
+            "ours_peak_MiB": ours.peak_mib,
+        }
+        ratios = {}
+        if rhubarb is not None:
+            theirs = min((_run_rhubarb(rhubarb, clip) for _ in range(repeat)), key=lambda r: r.wall_s)
+            metrics |= {
+                "rhubarb_s": theirs.wall_s,
+                "rhubarb_x_realtime": clip.seconds / theirs.wall_s,
+                "rhubarb_cpu_s": theirs.cpu_s,
+                "rhubarb_peak_MiB": theirs.peak_mib,
+            }
+            ratios["rhubarb/ours"] = theirs.wall_s / ours.wall_s
+        rows.append(Row("sync", f"{name} clip (espeak-ng speech, with transcript), best of {repeat}", metrics, ratios, note))
+    return rows
+
+
+def make_clip(seconds: float) -> Clip:
+    """The cached clip of exactly ``seconds``: TTS lines and pauses, padded with silence."""
+    key = hashlib.sha256(repr((seconds, PAUSE_S, RATES_WPM, LINES)).encode()).hexdigest()[:12]
+    wav = CACHE / f"clip-{seconds:g}s-{key}.wav"
+    transcript = wav.with_suffix(".txt")
+    if not (wav.is_file() and transcript.is_file()):
+        _synthesise_clip(seconds, wav, transcript)
+    return Clip(wav, transcript, seconds)
+
+
+def _synthesise_clip(seconds: float, wav: Path, transcript: Path) -> None:
+    import soundfile
+
+    from usdface.fileio import atomic_path, atomic_write_text
+    from usdface.speech import synthesize
+
+    pieces: list[np.ndarray] = []
+    said: list[str] = []
+    rate = 0
+    length = 0
+    misses = 0  # lines in a row that did not fit into what is left
+    with tempfile.TemporaryDirectory() as tmp:
+        for index in itertools.count():
+            if misses == len(LINES):
+                break
+            text = LINES[index % len(LINES)]
+            spoken = Path(tmp) / f"line{index}.wav"
+            synthesize(text, out_wav=spoken, rate=RATES_WPM[index % len(RATES_WPM)])
+            samples, rate = soundfile.read(spoken, dtype="float32", always_2d=True)
+            line = samples[:, 0]
+            pause = np.zeros(int(PAUSE_S * rate), dtype=np.float32)
+            if (length + line.size + pause.size) / rate > seconds:
+                misses += 1
+                continue
+            misses = 0
+            pieces += [line, pause]
+            said.append(text)
+            length += line.size + pause.size
+    if not said:
+        raise ValueError(f"no line fits into {seconds} s")
+    audio = np.concatenate([*pieces, np.zeros(round(seconds * rate) - length, dtype=np.float32)])
+    with atomic_path(wav) as tmp_wav:
+        soundfile.write(tmp_wav, audio, rate, subtype="PCM_16")
+    atomic_write_text(transcript, " ".join(said) + "\n")
+
+
+def _run_ours(clip: Clip) -> tuple[float, ChildRun]:
+    """(seconds of the ``usdface.sync`` call, the whole child process)."""
+    with tempfile.TemporaryDirectory() as out:
+        shot = Path(out) / "shot"
+        if importlib.util.find_spec("usdface") is not None:
+            child = _run_child([sys.executable, "-c", _DRIVER, str(clip.wav), str(shot), str(clip.transcript)])
+            call_s = json.loads(child.stdout.strip().splitlines()[-1])["sync_s"]
+        else:
+            cli = [str(REPO / ".venv" / "bin" / "usdface"), "sync", str(clip.wav), "--out", str(shot)]
+            child = _run_child([*cli, "--transcript", str(clip.transcript)])
+            call_s = child.wall_s
+        if not (shot / "shot.usda").is_file():
+            raise RuntimeError(f"usdface sync wrote no shot.usda for {clip.wav}")
+    return call_s, child
+
+
+def _run_rhubarb(rhubarb: Path, clip: Clip) -> ChildRun:
+    with tempfile.TemporaryDirectory() as out:
+        cues = Path(out) / "cues.tsv"
+        command = [str(rhubarb), "-q", "-r", "pocketSphinx", "--dialogFile", str(clip.transcript), "-o", str(cues), str(clip.wav)]
+        child = _run_child(command)
+        if not cues.is_file() or not cues.read_text().strip():
+            raise RuntimeError(f"rhubarb wrote no mouth cues for {clip.wav}")
+    return child
+
+
+def _run_child(command: list[str]) -> ChildRun:
+    """Run ``command`` to completion; its wall and CPU time and its own peak memory."""
+    with tempfile.TemporaryFile("w+") as stdout, tempfile.TemporaryFile("w+") as stderr:
+        start = time.perf_counter()
+        process = subprocess.Popen(command, stdout=stdout, stderr=stderr, stdin=subprocess.DEVNULL)
+        try:
+            _, status, usage = os.wait4(process.pid, 0)
+        except BaseException:
+            process.kill()
+            process.wait()
+            raise
+        wall = time.perf_counter() - start
+        process.returncode = os.waitstatus_to_exitcode(status)
+        stdout.seek(0)
+        stderr.seek(0)
+        if process.returncode != 0:
+            raise RuntimeError(f"{Path(command[0]).name} exited with {process.returncode}: {stderr.read()[-2000:]}")
+        return ChildRun(wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0, stdout.read())
+
+
+def _find_rhubarb() -> Path | None:
+    named = os.environ.get("RHUBARB") or shutil.which("rhubarb")
+    return Path(named) if named else None
+
+
+def _rhubarb_note(rhubarb: Path | None) -> str:
+    if rhubarb is None:
+        return "goal: rhubarb/ours >= 10; Rhubarb not found (set RHUBARB or put rhubarb on PATH), ours only"
+    version = subprocess.run([str(rhubarb), "--version"], capture_output=True, text=True, timeout=60).stdout.strip()
+    params = rhubarb.resolve().parent / "res" / "sphinx" / "acoustic-model" / "feat.params"
+    name = version.replace("Rhubarb Lip Sync version", "Rhubarb")
+    if params.is_file() and "-model ptm" in params.read_text():
+        return f"goal: rhubarb/ours >= 10; {name} with the ptm acoustic model (faster than the cont model its releases ship)"
+    return f"goal: rhubarb/ours >= 10; {name}"
