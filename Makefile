@@ -24,6 +24,10 @@ $(STAMP): pyproject.toml
 
 demo: setup
 	$(BIN)/usdface env --check
+	$(BIN)/usdface speak "Hello, world. This is usdface, speaking on its built-in face." -o $(DEMO_DIR)/shot
+	$(BIN)/usdface track $(DEMO_DIR)/shot/shot.usda --format tsv
+	$(BIN)/usdface render $(DEMO_DIR)/shot/shot.usda -o $(DEMO_DIR)/render --res 480x360 --spp 16 --contact-sheet --movie
+	@echo "demo: shot in $(DEMO_DIR)/shot, frames, contact sheet and movie in $(DEMO_DIR)/render"
 
 test: setup
 	$(BIN)/python -m pytest

@@ -247,3 +247,16 @@ def test_an_ict_head_is_driven_through_arkit_recipes(ict_dir, tmp_path):
     marker = _first(_markers(paths), "AA")
     frame = int(round((marker.start + marker.duration / 2) * 24))
     assert weights[frame, channels.index("jawOpen")] > 0.2
+
+
+def test_retime_with_trim_shortens_the_neighbour(shot):
+    baked = [c.marker for c in _markers(shot).markers if c.marker.reduction != "dropped"]
+    first, second = baked[1], baked[2]
+    editor = ShotEditor(shot.shot)
+    editor.retime(first.name, duration=first.duration + second.duration / 2, trim=True)
+    editor.save()
+    after = {c.marker.name: c.marker for c in _markers(shot).markers}
+    assert after[second.name].start == pytest.approx(first.start + first.duration + second.duration / 2)
+    assert after[second.name].start + after[second.name].duration == pytest.approx(second.start + second.duration)
+    with pytest.raises(EditError, match="cover all of"):
+        ShotEditor(shot.shot).retime(first.name, duration=5.0, trim=True)

@@ -124,12 +124,13 @@ def edit_retime(
     shot: Path, marker: str,
     start: float | None = typer.Option(None, "--start", help="New start in seconds."),
     duration: float | None = typer.Option(None, "--duration", help="New duration in seconds."),
+    trim: bool = typer.Option(False, "--trim", help="Shorten the neighbours it would overlap instead of refusing."),
 ) -> None:
     """Move MARKER and/or change its duration."""
     if start is None and duration is None:
         raise EditError("give --start and/or --duration")
     editor = _editor(shot)
-    editor.retime(marker, start=start, duration=duration)
+    editor.retime(marker, start=start, duration=duration, trim=trim)
     editor.save()
 
 

@@ -60,8 +60,13 @@ class ShotEditor:
         return prim
 
     # -- edits -------------------------------------------------------------
-    def retime(self, name: str, start: float | None = None, duration: float | None = None) -> None:
-        """Move a marker and/or change how long it is held."""
+    def retime(self, name: str, start: float | None = None, duration: float | None = None, trim: bool = False) -> None:
+        """Move a marker and/or change how long it is held.
+
+        With ``trim`` the neighbours it would overlap are shortened to make
+        room (their overrides go into the edits layer too); without it an
+        overlap is reported by :meth:`save`.
+        """
         prim = self._marker_prim(name)
         if start is not None:
             if start < 0:
@@ -71,6 +76,25 @@ class ShotEditor:
             if duration <= 0:
                 raise EditError(f"duration must be > 0 s; got {duration} (delete the marker instead)")
             prim.GetAttribute("duration").Set(float(duration))
+        if trim:
+            self._trim_neighbours(name)
+
+    def _trim_neighbours(self, name: str) -> None:
+        baked = [m for m in self.track().active_markers() if m.reduction != "dropped" and m.duration > 0]
+        moved = next(m for m in baked if m.name == name)
+        end = moved.start + moved.duration
+        for other in baked:
+            if other.name == name:
+                continue
+            other_end = other.start + other.duration
+            if other.start < moved.start < other_end:
+                self._marker_prim(other.name).GetAttribute("duration").Set(moved.start - other.start)
+            elif moved.start <= other.start < end:
+                if other_end <= end:
+                    raise EditError(f"{name} would cover all of {other.name}; delete {other.name} instead")
+                other_prim = self._marker_prim(other.name)
+                other_prim.GetAttribute("start").Set(end)
+                other_prim.GetAttribute("duration").Set(other_end - end)
 
     def delete(self, name: str) -> None:
         """Deactivate a marker (it stays in the generated layer; ``restore`` brings it back)."""
