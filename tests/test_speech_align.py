@@ -192,3 +192,49 @@ def test_recorded_human_speech_aligns(folder, transcription, picks):
             assert segment.duration >= 0.005
         for durations in spans.values():
             assert 0.03 <= sum(durations) <= 1.5
+
+
+@pytest.fixture(scope="module")
+def two_piece_audio(tmp_path_factory):
+    """About 40 s of flite speech with pauses (two pieces to decode), and its transcript."""
+    folder = tmp_path_factory.mktemp("pieces")
+    sentences = ["Glue the sheet to the dark blue background.", "The juice of lemons makes fine punch.",
+                 "Four hours of steady work faced us.", "Rice is often served in round bowls."]
+    parts, said, rate = [], [], 16000
+    for index in range(16):
+        track = synthesize(sentences[index % 4], folder / f"s{index}.wav", engine="flite")
+        samples, rate = soundfile.read(track.audio, dtype="float32")
+        parts += [samples, np.zeros(int(0.6 * rate), dtype=np.float32)]
+        said.append(sentences[index % 4])
+    path = folder / "two_pieces.wav"
+    soundfile.write(path, np.concatenate(parts), rate)
+    return load_audio(path), " ".join(said)
+
+
+def test_parallel_decoding_gives_the_serial_result(two_piece_audio):
+    from usdface.speech.align import SAMPLE_S, align_audio
+
+    audio, transcript = two_piece_audio
+    assert len(speech_chunks(audio)) >= 2 and audio.duration > SAMPLE_S
+    serial = align_audio(audio, transcript, workers=1)
+    parallel = align_audio(audio, transcript, workers=2)
+    assert serial.source == "alignment" and not serial.warnings
+    assert parallel.segments == serial.segments
+    assert serial.words() == text_words(transcript)
+
+
+def test_a_wrong_transcript_of_long_audio_falls_back(two_piece_audio):
+    from usdface.speech.align import align_audio
+
+    audio, _ = two_piece_audio
+    wrong = " ".join(["Now is the winter of our discontent made glorious summer by this sun of York."] * 6)
+    track = align_audio(audio, wrong, workers=2)
+    assert track.source == "recognition" and len(track.warnings) == 1
+    assert "recognised without the transcript" in track.warnings[0]
+    _assert_covers(track)
+
+
+def text_words(transcript: str) -> list[str]:
+    from usdface.speech.text import words
+
+    return words(transcript)

@@ -5,13 +5,18 @@ dictionary lacks get a G2P pronunciation. Long audio is cut at pauses
 (:mod:`usdface.speech.chunking`); each piece takes the transcript words it
 holds, found with a prefix grammar, and is aligned on its own, so time and
 memory grow linearly with the audio; a piece that takes no words is silence.
+The prefix passes run one after another (each piece starts where the last
+one stopped); the alignments run on all cores, each from the cepstral mean
+its prefix pass left, so the result is the same however many cores decode.
 
-Every piece is also decoded by free phone recognition. The alignment's
-acoustic score per frame, minus recognition's, tells whether the transcript
-matches: far below the calibrated gap means it does not, and the result
-falls back to recognition with a warning (for one piece, or for the whole
-audio when the pieces together fail). Phone starts are corrected by the
-measured per-class bias (:mod:`usdface.speech.calibration`).
+Whether the transcript matches is checked on a sample: all the audio up to
+15 s, else three 5 s windows centred on the speech (at its 1/6, 1/2 and 5/6
+points) are decoded by free phone recognition. The alignment's acoustic
+score per frame there, minus recognition's, far below the calibrated gap
+means the transcript does not match, and the result falls back to
+recognition with a warning (for a sampled piece, or for the whole audio when
+the samples together fail). Phone starts are corrected by the measured
+per-class bias (:mod:`usdface.speech.calibration`).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import logging
 import math
 import os
 from collections.abc import Sequence
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,19 +46,61 @@ log = logging.getLogger(__name__)
 # (from the speaking rate) times this, plus a margin.
 _WINDOW_FACTOR = 1.5
 _WINDOW_MARGIN = 10
+# The transcript match test decodes at most this much audio by free recognition.
+SAMPLE_S = 15.0
+SAMPLE_WINDOWS = 3
+_BYTES_PER_FRAME = 2 * 160  # 16-bit samples, 10 ms at 16 kHz
+
+
+@dataclass(frozen=True)
+class _Window:
+    """Frames ``start`` to ``end`` of one piece, recognised for the match test."""
+
+    start: int
+    end: int
 
 
 @dataclass(frozen=True)
 class _Piece:
-    """One decoded piece of audio: its recognised phones and, if any, its alignment."""
+    """One decoded piece of audio: its alignment, if any, and its recognised sample windows."""
 
     chunk: Chunk
-    recognised: tuple[sphinx.Phone, ...]
     words: tuple[str, ...]
     first_word: int
     aligned: tuple[sphinx.Phone, ...] | None
-    score_gap: float | None
+    sampled: tuple[tuple[_Window, tuple[sphinx.Phone, ...]], ...]  # recognised phones in piece frames
     error: str = ""
+
+    @property
+    def frames(self) -> int:
+        return (self.chunk.end - self.chunk.start) // (_BYTES_PER_FRAME // 2)
+
+    @property
+    def whole_recognition(self) -> tuple[sphinx.Phone, ...] | None:
+        """The piece's recognised phones when its sample covers all of it."""
+        if len(self.sampled) == 1 and self.sampled[0][0] == _Window(0, self.frames):
+            return self.sampled[0][1]
+        return None
+
+    def score_sums(self) -> tuple[float, int] | None:
+        """(alignment minus recognition score, frames) over the sampled windows; None when unsampled or unaligned."""
+        if not self.aligned or not self.sampled:
+            return None
+        whole = self.whole_recognition
+        if whole is not None:
+            frames = max(self.aligned[-1].end, 1)
+            return sum(p.score for p in self.aligned) - sum(p.score for p in whole), frames
+        curve = sphinx.frame_scores(self.aligned, self.frames)
+        total, frames = 0.0, 0
+        for window, phones in self.sampled:
+            total += float(curve[window.start:window.end].sum()) - sum(p.score for p in phones)
+            frames += window.end - window.start
+        return total, max(frames, 1)
+
+    @property
+    def score_gap(self) -> float | None:
+        sums = self.score_sums()
+        return None if sums is None else sums[0] / sums[1]
 
 
 def align(audio_path: str | os.PathLike[str], transcript: str) -> PhonemeTrack:
@@ -60,34 +108,47 @@ def align(audio_path: str | os.PathLike[str], transcript: str) -> PhonemeTrack:
     return align_audio(load_audio(audio_path), transcript)
 
 
-def align_audio(audio: Audio, transcript: str) -> PhonemeTrack:
-    """Align loaded audio with its transcript; see the module docstring."""
+def align_audio(audio: Audio, transcript: str, workers: int | None = None) -> PhonemeTrack:
+    """Align loaded audio with its transcript; see the module docstring.
+
+    ``workers`` processes decode the pieces of long audio (default: one per
+    core); the result does not depend on it.
+    """
     words = text_module.words(transcript)
     spoken = " ".join(words)
     silent = silent_frames(audio)
     if not has_speech(audio, silent):
         return silent_track(audio, "alignment", spoken)
     sphinx.ensure_pronunciations(words)
-    pieces = _decode_pieces(audio, words, silent)
+    chunks = speech_chunks(audio, silent=silent)
+    workers = (os.cpu_count() or 1) if workers is None else workers
+    with sphinx.decoder_pool(min(workers, len(chunks)), words) as pool:
+        pieces = _decode_pieces(audio, chunks, words, silent, pool)
+        return _track(audio, pieces, words, spoken, pool)
+
+
+def _track(audio: Audio, pieces: Sequence[_Piece], words: Sequence[str], spoken: str, pool: Executor) -> PhonemeTrack:
     limit = calibration().min_score_gap
-    aligned = [p for p in pieces if p.aligned is not None]
-    total_gap = _mean_gap(aligned)
+    total_gap = _mean_gap(pieces)
     failed_samples = sum(p.chunk.end - p.chunk.start for p in pieces if p.error)
-    if not aligned or total_gap < limit or 2 * failed_samples > audio.samples.size:
+    if not any(p.aligned for p in pieces) or total_gap < limit or 2 * failed_samples > audio.samples.size:
         reason = next((p.error for p in pieces if p.error), "")
         if not reason:
             reason = (f"the transcript does not match the audio (its alignment scores {-total_gap:.1f} per frame "
                       f"below free phone recognition; the limit is {-limit:.1f})")
-        return _recognition_fallback(audio, pieces, spoken, reason)
+        return _recognition_fallback(audio, pieces, spoken, reason, pool)
+    reference = _reference_score(pieces)
+    rejected = [p for p in pieces if p.words and not _accepted(p, limit)]
+    recognised = dict(zip(map(id, rejected), _recognise_whole(audio, rejected, pool)))
     segments: list[PhonemeSegment] = []
     warnings: list[str] = []
     for piece in pieces:
         if not piece.words:
             continue  # the transcript says nothing here: silence
-        if piece.aligned is not None and piece.score_gap is not None and piece.score_gap >= limit:
-            segments.extend(_aligned_segments(piece, words))
+        if id(piece) not in recognised:
+            segments.extend(_aligned_segments(piece, words, reference))
             continue
-        segments.extend(recognition_segments(piece.recognised, piece.chunk.offset))
+        segments.extend(recognition_segments(recognised[id(piece)], piece.chunk.offset))
         end = piece.chunk.end / audio.sample_rate
         warnings.append(f"the transcript did not match the audio from {piece.chunk.offset:.2f} s to {end:.2f} s; "
                         "phones there were recognised without it")
@@ -95,33 +156,88 @@ def align_audio(audio: Audio, transcript: str) -> PhonemeTrack:
                         spoken, audio.path, tuple(warnings))
 
 
-def _decode_pieces(audio: Audio, words: Sequence[str], silent: np.ndarray) -> list[_Piece]:
-    chunks = speech_chunks(audio, silent=silent)
+def _accepted(piece: _Piece, limit: float) -> bool:
+    """Aligned, and (when sampled) scoring within the limit of free recognition."""
+    if piece.aligned is None:
+        return False
+    gap = piece.score_gap
+    return gap is None or gap >= limit
+
+
+def _align_task(pcm: bytes, words: tuple[str, ...], cmn: str) -> tuple[tuple[sphinx.Phone, ...] | None, str]:
+    try:
+        return tuple(sphinx.align_phones(pcm, words, cmn)), ""
+    except SpeechEngineError as exc:
+        return None, str(exc)
+
+
+def _recognise_task(pcm: bytes) -> tuple[sphinx.Phone, ...]:
+    return tuple(sphinx.recognize_phones(pcm, fresh=True))
+
+
+def sample_windows(chunks: Sequence[Chunk], silent: np.ndarray) -> list[list[_Window]]:
+    """For each piece, the windows the match test recognises (see the module docstring)."""
+    per_frame = _BYTES_PER_FRAME // 2
+    bounds = [(c.start // per_frame, (c.end - c.start) // per_frame) for c in chunks]
+    windows: list[list[_Window]] = [[] for _ in chunks]
+    if sum(frames for _, frames in bounds) * HOP_S <= SAMPLE_S:
+        return [[_Window(0, frames)] for _, frames in bounds]
+    speech = np.flatnonzero(~silent)
+    width = int(round(SAMPLE_S / SAMPLE_WINDOWS / HOP_S))
+    for k in range(SAMPLE_WINDOWS):
+        centre = int(speech[int((k + 0.5) / SAMPLE_WINDOWS * (speech.size - 1))])
+        index = max(i for i, (first, _) in enumerate(bounds) if first <= centre)
+        first, frames = bounds[index]
+        start = min(max(centre - first - width // 2, 0), max(frames - width, 0))
+        windows[index].append(_Window(start, min(start + width, frames)))
+    return windows
+
+
+def _decode_pieces(audio: Audio, chunks: Sequence[Chunk], words: Sequence[str], silent: np.ndarray,
+                   pool: Executor) -> list[_Piece]:
     frames_per_chunk = [silent[int(c.start / audio.sample_rate / HOP_S): int(c.end / audio.sample_rate / HOP_S)] for c in chunks]
     speech_seconds = [float(np.count_nonzero(~f)) * HOP_S for f in frames_per_chunk]
     words_per_second = len(words) / max(sum(speech_seconds), HOP_S)
-    pieces: list[_Piece] = []
+    windows = sample_windows(chunks, silent)
+    pending: list[tuple[Chunk, tuple[str, ...], int, Future | None, list[tuple[_Window, Future]]]] = []
     cursor = 0
+    cmn = sphinx.initial_cepstral_mean()
     for index, chunk in enumerate(chunks):
         pcm = chunk.pcm16(audio)
-        recognised = tuple(sphinx.recognize_phones(pcm))
         remaining = words[cursor:]
+        align_cmn = cmn
         if index == len(chunks) - 1:
-            taken = list(remaining)
+            taken = tuple(remaining)
         else:
             window = math.ceil(speech_seconds[index] * words_per_second * _WINDOW_FACTOR) + _WINDOW_MARGIN
-            taken = list(remaining[: sphinx.count_prefix_words(pcm, remaining[:window])])
-        aligned, gap, error = None, None, ""
-        if taken:
-            try:
-                aligned = tuple(sphinx.align_phones(pcm, taken))
-                gap = score_gap(aligned, recognised)
-            except SpeechEngineError as exc:
-                error = f"alignment failed from {chunk.offset:.2f} s: {exc}"
-        log.debug("piece %d at %.2f s: %d words, score gap %s", index, chunk.offset, len(taken), gap)
-        pieces.append(_Piece(chunk, recognised, tuple(taken), cursor, aligned, gap, error))
+            taken = tuple(remaining[: sphinx.count_prefix_words(pcm, remaining[:window], cmn)])
+            cmn = align_cmn = sphinx.cepstral_mean()  # read before any inline task moves it
+        alignment = pool.submit(_align_task, pcm, taken, align_cmn) if taken else None
+        recognitions = [(w, pool.submit(_recognise_task, _window_pcm(pcm, w))) for w in windows[index]]
+        pending.append((chunk, taken, cursor, alignment, recognitions))
         cursor += len(taken)
+    pieces = []
+    for index, (chunk, taken, first_word, alignment, recognitions) in enumerate(pending):
+        aligned, error = alignment.result() if alignment is not None else (None, "")
+        if error:
+            error = f"alignment failed from {chunk.offset:.2f} s: {error}"
+        sampled = tuple((w, tuple(_shifted(p, w.start) for p in future.result())) for w, future in recognitions)
+        piece = _Piece(chunk, taken, first_word, aligned, sampled, error)
+        log.debug("piece %d at %.2f s: %d words, score gap %s", index, chunk.offset, len(taken), piece.score_gap)
+        pieces.append(piece)
     return pieces
+
+
+def _window_pcm(pcm: bytes, window: _Window) -> bytes:
+    """The window's part of a piece's PCM (to the very end for a window that reaches the last frame)."""
+    last = window.end * _BYTES_PER_FRAME
+    return pcm[window.start * _BYTES_PER_FRAME: last if last + _BYTES_PER_FRAME <= len(pcm) else None]
+
+
+def _shifted(phone: sphinx.Phone, frames: int) -> sphinx.Phone:
+    if not frames:
+        return phone
+    return sphinx.Phone(phone.phoneme, phone.start + frames, phone.end + frames, phone.score)
 
 
 def score_gap(aligned: Sequence[sphinx.Phone], recognised: Sequence[sphinx.Phone]) -> float:
@@ -131,25 +247,51 @@ def score_gap(aligned: Sequence[sphinx.Phone], recognised: Sequence[sphinx.Phone
 
 
 def _mean_gap(pieces: Sequence[_Piece]) -> float:
-    frames = sum(p.aligned[-1].end for p in pieces if p.aligned)
+    sums = [s for s in (p.score_sums() for p in pieces) if s is not None]
+    frames = sum(f for _, f in sums)
     if not frames:
         return -math.inf
-    return sum((p.score_gap or 0.0) * p.aligned[-1].end for p in pieces if p.aligned) / frames
+    return sum(total for total, _ in sums) / frames
 
 
-def _recognition_fallback(audio: Audio, pieces: Sequence[_Piece], transcript: str, reason: str) -> PhonemeTrack:
+def _reference_score(pieces: Sequence[_Piece]) -> float:
+    """Free recognition's mean score per frame over the sample: the reference where nothing was recognised."""
+    total = sum(p.score for piece in pieces for _, phones in piece.sampled for p in phones)
+    frames = sum(w.end - w.start for piece in pieces for w, _ in piece.sampled)
+    return total / max(frames, 1)
+
+
+def _recognise_whole(audio: Audio, pieces: Sequence[_Piece], pool: Executor) -> list[tuple[sphinx.Phone, ...]]:
+    """Every piece's phones by free recognition (reusing a sample that covers the whole piece)."""
+    futures = [None if p.whole_recognition is not None else pool.submit(_recognise_task, p.chunk.pcm16(audio)) for p in pieces]
+    return [p.whole_recognition if f is None else f.result() for p, f in zip(pieces, futures)]  # type: ignore[misc]
+
+
+def _recognition_fallback(audio: Audio, pieces: Sequence[_Piece], transcript: str, reason: str, pool: Executor) -> PhonemeTrack:
     log.info("alignment fell back to phone recognition: %s", reason)
     segments: list[PhonemeSegment] = []
-    for piece in pieces:
-        segments.extend(recognition_segments(piece.recognised, piece.chunk.offset))
+    for piece, phones in zip(pieces, _recognise_whole(audio, pieces, pool)):
+        segments.extend(recognition_segments(phones, piece.chunk.offset))
     warning = f"{reason}; phones were recognised without the transcript"
     return PhonemeTrack(finish(segments, audio), audio.duration, "recognition", engine_name("allphone"),
                         transcript, audio.path, (warning,))
 
 
-def _aligned_segments(piece: _Piece, words: Sequence[str]) -> list[PhonemeSegment]:
+def _reference_curve(piece: _Piece, frames: int, default: float) -> np.ndarray:
+    """Free recognition's score per frame over the piece: recognised where sampled, else ``default``."""
+    curve = np.full(frames, default, dtype=np.float64)
+    for window, phones in piece.sampled:
+        curve[window.start:min(window.end, frames)] = sphinx.frame_scores(phones, frames)[window.start:window.end]
+    return curve
+
+
+def _aligned_segments(piece: _Piece, words: Sequence[str], default_reference: float) -> list[PhonemeSegment]:
     aligned = piece.aligned or ()
-    reference = sphinx.frame_scores(piece.recognised, max(aligned[-1].end, piece.recognised[-1].end if piece.recognised else 0))
+    whole = piece.whole_recognition
+    if whole is not None:
+        reference = sphinx.frame_scores(whole, max(aligned[-1].end, whole[-1].end if whole else 0))
+    else:
+        reference = _reference_curve(piece, max(aligned[-1].end, piece.frames), default_reference)
     stresses = _stresses(aligned)
     cal = calibration()
     segments = []

@@ -5,14 +5,24 @@ pocketsphinx wheel. Alignment uses ``bestpath=False`` with very wide beams
 (``beam=1e-100, wbeam=1e-80, pbeam=1e-100``); the defaults fail on some
 clips. Decoders are expensive to build, so each thread keeps its own pair.
 Times here are in 10 ms frames of the piece of audio decoded.
+
+A decoder's cepstral mean carries over from one utterance to the next, so a
+result depends on what the decoder decoded before. Every decoding function
+takes ``cmn``, a mean as :func:`cepstral_mean` returns it, to start from
+instead: decoding the same audio from the same mean gives the same result in
+any process (decoders are primed at build, so their first utterance is not
+special), which lets pieces of long audio be decoded in parallel.
 """
 
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import re
 import threading
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,34 +80,72 @@ def _is_filler(word: str) -> bool:
 class _Decoders(threading.local):
     alignment: pocketsphinx.Decoder | None = None
     allphone: pocketsphinx.Decoder | None = None
+    initial_mean: str = ""
 
 
 _decoders = _Decoders()
 
 
+# 300 ms of fixed pseudo-random noise at -20 dBFS: a first utterance with energy in every frame
+_PRIMING_PCM = (np.random.default_rng(0).standard_normal(4800) * 3277.0).astype("<i2").tobytes()
+
+
+def _primed(decoder: pocketsphinx.Decoder) -> pocketsphinx.Decoder:
+    """``decoder`` after one throw-away utterance, its cepstral mean back at the model's initial one."""
+    initial = decoder.get_cmn(False)
+    _decode(decoder, _PRIMING_PCM)
+    decoder.set_cmn(initial)
+    return decoder
+
+
 def _alignment_decoder() -> pocketsphinx.Decoder:
     if _decoders.alignment is None:
-        _decoders.alignment = pocketsphinx.Decoder(lm=None, loglevel="FATAL", **ALIGNMENT_OPTIONS)
+        decoder = pocketsphinx.Decoder(lm=None, loglevel="FATAL", **ALIGNMENT_OPTIONS)
+        decoder.set_align_text("a")  # a search to prime it with
+        _decoders.alignment = _primed(decoder)
+        _decoders.initial_mean = _decoders.alignment.get_cmn(False)
     return _decoders.alignment
+
+
+def _new_allphone_decoder() -> pocketsphinx.Decoder:
+    return pocketsphinx.Decoder(
+        allphone=pocketsphinx.get_model_path("en-us/en-us-phone.lm.bin"), lm=None, loglevel="FATAL", **ALLPHONE_OPTIONS
+    )
 
 
 def _allphone_decoder() -> pocketsphinx.Decoder:
     if _decoders.allphone is None:
-        _decoders.allphone = pocketsphinx.Decoder(
-            allphone=pocketsphinx.get_model_path("en-us/en-us-phone.lm.bin"), lm=None, loglevel="FATAL", **ALLPHONE_OPTIONS
-        )
+        _decoders.allphone = _new_allphone_decoder()
     return _decoders.allphone
 
 
-def _decode(decoder: pocketsphinx.Decoder, pcm: bytes) -> None:
+def initial_cepstral_mean() -> str:
+    """The acoustic model's initial cepstral mean (where a fresh decoder starts)."""
+    _alignment_decoder()
+    return _decoders.initial_mean
+
+
+def cepstral_mean() -> str:
+    """The alignment decoder's cepstral mean after its last utterance (a ``cmn`` to start from)."""
+    return _alignment_decoder().get_cmn(False)
+
+
+def _decode(decoder: pocketsphinx.Decoder, pcm: bytes, cmn: str | None = None) -> None:
+    if cmn is not None:
+        decoder.set_cmn(cmn)
     decoder.start_utt()
     decoder.process_raw(pcm, full_utt=True)
     decoder.end_utt()
 
 
-def recognize_phones(pcm: bytes) -> list[Phone]:
-    """Phones of 16 kHz 16-bit mono PCM by allphone recognition (no transcript)."""
-    decoder = _allphone_decoder()
+def recognize_phones(pcm: bytes, fresh: bool = False) -> list[Phone]:
+    """Phones of 16 kHz 16-bit mono PCM by allphone recognition (no transcript).
+
+    ``fresh`` decodes with a new decoder, so the result does not depend on
+    what this process decoded before (allphone search keeps more than the
+    cepstral mean from one utterance to the next).
+    """
+    decoder = _new_allphone_decoder() if fresh else _allphone_decoder()
     _decode(decoder, pcm)
     logmath = decoder.get_logmath()
     phones = []
@@ -127,12 +175,12 @@ def ensure_pronunciations(words: Sequence[str]) -> None:
             decoder.add_word(word, phones, True)
 
 
-def count_prefix_words(pcm: bytes, words: Sequence[str]) -> int:
+def count_prefix_words(pcm: bytes, words: Sequence[str], cmn: str | None = None) -> int:
     """How many of ``words``, from the first, the audio most likely holds.
 
     Decodes with a grammar that accepts any prefix of ``words`` (a chain with
     an exit after every word), so a piece cut from long audio takes just the
-    words it contains.
+    words it contains. Starts from cepstral mean ``cmn``.
     """
     if not words:
         return 0
@@ -147,22 +195,22 @@ def count_prefix_words(pcm: bytes, words: Sequence[str]) -> int:
         grammar.null_trans_add(index + 1, final, 0)
     decoder.add_fsg("prefix", grammar)
     decoder.activate_search("prefix")
-    _decode(decoder, pcm)
+    _decode(decoder, pcm, cmn)
     hypothesis = decoder.hyp()
     if hypothesis is None:
         return 0
     return len([w for w in hypothesis.hypstr.split() if not _is_filler(w)])
 
 
-def align_phones(pcm: bytes, words: Sequence[str]) -> list[Phone]:
-    """Phone-level forced alignment of ``words`` to the audio.
+def align_phones(pcm: bytes, words: Sequence[str], cmn: str | None = None) -> list[Phone]:
+    """Phone-level forced alignment of ``words`` to the audio, starting from cepstral mean ``cmn``.
 
     Raises :class:`SpeechEngineError` when pocketsphinx finds no alignment.
     """
     decoder = _alignment_decoder()
     try:
         decoder.set_align_text(" ".join(words))
-        _decode(decoder, pcm)
+        _decode(decoder, pcm, cmn)
         if decoder.hyp() is None:
             raise SpeechEngineError("pocketsphinx found no alignment")
         decoder.set_alignment()
@@ -190,3 +238,34 @@ def align_phones(pcm: bytes, words: Sequence[str]) -> list[Phone]:
     if slot + 1 != len(words):
         raise SpeechEngineError(f"pocketsphinx aligned {slot + 1} of {len(words)} words")
     return phones
+
+
+class _InlineExecutor(Executor):
+    """Runs each task at once in this process (the serial path)."""
+
+    def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def, override]
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # noqa: BLE001 - handed to whoever reads the future, as a pool would
+            future.set_exception(exc)
+        return future
+
+
+def _start_worker(words: tuple[str, ...]) -> None:
+    ensure_pronunciations(words)
+
+
+@contextmanager
+def decoder_pool(workers: int, words: Sequence[str]) -> Iterator[Executor]:
+    """An executor for decoding tasks: ``workers`` processes that know ``words``, or this process when ``workers`` <= 1.
+
+    Tasks that pass their ``cmn`` give the same results either way.
+    """
+    if workers <= 1:
+        yield _InlineExecutor()
+        return
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker, initargs=(tuple(words),)) as pool:
+        yield pool
