@@ -20,15 +20,17 @@ try:
 except metadata.PackageNotFoundError:  # running from a source tree without install
     __version__ = "0.0.0"
 
-__all__ = ["__version__", "speak", "sync"]
+__all__ = ["__version__", "render", "speak", "sync"]
 
 _LAZY = {"speak": "pipeline", "sync": "pipeline", "ShotOptions": "pipeline"}
 
 
 def __getattr__(name: str) -> object:
     """Import the heavy end-to-end API (speech engines, faces) on first use."""
-    if name in _LAZY:
-        from importlib import import_module
+    from importlib import import_module
 
+    if name == "render":  # the review stage; the module itself is callable
+        return import_module(".render", __name__)
+    if name in _LAZY:
         return getattr(import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

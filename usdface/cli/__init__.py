@@ -16,6 +16,7 @@ from .. import __version__
 from ..errors import UsdFaceError
 from . import env as _env
 from . import face as _face
+from . import render as _render
 from . import phonemes as _phonemes
 from . import shot as _shot
 
@@ -28,6 +29,7 @@ app = typer.Typer(
 )
 app.command("env")(_env.env)
 app.add_typer(_face.face_app, name="face")
+app.command("render")(_render.render)
 app.command("phonemes")(_phonemes.phonemes)
 app.command("speak")(_shot.speak)
 app.command("sync")(_shot.sync)

@@ -58,6 +58,8 @@ class FaceEvaluator:
         ends = np.cumsum([mesh.rest_points.shape[0] * 3 for mesh in self.meshes])
         self._columns = tuple(zip(np.concatenate([[0], ends[:-1]]).tolist(), ends.tolist()))
         self._animation = animation
+        # A UsdSkel schema object does not keep its stage alive; the evaluator does.
+        self._stage = animation.GetPrim().GetStage() if animation is not None else None
 
     # -- construction -----------------------------------------------------------------------
 
