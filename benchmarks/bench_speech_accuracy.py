@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import difflib
-import statistics
 import sys
 import tempfile
 from collections import defaultdict

@@ -56,7 +56,7 @@ def run(quick: bool) -> list[Row]:
             text = _text(target)
             wav = Path(scratch) / f"clip{target}.wav"
             start = time.perf_counter()
-            track = synthesize(text, wav, engine="flite")
+            synthesize(text, wav, engine="flite")
             flite_s = time.perf_counter() - start
             start = time.perf_counter()
             espeak_track = synthesize(text, Path(scratch) / f"espeak{target}.wav")

@@ -14,9 +14,7 @@ from __future__ import annotations
 import logging
 import math
 import os
-import tomllib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -27,6 +25,7 @@ from pxr import Gf, Usd, UsdGeom, UsdLux
 from usdface.errors import RenderSettingsError
 
 from .geometry import HeadFrame
+from .settings_files import read_settings, shipped
 
 log = logging.getLogger(__name__)
 
@@ -70,26 +69,12 @@ class LightRig:
 
 def available_rigs() -> list[str]:
     """Names of the rigs shipped with usdface."""
-    folder = resources.files("usdface.render") / "rigs"
-    return sorted(entry.name.removesuffix(".toml") for entry in folder.iterdir() if entry.name.endswith(".toml"))
+    return shipped("rigs")
 
 
 def load_rig(name_or_path: str | os.PathLike[str] = DEFAULT_RIG) -> LightRig:
     """A shipped rig by name, or a rig TOML file by path."""
-    path = Path(name_or_path)
-    if path.suffix == ".toml":
-        if not path.is_file():
-            raise RenderSettingsError(f"no light rig file at {path}")
-        text = path.read_text(encoding="utf-8")
-    else:
-        entry = resources.files("usdface.render") / "rigs" / f"{name_or_path}.toml"
-        if not entry.is_file():
-            raise RenderSettingsError(f"unknown light rig {str(name_or_path)!r}; shipped rigs: {', '.join(available_rigs())}")
-        text = entry.read_text(encoding="utf-8")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise RenderSettingsError(f"light rig {str(name_or_path)!r} is not valid TOML: {exc}") from exc
+    _, data = read_settings("rigs", name_or_path, "light rig")
     return parse_rig(data)
 
 

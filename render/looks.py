@@ -11,13 +11,12 @@ lips and brows keep the asset's colours) while the look gives the rest.
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 from usdface.errors import RenderSettingsError
+
+from .settings_files import read_settings, shipped
 
 PARTS = ("skin", "mouth", "teeth", "tongue", "eyes", "lashes", "other")
 BSDF_PLUGINS = ("principled", "diffuse", "plastic", "roughplastic", "conductor", "roughconductor", "dielectric")
@@ -68,26 +67,12 @@ class Look:
 
 def available_looks() -> list[str]:
     """Names of the looks shipped with usdface."""
-    folder = resources.files("usdface.render") / "looks"
-    return sorted(entry.name.removesuffix(".toml") for entry in folder.iterdir() if entry.name.endswith(".toml"))
+    return shipped("looks")
 
 
 def load_look(name_or_path: str | os.PathLike[str] = DEFAULT_LOOK) -> Look:
     """A shipped look by name, or a look TOML file by path."""
-    path = Path(name_or_path)
-    if path.suffix == ".toml":
-        if not path.is_file():
-            raise RenderSettingsError(f"no look file at {path}")
-        text, name = path.read_text(encoding="utf-8"), path.stem
-    else:
-        entry = resources.files("usdface.render") / "looks" / f"{name_or_path}.toml"
-        if not entry.is_file():
-            raise RenderSettingsError(f"unknown look {str(name_or_path)!r}; shipped looks: {', '.join(available_looks())}")
-        text, name = entry.read_text(encoding="utf-8"), str(name_or_path)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise RenderSettingsError(f"look {name!r} is not valid TOML: {exc}") from exc
+    name, data = read_settings("looks", name_or_path, "look")
     return parse_look(name, data)
 
 

@@ -59,7 +59,7 @@ def test_headers_carry_the_frame_metadata(rendered, shot):
         assert attributes["usdface:camera"] == "front"
         assert attributes["usdface:shot"] == str(shot.resolve())
         assert attributes["usdface:faceAsset"].endswith("face.usda")
-        assert attributes["usdface:renderer"].startswith(f"Mitsuba 3.") and VARIANT in attributes["usdface:renderer"]
+        assert attributes["usdface:renderer"].startswith("Mitsuba 3.") and VARIANT in attributes["usdface:renderer"]
         assert "smpte:TimeCode" in attributes and attributes["compression"] == "zip"
 
 

@@ -137,8 +137,9 @@ def frame_levels_db(samples: np.ndarray, sample_rate: int, hop: float, window: f
     Energy is summed in 1 ms blocks (window edges snap to them), a slice at a
     time, so memory stays a small fraction of the audio's however long it is.
 
-    >>> frame_levels_db(np.ones(1600, dtype=np.float32), 16000, 0.05, 0.05).round(1)
-    array([0., 0., 0.])
+    >>> levels = frame_levels_db(np.ones(1600, dtype=np.float32), 16000, 0.05, 0.05)
+    >>> levels.shape, bool(np.allclose(levels, 0.0, atol=1e-3))
+    ((3,), True)
     """
     samples = np.asarray(samples)
     block = max(1, sample_rate // 1000)
