@@ -260,3 +260,22 @@ def test_retime_with_trim_shortens_the_neighbour(shot):
     assert after[second.name].start + after[second.name].duration == pytest.approx(second.start + second.duration)
     with pytest.raises(EditError, match="cover all of"):
         ShotEditor(shot.shot).retime(first.name, duration=5.0, trim=True)
+
+
+def test_sync_aligns_recorded_dialogue_and_references_the_original_file(generated, tmp_path, run_cli):
+    recording = tmp_path / "takes" / "take1.wav"
+    recording.parent.mkdir()
+    shutil.copy(generated / "dialogue.wav", recording)
+    out = tmp_path / "synced"
+    run_cli("sync", str(recording), "--transcript", LINE, "-o", str(out), "--reduction", "1")
+    paths = ShotPaths(out)
+    stage = assert_stage_valid(paths.shot)
+    assert stage.GetPrimAtPath("/Shot/Audio").GetAttribute("filePath").Get().path == "../takes/take1.wav"
+    composed = _markers(paths)
+    assert composed.info.source == "alignment"
+    words = [c.marker.word.lower() for c in composed.markers if c.marker.word_index >= 0]
+    assert list(dict.fromkeys(words)) == ["bob's", "father", "moved", "five", "boxes"]
+    assert not (out / "dialogue.wav").exists()
+    recognised = tmp_path / "recognised"
+    run_cli("sync", str(recording), "-o", str(recognised))
+    assert _markers(ShotPaths(recognised)).info.source == "recognition"

@@ -56,9 +56,8 @@ def _face_asset(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
     return path
 
 
-def build_shot(track: PhonemeTrack, out_dir: str | os.PathLike[str], options: ShotOptions, audio: Path) -> Path:
-    """Author a shot folder from a phoneme track and its audio; returns ``shot.usda``."""
-    paths = prepare_folder(out_dir)
+def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audio: Path) -> Path:
+    """Author the shot in ``paths`` (see :func:`prepare_folder`) from a phoneme track and its audio."""
     face = inspect_face_asset(_face_asset(paths, options.face))
     viseme_set = resolve_reduction(options.visemes or "fd16", options.reduction).viseme_set
     markers = markers_from_phonemes(track, viseme_set=viseme_set, reduction=options.reduction)
@@ -99,7 +98,7 @@ def speak(
     options = options or ShotOptions()
     paths = prepare_folder(out_dir)
     track = synthesize(text, out_wav=paths.dialogue, engine=engine, voice=voice)
-    return build_shot(track, paths.folder, options, paths.dialogue)
+    return build_shot(track, paths, options, paths.dialogue)
 
 
 def sync(
@@ -113,6 +112,6 @@ def sync(
 
     options = options or ShotOptions()
     audio = Path(audio)
-    prepare_folder(out_dir)
+    paths = prepare_folder(out_dir)
     track = phonemes_for_audio(audio, transcript=transcript)
-    return build_shot(track, Path(out_dir), options, audio)
+    return build_shot(track, paths, options, audio)

@@ -68,24 +68,28 @@ def check_markers(composed: ComposedTrack) -> list[VisemeMarker]:
     """
     known = set(viseme_set(composed.info.viseme_set).visemes)
     edited = {c.marker.name: c.edited_in for c in composed.markers}
+
+    def described(marker: VisemeMarker) -> str:
+        layers = edited.get(marker.name)
+        return f"{marker.name} (edited in {', '.join(layers)})" if layers else marker.name
+
     baked = []
     for marker in composed.active_markers():
-        where = f" (edited in {', '.join(edited[marker.name])})" if edited.get(marker.name) else ""
         if marker.viseme not in known:
             raise VisemeSetError(
-                f"marker {marker.name}{where} shows viseme {marker.viseme!r}, which set "
+                f"marker {described(marker)} shows viseme {marker.viseme!r}, which set "
                 f"{composed.info.viseme_set} does not have (known: {', '.join(sorted(known))})"
             )
         if marker.duration < 0 or marker.start < 0:
-            raise EditError(f"marker {marker.name}{where} has start {marker.start:g} s and duration {marker.duration:g} s")
+            raise EditError(f"marker {described(marker)} has start {marker.start:g} s and duration {marker.duration:g} s")
         if marker.reduction != "dropped" and marker.duration > 0:
             baked.append(marker)
     for earlier, later in zip(baked, baked[1:]):
         if later.start < earlier.start + earlier.duration - OVERLAP_TOLERANCE:
-            names = " and ".join(f"{m.name}{' (edited in ' + ', '.join(edited[m.name]) + ')' if edited.get(m.name) else ''}" for m in (earlier, later))
             raise EditError(
-                f"markers {names} overlap: {earlier.name} runs to {earlier.start + earlier.duration:.3f} s, "
-                f"{later.name} starts at {later.start:.3f} s; retime or delete one of them"
+                f"markers {described(earlier)} and {described(later)} overlap: {earlier.name} runs to "
+                f"{earlier.start + earlier.duration:.3f} s, {later.name} starts at {later.start:.3f} s; "
+                "retime or delete one of them (or retime with --trim)"
             )
     return baked
 
