@@ -1,9 +1,11 @@
-"""Speech front end accuracy: pocketsphinx alignment boundaries vs flite/espeak ground truth, raw and bias-corrected; allphone phone error rate; transcript-match score gaps.
+"""Speech front end accuracy: pocketsphinx alignment boundaries vs flite/espeak ground truth, raw and bias-corrected; allphone phone error rate; transcript-match scores.
 
 Ground truth is the TTS engines' own phone timing. The per-class start
 corrections and the match threshold are fitted on one half of the sentences
 (Harvard lists 1, 3, 5) and reported on the other (lists 2, 4), so the
-"corrected" numbers are held out. Run with ``--write-calibration`` to store
+"corrected" numbers are held out. The match threshold also sees espeak-ng
+speech: the sentences one by one and joined by short pauses into long clips
+(sampled by the match test as :func:`usdface.speech.align.align_audio` does). Run with ``--write-calibration`` to store
 the fitted values in ``usdface/speech/data/alignment.toml``:
 
     .venv/bin/python -m benchmarks.bench_speech_accuracy --write-calibration
@@ -25,7 +27,7 @@ import numpy as np
 from usdface import phonemes
 from usdface.speech import synthesize
 from usdface.speech import text as text_module
-from usdface.speech.align import score_gap
+from usdface.speech.align import scaled_gap, score_gap, transcript_match_sums
 from usdface.speech.audio import load_audio
 from usdface.speech.calibration import DATA_FILE, StartModel, corrected_times
 from usdface.speech.sphinx import align_phones, ensure_pronunciations, recognize_phones
@@ -66,6 +68,16 @@ TEST = [s for i in (1, 3) for s in HARVARD[i]]
 FLITE_VOICES = ("slt", "awb", "rms")
 CLASSES = [c.value for c in phonemes.PhonemeClass]
 TESTDATA = Path("/usr/share/pocketsphinx/test/data/librivox")
+# Long espeak-ng clips: sentences at these rates (words per minute) joined by pauses.
+LONG_RATES_WPM = (165, 180, 150, 195)
+LONG_PAUSE_S = 0.35
+# The power of recognition's score per frame that the match test divides the
+# score gap by. 0 (the plain gap) leaves right long espeak-ng pieces at the
+# limit; 0.5 and above let wrong espeak-ng sentences through. The row reports
+# how well each of SCALE_POWERS separates right from wrong on the training set.
+MATCH_POWER = 0.25
+SCALE_POWERS = (0.0, 0.25, 0.5, 0.75, 1.0)
+Sums = tuple[float, float, int] | None  # alignment score, recognition score, frames; None: no alignment
 
 
 @dataclass
@@ -79,6 +91,12 @@ class Clip:
     recognised: list
     gap_right: float
     gap_wrong: float
+    sums_right: Sums
+    sums_wrong: Sums
+
+
+def _sums(aligned: list, recognised: list) -> Sums:
+    return sum(p.score for p in aligned), sum(p.score for p in recognised), max(aligned[-1].end if aligned else 0, 1)
 
 
 def _decode(engine: str, voice: str, sentence: str, wrong: str, folder: Path) -> Clip:
@@ -90,10 +108,34 @@ def _decode(engine: str, voice: str, sentence: str, wrong: str, folder: Path) ->
     aligned = align_phones(pcm, words)
     recognised = recognize_phones(pcm)
     try:
-        gap_wrong = score_gap(align_phones(pcm, text_module.words(wrong)), recognised)
+        misaligned = align_phones(pcm, text_module.words(wrong))
+        gap_wrong, sums_wrong = score_gap(misaligned, recognised), _sums(misaligned, recognised)
     except Exception:  # noqa: BLE001 - a failed wrong alignment is as far from matching as it gets
-        gap_wrong = -np.inf
-    return Clip(voice, sentence, truth, aligned, recognised, score_gap(aligned, recognised), gap_wrong)
+        gap_wrong, sums_wrong = -np.inf, None
+    return Clip(voice, sentence, truth, aligned, recognised, score_gap(aligned, recognised), gap_wrong,
+                _sums(aligned, recognised), sums_wrong)
+
+
+def _long_sums(sentences: list[str], folder: Path) -> tuple[list[Sums], list[Sums]]:
+    """Match-test score sums of two long espeak-ng clips (each half of ``sentences``), with their own and each other's transcript."""
+    import soundfile
+
+    halves = [sentences[: len(sentences) // 2], sentences[len(sentences) // 2:]]
+    clips = []
+    for half_index, half in enumerate(halves):
+        parts, rate = [], 16000
+        for index, sentence in enumerate(half):
+            path = folder / f"long{half_index}-{index}.wav"
+            synthesize(sentence, path, engine="espeak-ng", rate=LONG_RATES_WPM[index % len(LONG_RATES_WPM)])
+            samples, rate = soundfile.read(path, dtype="float32")
+            parts += [samples, np.zeros(int(LONG_PAUSE_S * rate), dtype=np.float32)]
+        folder.mkdir(exist_ok=True)
+        path = folder / f"long{half_index}.wav"
+        soundfile.write(path, np.concatenate(parts), rate, subtype="PCM_16")
+        clips.append((load_audio(path), " ".join(half)))
+    right = [transcript_match_sums(audio, transcript) for audio, transcript in clips]
+    wrong = [transcript_match_sums(audio, clips[1 - index][1]) for index, (audio, _) in enumerate(clips)]
+    return right, wrong
 
 
 def _matches(truth: PhonemeTrack, phones: list, models: dict | None, mode: str) -> list[tuple[str, tuple, float]]:
@@ -172,8 +214,8 @@ def _phone_error_rate(truth: PhonemeTrack, recognised: list) -> tuple[float, flo
     return row[-1] / len(said), matched / len(said)
 
 
-def _human_gaps() -> tuple[list[float], list[float]]:
-    """Score gaps of the pocketsphinx-testdata librivox recordings, right and shifted transcripts."""
+def _human_scores() -> tuple[list[tuple[float, Sums]], list[tuple[float, Sums]]]:
+    """(score gap, match-test score sums) of the pocketsphinx-testdata librivox recordings, right and shifted transcripts."""
     listing = TESTDATA / "transcription"
     if not listing.is_file():
         return [], []
@@ -187,11 +229,13 @@ def _human_gaps() -> tuple[list[float], list[float]]:
         recognised = recognize_phones(pcm)
         other = items[(index + 1) % len(items)][1]
         ensure_pronunciations(transcript.split() + other.split())
-        right.append(score_gap(align_phones(pcm, transcript.split()), recognised))
+        aligned = align_phones(pcm, transcript.split())
+        right.append((score_gap(aligned, recognised), _sums(aligned, recognised)))
         try:
-            wrong.append(score_gap(align_phones(pcm, other.split()), recognised))
+            misaligned = align_phones(pcm, other.split())
+            wrong.append((score_gap(misaligned, recognised), _sums(misaligned, recognised)))
         except Exception:  # noqa: BLE001
-            wrong.append(-np.inf)
+            wrong.append((-np.inf, None))
     return right, wrong
 
 
@@ -210,6 +254,9 @@ def measure(quick: bool) -> tuple[list[Row], dict]:
         train_clips = [c for v in voices for c in clips("flite", v, train)]
         test_clips = {v: clips("flite", v, test) for v in voices}
         espeak_clips = clips("espeak-ng", "en-us", test)
+        espeak_train = clips("espeak-ng", "en-us", train)
+        long_train_right, long_train_wrong = _long_sums(train, folder / "train")
+        long_test_right, long_test_wrong = _long_sums(test, folder / "test")
     alignment_table = _fit(train_clips, "alignment")
     recognition_table = _fit(train_clips, "recognition")
 
@@ -250,32 +297,59 @@ def measure(quick: bool) -> tuple[list[Row], dict]:
                      "intercept_ms": alignment_table[phone_class].intercept * 1000, "boundaries": before["n"]},
         ))
 
-    right = [c.gap_right for c in train_clips]
-    wrong = [c.gap_wrong for c in train_clips]
-    human_right, human_wrong = _human_gaps() if not quick else ([], [])
-    right_all, wrong_all = right + human_right, [w for w in wrong + human_wrong if np.isfinite(w)]
+    human_right, human_wrong = _human_scores() if not quick else ([], [])
+    # Per-phone confidence: score gaps of flite and human speech.
+    right_all = [c.gap_right for c in train_clips] + [g for g, _ in human_right]
+    wrong_all = [w for w in [c.gap_wrong for c in train_clips] + [g for g, _ in human_wrong] if np.isfinite(w)]
     threshold = round((min(right_all) + max(wrong_all)) / 2, 1) if wrong_all else round(min(right_all) - 10, 1)
     typical = float(np.median(right_all))
-    held_right = [c.gap_right for g in test_clips.values() for c in g]
-    held_wrong = [c.gap_wrong for g in test_clips.values() for c in g]
+    # The match test: scaled score gaps of flite, espeak-ng (short and long) and human speech.
+    sums_right = [c.sums_right for c in train_clips + espeak_train] + long_train_right + [m for _, m in human_right]
+    sums_wrong = [c.sums_wrong for c in train_clips + espeak_train] + long_train_wrong + [m for _, m in human_wrong]
+    power = MATCH_POWER
+    right_scores, wrong_scores = _scores(sums_right, power), [w for w in _scores(sums_wrong, power) if np.isfinite(w)]
+    limit = round((min(right_scores) + max(wrong_scores)) / 2, 1) if wrong_scores else round(min(right_scores) * 2, 1)
+    held = {"flite": [c for g in test_clips.values() for c in g], "espeak": espeak_clips}
+    metrics = {"power": power, "right_min": min(right_scores), "right_median": float(np.median(right_scores)),
+               "wrong_max": max(wrong_scores) if wrong_scores else float("nan"), "threshold": limit}
+    metrics.update({f"wrong_max/right_min_p{p:g}": _separation(sums_right, sums_wrong, p) for p in SCALE_POWERS})
+    held_right = [c.sums_right for g in held.values() for c in g] + long_test_right
+    held_wrong = [c.sums_wrong for g in held.values() for c in g] + long_test_wrong
+    metrics["held_out_right_accepted_pct"] = 100 * float(np.mean([r >= limit for r in _scores(held_right, power)]))
+    metrics["held_out_wrong_rejected_pct"] = 100 * float(np.mean([w < limit for w in _scores(held_wrong, power)]))
+    for name, right_sums, wrong_sums in [*((n, [c.sums_right for c in g], [c.sums_wrong for c in g]) for n, g in held.items()),
+                                         ("long_espeak", long_test_right, long_test_wrong)]:
+        metrics[f"{name}_right_accepted_pct"] = 100 * float(np.mean([r >= limit for r in _scores(right_sums, power)]))
+        metrics[f"{name}_wrong_rejected_pct"] = 100 * float(np.mean([w < limit for w in _scores(wrong_sums, power)]))
     rows.append(Row(
-        "speech_accuracy", "transcript match test (score gap per frame)",
-        metrics={"right_min": min(right_all), "right_median": typical, "wrong_max": max(wrong_all) if wrong_all else float("nan"),
-                 "threshold": threshold,
-                 "held_out_right_accepted_pct": 100 * float(np.mean([g >= threshold for g in held_right])),
-                 "held_out_wrong_rejected_pct": 100 * float(np.mean([g < threshold for g in held_wrong]))},
-        note="flite training sentences plus the pocketsphinx-testdata librivox recordings fit the threshold",
+        "speech_accuracy", "transcript match test (scaled score gap to free recognition)",
+        metrics=metrics,
+        note="fitted on flite and espeak-ng training sentences, two long espeak-ng clips of them and the "
+             "pocketsphinx-testdata librivox recordings; held out: lists 2 and 4 short and as two long espeak-ng clips",
     ))
     recognition_accuracy = float(np.mean([_phone_error_rate(c.truth, c.recognised)[1] for c in train_clips]))
     calibration = {
         "alignment": alignment_table,
         "recognition": recognition_table,
+        "recognition_scale_power": power,
+        "min_match_score": limit,
         "min_score_gap": threshold,
         "confidence_centre": threshold,
         "confidence_width": round(max(1.0, (typical - threshold) / 4), 1),
         "recognition_confidence": round(recognition_accuracy, 2),
     }
     return rows, calibration
+
+
+def _scores(sums: list[Sums], power: float) -> list[float]:
+    """Match scores (scaled gaps; -inf where nothing aligned)."""
+    return [-np.inf if s is None else scaled_gap(*s, power) for s in sums]
+
+
+def _separation(right: list[Sums], wrong: list[Sums], power: float) -> float:
+    """How far apart right and wrong scores lie: the highest wrong one over the lowest right one (> 1 when they part)."""
+    right_scores, wrong_scores = _scores(right, power), [w for w in _scores(wrong, power) if np.isfinite(w)]
+    return max(wrong_scores) / min(right_scores) if wrong_scores and min(right_scores) < 0 else float("inf")
 
 
 def run(quick: bool) -> list[Row]:
@@ -313,13 +387,24 @@ def write_calibration(calibration: dict, path: Path = DATA_FILE) -> None:
 [recognition.start_correction]
 {table(calibration["recognition"])}
 
-# Transcript match test: the mean acoustic score per 10 ms frame of the
-# forced alignment minus that of free phone recognition over the same audio
-# (pocketsphinx log units). Right transcripts score a little below free
-# recognition, wrong ones far below; the limit is midway between the lowest
-# right and the highest wrong score (flite sentences and the
-# pocketsphinx-testdata librivox recordings with shifted transcripts).
+# Transcript match test (usdface.speech.align.match_score): the score gap per
+# 10 ms frame between the forced alignment and free phone recognition over the
+# sampled frames, divided by recognition's own score per frame (magnitude) to
+# recognition_scale_power: speech the acoustic model fits badly (espeak-ng)
+# widens the gap of right transcripts too. With power 0 (the plain gap) right
+# long espeak-ng pieces fall to the limit, with 0.5 and more wrong espeak-ng
+# sentences pass it (benchmarks/bench_speech_accuracy.py). The limit is
+# midway between the lowest right and the highest wrong score: flite and
+# espeak-ng sentences (lists 1, 3, 5) each with the next one's transcript, two
+# long espeak-ng clips of them joined by {LONG_PAUSE_S} s pauses each with the
+# other's transcript, and the pocketsphinx-testdata librivox recordings with
+# shifted transcripts.
 [match]
+recognition_scale_power = {calibration["recognition_scale_power"]}
+min_match_score = {calibration["min_match_score"]:.1f}
+# The mean score per 10 ms frame of the alignment minus that of free
+# recognition (pocketsphinx log units), midway between the lowest right and the
+# highest wrong gap of the flite sentences and the librivox recordings.
 min_score_gap = {calibration["min_score_gap"]:.1f}
 # Per-phone confidence: a logistic of the phone's own score gap, 0.5 at the
 # limit, a quarter of the way to the typical right score per width.

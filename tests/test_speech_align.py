@@ -238,3 +238,52 @@ def text_words(transcript: str) -> list[str]:
     from usdface.speech.text import words
 
     return words(transcript)
+
+
+ESPEAK_LINES = (
+    "The quick brown fox jumps over the lazy dog.", "She sells sea shells by the sea shore every summer morning.",
+    "Please bring the big blue box of paper to my office.", "We were thinking about visiting our friends in the north.",
+    "How much wood would a woodchuck chuck if it could chuck wood?",
+    "Television pictures arrived from the moon in nineteen sixty nine.",
+    "A judge gave the young jury a very short choice.", "Thank you for waiting, the doctor will see you shortly.",
+    "My father always said that patience is a virtue.", "Fresh vegetables and warm bread were waiting on the table.",
+    "Which way is the train station from here, please?", "Seven gray geese flew over the frozen lake at dawn.",
+)
+
+
+@pytest.fixture(scope="module")
+def long_espeak_audio(tmp_path_factory):
+    """About 40 s of espeak-ng lines at several rates joined by short silences, and its transcript."""
+    folder = tmp_path_factory.mktemp("espeak_long")
+    parts, rate = [], 22050
+    for index, line in enumerate(ESPEAK_LINES):
+        track = synthesize(line, folder / f"l{index}.wav", rate=(165, 180, 150, 195)[index % 4])
+        samples, rate = soundfile.read(track.audio, dtype="float32")
+        parts += [samples, np.zeros(int(0.35 * rate), dtype=np.float32)]
+    parts.append(np.zeros(int(40.0 * rate) - sum(p.size for p in parts), dtype=np.float32))
+    path = folder / "espeak_long.wav"
+    soundfile.write(path, np.concatenate(parts), rate)
+    return load_audio(path), " ".join(ESPEAK_LINES)
+
+
+def test_long_espeak_speech_aligns_with_its_transcript(long_espeak_audio):
+    from usdface.speech.align import SAMPLE_S, align_audio
+
+    audio, transcript = long_espeak_audio
+    assert audio.duration > SAMPLE_S and len(speech_chunks(audio)) >= 2
+    track = align_audio(audio, transcript, workers=2)
+    assert track.source == "alignment" and not track.warnings, track.warnings
+    assert track.words() == text_words(transcript)
+
+
+def test_long_espeak_speech_with_a_wrong_transcript_falls_back(long_espeak_audio):
+    from usdface.speech.align import align_audio
+
+    audio, transcript = long_espeak_audio
+    wrong = " ".join(["Glue the sheet to the dark blue background.", "The juice of lemons makes fine punch.",
+                      "Four hours of steady work faced us.", "Rice is often served in round bowls."] * 4)
+    assert abs(len(wrong) - len(transcript)) < 0.25 * len(transcript)
+    track = align_audio(audio, wrong, workers=2)
+    assert track.source == "recognition" and len(track.warnings) == 1
+    assert "recognised without the transcript" in track.warnings[0]
+    _assert_covers(track)

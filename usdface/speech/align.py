@@ -12,8 +12,11 @@ its prefix pass left, so the result is the same however many cores decode.
 Whether the transcript matches is checked on a sample: all the audio up to
 15 s, else three 5 s windows centred on the speech (at its 1/6, 1/2 and 5/6
 points) are decoded by free phone recognition. The alignment's acoustic
-score per frame there, minus recognition's, far below the calibrated gap
-means the transcript does not match, and the result falls back to
+score per frame over exactly those frames minus recognition's, scaled down
+by a calibrated power of recognition's own score per frame
+(:func:`match_score`: audio the acoustic model fits badly, such as espeak-ng
+speech, widens the gap of a right transcript too), below the calibrated
+limit means the transcript does not match, and the result falls back to
 recognition with a warning (for a sampled piece, or for the whole audio when
 the samples together fail). Phone starts are corrected by the measured
 per-class bias (:mod:`usdface.speech.calibration`).
@@ -82,25 +85,25 @@ class _Piece:
             return self.sampled[0][1]
         return None
 
-    def score_sums(self) -> tuple[float, int] | None:
-        """(alignment minus recognition score, frames) over the sampled windows; None when unsampled or unaligned."""
+    def score_sums(self) -> tuple[float, float, int] | None:
+        """(alignment score, recognition score, frames) over the sampled frames; None when unsampled or unaligned."""
         if not self.aligned or not self.sampled:
             return None
         whole = self.whole_recognition
         if whole is not None:
-            frames = max(self.aligned[-1].end, 1)
-            return sum(p.score for p in self.aligned) - sum(p.score for p in whole), frames
+            return sum(p.score for p in self.aligned), sum(p.score for p in whole), max(self.aligned[-1].end, 1)
         curve = sphinx.frame_scores(self.aligned, self.frames)
-        total, frames = 0.0, 0
+        aligned, recognised, frames = 0.0, 0.0, 0
         for window, phones in self.sampled:
-            total += float(curve[window.start:window.end].sum()) - sum(p.score for p in phones)
+            aligned += float(curve[window.start:window.end].sum())
+            recognised += sum(p.score for p in phones)
             frames += window.end - window.start
-        return total, max(frames, 1)
+        return aligned, recognised, max(frames, 1)
 
     @property
-    def score_gap(self) -> float | None:
+    def match_score(self) -> float | None:
         sums = self.score_sums()
-        return None if sums is None else sums[0] / sums[1]
+        return None if sums is None else _match_score(*sums)
 
 
 def align(audio_path: str | os.PathLike[str], transcript: str) -> PhonemeTrack:
@@ -127,15 +130,33 @@ def align_audio(audio: Audio, transcript: str, workers: int | None = None) -> Ph
         return _track(audio, pieces, words, spoken, pool)
 
 
+def transcript_match_sums(audio: Audio, transcript: str, workers: int = 1) -> tuple[float, float, int] | None:
+    """(alignment score, recognition score, frames) over the match test's sample of ``audio``; None when nothing aligns.
+
+    :func:`align_audio` keeps the alignment when their :func:`scaled_gap`
+    (at the calibrated power) is at least the calibrated ``min_match_score``.
+    """
+    words = text_module.words(transcript)
+    silent = silent_frames(audio)
+    sphinx.ensure_pronunciations(words)
+    chunks = speech_chunks(audio, silent=silent)
+    with sphinx.decoder_pool(min(workers, len(chunks)), words) as pool:
+        pieces = _decode_pieces(audio, chunks, words, silent, pool)
+    sums = [s for s in (p.score_sums() for p in pieces) if s is not None]
+    if not sums:
+        return None
+    return sum(a for a, _, _ in sums), sum(r for _, r, _ in sums), sum(f for _, _, f in sums)
+
+
 def _track(audio: Audio, pieces: Sequence[_Piece], words: Sequence[str], spoken: str, pool: Executor) -> PhonemeTrack:
-    limit = calibration().min_score_gap
-    total_gap = _mean_gap(pieces)
+    limit = calibration().min_match_score
+    total = _total_match_score(pieces)
     failed_samples = sum(p.chunk.end - p.chunk.start for p in pieces if p.error)
-    if not any(p.aligned for p in pieces) or total_gap < limit or 2 * failed_samples > audio.samples.size:
+    if not any(p.aligned for p in pieces) or total < limit or 2 * failed_samples > audio.samples.size:
         reason = next((p.error for p in pieces if p.error), "")
         if not reason:
-            reason = (f"the transcript does not match the audio (its alignment scores {-total_gap:.1f} per frame "
-                      f"below free phone recognition; the limit is {-limit:.1f})")
+            reason = (f"the transcript does not match the audio (its alignment's match score against free phone "
+                      f"recognition is {total:.1f}; the limit is {limit:.1f})")
         return _recognition_fallback(audio, pieces, spoken, reason, pool)
     reference = _reference_score(pieces)
     rejected = [p for p in pieces if p.words and not _accepted(p, limit)]
@@ -160,8 +181,8 @@ def _accepted(piece: _Piece, limit: float) -> bool:
     """Aligned, and (when sampled) scoring within the limit of free recognition."""
     if piece.aligned is None:
         return False
-    gap = piece.score_gap
-    return gap is None or gap >= limit
+    score = piece.match_score
+    return score is None or score >= limit
 
 
 def _align_task(pcm: bytes, words: tuple[str, ...], cmn: str) -> tuple[tuple[sphinx.Phone, ...] | None, str]:
@@ -223,7 +244,7 @@ def _decode_pieces(audio: Audio, chunks: Sequence[Chunk], words: Sequence[str], 
             error = f"alignment failed from {chunk.offset:.2f} s: {error}"
         sampled = tuple((w, tuple(_shifted(p, w.start) for p in future.result())) for w, future in recognitions)
         piece = _Piece(chunk, taken, first_word, aligned, sampled, error)
-        log.debug("piece %d at %.2f s: %d words, score gap %s", index, chunk.offset, len(taken), piece.score_gap)
+        log.debug("piece %d at %.2f s: %d words, match score %s", index, chunk.offset, len(taken), piece.match_score)
         pieces.append(piece)
     return pieces
 
@@ -246,12 +267,38 @@ def score_gap(aligned: Sequence[sphinx.Phone], recognised: Sequence[sphinx.Phone
     return (sum(p.score for p in aligned) - sum(p.score for p in recognised)) / frames
 
 
-def _mean_gap(pieces: Sequence[_Piece]) -> float:
+def match_score(aligned: Sequence[sphinx.Phone], recognised: Sequence[sphinx.Phone]) -> float:
+    """How well an alignment scores against free recognition of the same audio (0 = as well; lower is worse).
+
+    The score gap per frame, divided by recognition's own score per frame
+    (its magnitude, at least 1) to the calibrated power.
+
+    >>> power = calibration().recognition_scale_power
+    >>> match_score([sphinx.Phone("AA", 0, 10, -300.0)], [sphinx.Phone("AA", 0, 10, -100.0)]) == -20 / 10 ** power
+    True
+    """
+    frames = max(aligned[-1].end if aligned else 0, 1)
+    return _match_score(sum(p.score for p in aligned), sum(p.score for p in recognised), frames)
+
+
+def scaled_gap(aligned: float, recognised: float, frames: int, power: float) -> float:
+    """Score gap per frame over ``frames`` divided by recognition's score per frame (magnitude, at least 1) to ``power``.
+
+    >>> scaled_gap(-3000.0, -1600.0, 100, 0.5)
+    -3.5
+    """
+    return (aligned - recognised) / frames / max(-recognised / frames, 1.0) ** power
+
+
+def _match_score(aligned: float, recognised: float, frames: int) -> float:
+    return scaled_gap(aligned, recognised, frames, calibration().recognition_scale_power)
+
+
+def _total_match_score(pieces: Sequence[_Piece]) -> float:
     sums = [s for s in (p.score_sums() for p in pieces) if s is not None]
-    frames = sum(f for _, f in sums)
-    if not frames:
+    if not sums:
         return -math.inf
-    return sum(total for total, _ in sums) / frames
+    return _match_score(sum(a for a, _, _ in sums), sum(r for _, r, _ in sums), sum(f for _, _, f in sums))
 
 
 def _reference_score(pieces: Sequence[_Piece]) -> float:

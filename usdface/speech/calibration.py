@@ -76,6 +76,8 @@ class Calibration:
 
     start_models: dict[str, dict[str, StartModel]]
     min_score_gap: float
+    min_match_score: float
+    recognition_scale_power: float
     confidence_centre: float
     confidence_width: float
     recognition_confidence: float
@@ -103,6 +105,8 @@ def calibration(path: Path = DATA_FILE) -> Calibration:
     return Calibration(
         start_models={mode: _models(data[mode]["start_correction"]) for mode in ("alignment", "recognition")},
         min_score_gap=float(data["match"]["min_score_gap"]),
+        min_match_score=float(data["match"]["min_match_score"]),
+        recognition_scale_power=float(data["match"]["recognition_scale_power"]),
         confidence_centre=float(data["match"]["confidence_centre"]),
         confidence_width=float(data["match"]["confidence_width"]),
         recognition_confidence=float(data["recognition"]["confidence"]),
