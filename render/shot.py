@@ -19,6 +19,7 @@ import numpy as np
 from pxr import Pcp, Usd, UsdGeom, UsdMedia, UsdShade
 
 from usdface.errors import FaceModelError, StageError
+from usdface.schema import VISEME_MARKER
 from usdface.face.evaluator import FaceEvaluator, MeshData, find_skel_root
 from usdface.face.model import triangulate
 
@@ -28,7 +29,6 @@ from .scene import PartMesh
 
 log = logging.getLogger(__name__)
 
-MARKER_TYPE = "UsdFaceVisemeMarker"
 HIDDEN_REDUCTIONS = ("dropped",)
 
 
@@ -138,7 +138,7 @@ def _dialogue(stage: Usd.Stage, tcps: float) -> AudioClip | None:
 def _viseme_spans(stage: Usd.Stage) -> tuple[VisemeSpan, ...]:
     spans = []
     for prim in stage.Traverse():
-        if prim.GetTypeName() != MARKER_TYPE:
+        if prim.GetTypeName() != VISEME_MARKER:
             continue
         if str(prim.GetAttribute("reduction").Get() or "kept") in HIDDEN_REDUCTIONS:
             continue
