@@ -279,3 +279,15 @@ def test_sync_aligns_recorded_dialogue_and_references_the_original_file(generate
     recognised = tmp_path / "recognised"
     run_cli("sync", str(recording), "-o", str(recognised))
     assert _markers(ShotPaths(recognised)).info.source == "recognition"
+
+
+def test_inserting_a_marker_defines_it_in_edits_and_bakes_it(shot, run_cli):
+    replaced = _first(_markers(shot), "FV")
+    run_cli("edit", "delete", str(shot.shot), replaced.name)
+    name = run_cli("edit", "insert", str(shot.shot), "AA", "--start", str(replaced.start), "--duration", str(replaced.duration)).stdout.strip()
+    inserted = [c for c in _markers(shot).markers if c.marker.name == name][0]
+    assert inserted.marker.reduction == "inserted" and inserted.edited_in
+    assert f'def UsdFaceVisemeMarker "{name}"' in shot.edits.read_text()
+    channels, weights = _weights(shot)
+    frame = int(round((replaced.start + replaced.duration / 2) * 24))
+    assert weights[frame, channels.index("AA")] > 0.3

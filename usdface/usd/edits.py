@@ -27,7 +27,7 @@ from ..visemes.markers import VisemeMarker
 from .bake import BakeResult, bake, check_markers
 from .layers import save_layer
 from .shot import TRACK_PRIM, ShotPaths, open_shot
-from .track_prims import ComposedTrack, read_track, write_expression_key
+from .track_prims import ComposedTrack, read_track, write_expression_key, write_marker
 
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -129,14 +129,7 @@ class ShotEditor:
             raise EditError(f"a prim named {marker.name!r} is already on the track")
         if marker.duration <= 0 or marker.start < 0:
             raise EditError(f"an inserted marker needs start >= 0 and duration > 0; got {marker.start}, {marker.duration}")
-        inserted = replace(marker, reduction="inserted", reason=marker.reason or "inserted by hand")
-        prim = self.stage.DefinePrim(TRACK_PRIM.AppendChild(inserted.name), schema.VISEME_MARKER)
-        for attribute, value in (
-            ("viseme", inserted.viseme), ("start", inserted.start), ("duration", inserted.duration),
-            ("phonemes", list(inserted.phonemes)), ("word", inserted.word), ("wordIndex", inserted.word_index),
-            ("intensity", inserted.intensity), ("reduction", inserted.reduction), ("reason", inserted.reason),
-        ):
-            prim.GetAttribute(attribute).Set(value)
+        write_marker(self.layer, replace(marker, reduction="inserted", reason=marker.reason or "inserted by hand"))
 
     def add_expression(self, key: ExpressionKey) -> None:
         """Add a hand-set expression key (a smile, a brow raise, ...)."""

@@ -132,22 +132,28 @@ def write_track_layer(
             if marker.name in seen:
                 raise StageError(f"two markers are named {marker.name}")
             seen.add(marker.name)
-            spec = _define(layer, TRACK_PRIM.AppendChild(marker.name), schema.VISEME_MARKER)
-            _set(spec, "viseme", Sdf.ValueTypeNames.Token, marker.viseme)
-            _set(spec, "start", Sdf.ValueTypeNames.Double, marker.start)
-            _set(spec, "duration", Sdf.ValueTypeNames.Double, marker.duration)
-            _set(spec, "phonemes", Sdf.ValueTypeNames.TokenArray, list(marker.phonemes))
-            _set(spec, "word", Sdf.ValueTypeNames.String, marker.word)
-            _set(spec, "wordIndex", Sdf.ValueTypeNames.Int, marker.word_index)
-            _set(spec, "intensity", Sdf.ValueTypeNames.Float, marker.intensity)
-            _set(spec, "reduction", Sdf.ValueTypeNames.Token, marker.reduction)
-            _set(spec, "reason", Sdf.ValueTypeNames.String, marker.reason)
+            write_marker(layer, marker)
         for key in expressions:
             if key.name in seen:
                 raise StageError(f"an expression key and a marker are both named {key.name}")
             seen.add(key.name)
             write_expression_key(layer, key)
     return save_layer(layer, path)
+
+
+def write_marker(layer: Sdf.Layer, marker: VisemeMarker) -> Sdf.PrimSpec:
+    """Define ``marker`` as a ``UsdFaceVisemeMarker`` prim under the track in ``layer``."""
+    spec = _define(layer, TRACK_PRIM.AppendChild(marker.name), schema.VISEME_MARKER)
+    _set(spec, "viseme", Sdf.ValueTypeNames.Token, marker.viseme)
+    _set(spec, "start", Sdf.ValueTypeNames.Double, marker.start)
+    _set(spec, "duration", Sdf.ValueTypeNames.Double, marker.duration)
+    _set(spec, "phonemes", Sdf.ValueTypeNames.TokenArray, list(marker.phonemes))
+    _set(spec, "word", Sdf.ValueTypeNames.String, marker.word)
+    _set(spec, "wordIndex", Sdf.ValueTypeNames.Int, marker.word_index)
+    _set(spec, "intensity", Sdf.ValueTypeNames.Float, marker.intensity)
+    _set(spec, "reduction", Sdf.ValueTypeNames.Token, marker.reduction)
+    _set(spec, "reason", Sdf.ValueTypeNames.String, marker.reason)
+    return spec
 
 
 def write_expression_key(layer: Sdf.Layer, key: ExpressionKey) -> Sdf.PrimSpec:
