@@ -57,8 +57,14 @@ def test_multi_part_targets_are_one_blend_shape_per_mesh(asset):
     assert list(teeth.GetBlendShapesAttr().Get()) == ["jawOpen"]
     jaw_on_skin = UsdSkel.BlendShape(stage.GetPrimAtPath("/Face/Skin/jawOpen"))
     jaw_on_teeth = UsdSkel.BlendShape(stage.GetPrimAtPath("/Face/Teeth/jawOpen"))
-    assert list(jaw_on_skin.GetPointIndicesAttr().Get()) == list(range(10, 25))  # sparse, local indices
-    assert list(jaw_on_teeth.GetPointIndicesAttr().Get()) == list(range(0, 15))
+    for shape, moved in ((jaw_on_skin, range(10, 25)), (jaw_on_teeth, range(0, 15))):
+        # Sparse, local indices: the moved points plus the neighbours whose normals turn.
+        indices = np.asarray(shape.GetPointIndicesAttr().Get())
+        offsets = np.asarray(shape.GetOffsetsAttr().Get())
+        mesh_points = UsdGeom.Mesh(shape.GetPrim().GetParent()).GetPointsAttr().Get()
+        assert set(moved) <= set(indices.tolist()) and indices.size < len(mesh_points)
+        assert np.all(offsets[~np.isin(indices, list(moved))] == 0)
+        assert len(shape.GetNormalOffsetsAttr().Get()) == indices.size
     assert sorted(inbetween.GetWeight() for inbetween in jaw_on_skin.GetInbetweens()) == pytest.approx([-0.4, 0.5])
 
 

@@ -59,27 +59,31 @@ def write_face_asset(
     path: str | os.PathLike[str],
     modifier: float = 1.0,
     per_target_modifier: Mapping[str, float] | None = None,
-    normals: bool | None = None,
+    normals: bool = True,
 ) -> Path:
     """Write ``model`` as a face asset at ``path`` (.usda/.usdc/.usd), offsets scaled by M (eq. 7.3).
 
-    ``normals``: author vertex normals and BlendShape ``normalOffsets``
-    (True: computed when the model has none), or leave them out so viewers
-    and renderers derive normals from the deformed points (False); by
-    default only when the model carries normals of its own. Returns the
-    path written; the file appears atomically.
+    ``normals``: author vertex normals (the model's own, else computed
+    from the rest points) and BlendShape ``normalOffsets`` on every mesh,
+    with ``subdivisionScheme = "none"`` (the default, what asset
+    validators ask for); False leaves normals out and authors the meshes
+    as Catmull-Clark cages, so viewers and renderers derive normals from
+    the limit surface. Returns the path written; the file appears
+    atomically.
     """
     model = scale_targets(model, modifier, per_target_modifier)
     stage = Usd.Stage.CreateInMemory()
-    with_normals = model.normals is not None if normals is None else bool(normals)
-    build_face_stage(stage, model, modifier=modifier, normals=with_normals)
+    build_face_stage(stage, model, modifier=modifier, normals=bool(normals))
     target = save_layer(stage.GetRootLayer(), path)
     log.info("wrote face asset %s (%d parts, %d targets)", target, len(model.parts), len(model.targets))
     return target
 
 
-def build_face_stage(stage: Usd.Stage, model: FaceModel, modifier: float = 1.0, normals: bool = False) -> UsdSkel.Root:
-    """Author ``model`` (offsets as they are) into ``stage``'s edit target; returns the SkelRoot."""
+def build_face_stage(stage: Usd.Stage, model: FaceModel, modifier: float = 1.0, normals: bool = True) -> UsdSkel.Root:
+    """Author ``model`` (offsets as they are) into ``stage``'s edit target; returns the SkelRoot.
+
+    ``normals``: as for :func:`write_face_asset`.
+    """
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
     UsdGeom.SetStageMetersPerUnit(stage, METERS_PER_UNIT)
     layer = stage.GetRootLayer()
@@ -157,7 +161,12 @@ def _author_mesh(stage: Usd.Stage, root_path: Sdf.Path, piece: _MeshPiece, skele
     if piece.normals is not None:
         mesh.CreateNormalsAttr().Set(Vt.Vec3fArray.FromNumpy(piece.normals.astype(np.float32)))
         mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
-    mesh.CreateSubdivisionSchemeAttr().Set(UsdGeom.Tokens.none)
+        mesh.CreateSubdivisionSchemeAttr().Set(UsdGeom.Tokens.none)
+    else:
+        # A cage: the limit surface gives the normals; open borders (lip slit,
+        # lash cards, sockets) keep their corners where the cage puts them.
+        mesh.CreateSubdivisionSchemeAttr().Set(UsdGeom.Tokens.catmullClark)
+        mesh.CreateInterpolateBoundaryAttr().Set(UsdGeom.Tokens.edgeAndCorner)
     mesh.CreateDoubleSidedAttr().Set(part.kind in ("lashes", "mouth"))
     low, high = piece.points.min(axis=0), piece.points.max(axis=0)
     mesh.CreateExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*low.tolist()), Gf.Vec3f(*high.tolist())]))

@@ -414,10 +414,25 @@ def _shift(faces: np.ndarray, offset: int) -> np.ndarray:
 
 
 def _orient_outward(points: np.ndarray, faces: np.ndarray, centre: np.ndarray) -> np.ndarray:
-    """Flip faces whose normal points toward ``centre``."""
+    """Flip faces whose normal points toward ``centre`` (for convex, star-shaped pieces)."""
     a, b, c = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
     normal = np.cross(b - a, c - a)
-    flip = np.einsum("ij,ij->i", normal, a - centre) < 0
+    return _flipped(faces, np.einsum("ij,ij->i", normal, a - centre) < 0)
+
+
+def _orient_away(points: np.ndarray, faces: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Flip all of a consistently wound sheet when most of its area faces ``centre``.
+
+    For pieces that are not star-shaped about any point (the mouth bag, the
+    gum bands), where flipping face by face would break the winding.
+    """
+    a, b, c = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
+    normal = np.cross(b - a, c - a)
+    toward = float(np.einsum("ij,ij->", normal, a - centre)) < 0
+    return _flipped(faces, np.full(faces.shape[0], toward))
+
+
+def _flipped(faces: np.ndarray, flip: np.ndarray) -> np.ndarray:
     faces = faces.copy()
     quads = flip & (faces[:, 3] >= 0)
     tris = flip & (faces[:, 3] < 0)
@@ -540,7 +555,8 @@ def head_geometry() -> HeadGeometry:
     faces = np.concatenate(builder.faces)
     counts = np.where(faces[:, 3] >= 0, 4, 3)
     indices = faces[faces >= 0]
-    uvs = np.concatenate(builder.uvs)
+    # Face-varying, indexed texture coordinates: each distinct (s, t) stored once.
+    uvs, uv_indices = np.unique(np.concatenate(builder.uvs)[indices], axis=0, return_inverse=True)
     parts = tuple(FacePart(name, kind, vertices, look) for name, kind, look, vertices in builder.parts)
     fields = {key: np.concatenate(values) for key, values in builder.fields.items()}
     upper_teeth = next(v for n, _, _, v in builder.parts if n == "UpperTeeth")
@@ -558,6 +574,7 @@ def head_geometry() -> HeadGeometry:
         indices,
         parts=parts,
         uvs=uvs,
+        uv_indices=uv_indices.reshape(-1),
         landmarks=landmarks,
         regions={"upperTeeth": upper_teeth, "lowerTeeth": lower_teeth},
         metadata={"source": "usdface built-in head (procedural)", "variant": "0"},
@@ -634,7 +651,31 @@ def _skin_labels(spec: HeadSpec, grid: SkinGrid, points: np.ndarray) -> np.ndarr
     labels = np.zeros(grid.faces.shape[0], dtype=np.int64)
     labels[lips] = 1
     labels[brows & ~lips] = 2
+    for label in (1, 2):
+        _close_diagonal_contacts(labels, label, spec.rows, spec.columns)
     return labels
+
+
+def _close_diagonal_contacts(labels: np.ndarray, label: int, rows: int, columns: int) -> None:
+    """Grow region ``label`` (in place) where two of its grid quads touch only at a corner.
+
+    Such a corner would be a non-manifold vertex of both the region's mesh
+    and the mesh around it; filling one of the two other quads of the 2x2
+    block joins the pair by an edge.
+    """
+    quads = labels[columns : columns + (rows - 1) * columns].reshape(rows - 1, columns)  # a view: the grid's quad rows
+    while True:
+        mine = quads == label
+        right = np.roll(mine, -1, axis=1)
+        below, below_right = mine[1:], right[1:]
+        falling = mine[:-1] & below_right & ~right[:-1] & ~below  # (r, c) and (r+1, c+1)
+        rising = right[:-1] & below & ~mine[:-1] & ~below_right  # (r, c+1) and (r+1, c)
+        if not (falling.any() or rising.any()):
+            return
+        r, c = np.nonzero(falling)
+        quads[r, (c + 1) % columns] = label
+        r, c = np.nonzero(rising)
+        quads[r, c] = label
 
 
 def _smooth_borders(spec: HeadSpec, grid: SkinGrid, points: np.ndarray, labels: np.ndarray, passes: int = 8) -> np.ndarray:
@@ -729,7 +770,7 @@ def _add_mouth_socket(builder: _Builder, spec: HeadSpec, rim: np.ndarray, rim_fi
     back = points.shape[0] - 1
     faces.append(np.stack([ids[-1], ids[-1][nxt], np.full(loop, back), np.full(loop, -1)], axis=1))
     faces = np.concatenate(faces)
-    faces = _orient_outward(points, faces, np.array([0.0, cy, 14.0]))  # normals face the cavity's open side
+    faces = _orient_away(points, faces, np.array([0.0, cy, 14.0]))  # normals face the cavity's open side
     extra = {key: np.concatenate(value + [value[-1][:1]]) for key, value in fields.items()}
     extra["jaw"][-1] = 0.5
     extra["bag_depth"][-1] = 1.0
@@ -818,7 +859,7 @@ def _gum_band(spec: HeadSpec, upper: bool) -> tuple[np.ndarray, np.ndarray]:
     points = np.array(points)
     ids = np.arange(points.shape[0]).reshape(along.size, around.size)
     faces = np.concatenate([np.stack([ids[i, :-1], ids[i, 1:], ids[i + 1, 1:], ids[i + 1, :-1]], axis=1) for i in range(along.size - 1)])
-    return points, _orient_outward(points, faces, np.array([0.0, level, 6.0]))
+    return points, _orient_away(points, faces, np.array([0.0, level, 6.0]))
 
 
 def _add_teeth_and_gums(builder: _Builder, spec: HeadSpec) -> None:

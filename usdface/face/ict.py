@@ -194,7 +194,11 @@ def _generic_model(arrays: dict[str, np.ndarray]) -> FaceModel:
         for name in arrays["expressions"]
     )
     regions = {name: np.concatenate([np.arange(a, b) for a, b in ranges]) for name, ranges in layout["regions"].items()}
-    uvs = arrays["uvs"] if arrays["uvs"].size else None
+    uvs = uv_indices = None
+    if arrays["uvs"].size:
+        # The OBJ repeats some texture coordinates; store each distinct one once.
+        uvs, first = np.unique(arrays["uvs"], axis=0, return_inverse=True)
+        uv_indices = first.reshape(-1)[arrays["uv_indices"]]
     return FaceModel(
         "ict_generic",
         points,
@@ -203,7 +207,7 @@ def _generic_model(arrays: dict[str, np.ndarray]) -> FaceModel:
         parts=parts,
         targets=targets,
         uvs=uvs,
-        uv_indices=arrays["uv_indices"] if uvs is not None else None,
+        uv_indices=uv_indices,
         landmarks=_landmarks(arrays),
         regions=regions,
         metadata={"source": "ICT-FaceKit FaceXModel (MIT licence, USC Institute for Creative Technologies)"},
