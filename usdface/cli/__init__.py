@@ -16,6 +16,7 @@ from .. import __version__
 from ..errors import UsdFaceError
 from . import env as _env
 from . import face as _face
+from . import interchange as _interchange
 from . import render as _render
 from . import phonemes as _phonemes
 from . import shot as _shot
@@ -36,6 +37,8 @@ app.command("sync")(_shot.sync)
 app.command("track")(_shot.track)
 app.command("bake")(_shot.bake)
 app.add_typer(_shot.edit_app, name="edit")
+app.command("export")(_interchange.export)
+app.command("import")(_interchange.import_)
 
 
 def _version(value: bool) -> None:

@@ -389,3 +389,8 @@ def glb_bytes(source: str | os.PathLike[str] | Usd.Stage, *, animation: bool = T
 def export_glb(source: str | os.PathLike[str] | Usd.Stage, path: str | os.PathLike[str], *, animation: bool = True) -> Path:
     """Write :func:`glb_bytes` of ``source`` to ``path`` atomically; returns the path."""
     return atomic_write_bytes(path, glb_bytes(source, animation=animation))
+
+
+def export_bytes(shot: Path) -> bytes:
+    """The registry's exporter: the shot's ``.glb`` with its animation."""
+    return glb_bytes(shot)

@@ -1,0 +1,101 @@
+"""An imported track becomes a shot: the file's timing, usdface's face, bake and layers.
+
+Viseme markers are written to ``track.usda`` as they are (their viseme set
+becomes the track's; reduction level 1, ``source = "manual"``); phonemes go
+through the usual viseme mapping and reduction (:func:`usdface.pipeline.build_shot`).
+The dialogue is ``audio`` if given, else the sound file the format names
+when it exists, else a silent ``dialogue.wav`` of the track's length (and
+loudness-driven articulation is off).
+"""
+
+from __future__ import annotations
+
+import os
+import wave
+from dataclasses import replace
+from pathlib import Path
+
+import soundfile
+
+from ..errors import AudioError
+from ..expressions import generate_blinks, generate_brow_raises
+from ..fileio import atomic_path
+from ..pipeline import BUILTIN, ShotOptions, build_shot
+from ..track import fill_silence
+from ..usd.bake import bake
+from ..usd.shot import SUPPORTED_FPS, ShotPaths, inspect_face_asset, prepare_folder, write_shot_layers
+from ..usd.track_prims import TrackInfo, write_track_layer
+from .model import ImportedTrack
+
+SILENT_RATE = 16000
+
+
+def _audio_length(audio: Path) -> float:
+    try:
+        return float(soundfile.info(str(audio)).duration)
+    except (RuntimeError, soundfile.LibsndfileError) as exc:
+        raise AudioError(f"cannot read {audio}: {exc}") from None
+
+
+def _silence(path: Path, duration: float) -> Path:
+    with atomic_path(path) as tmp:
+        with wave.open(str(tmp), "wb") as out:
+            out.setnchannels(1)
+            out.setsampwidth(2)
+            out.setframerate(SILENT_RATE)
+            out.writeframes(b"\0\0" * max(1, int(round(duration * SILENT_RATE))))
+    return path
+
+
+def _face(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
+    name = str(face)
+    if name == BUILTIN or name.startswith(f"{BUILTIN}:"):
+        from ..face import builtin_face, write_face_asset
+
+        return write_face_asset(builtin_face(int(name.split(":", 1)[1]) if ":" in name else 0), paths.builtin_face)
+    return Path(face)
+
+
+def shot_from_import(
+    imported: ImportedTrack,
+    out_dir: str | os.PathLike[str],
+    audio: str | os.PathLike[str] | None = None,
+    options: ShotOptions | None = None,
+) -> Path:
+    """Author the shot of ``imported`` in ``out_dir``; returns ``shot.usda``."""
+    options = options or ShotOptions()
+    if options.fps == ShotOptions().fps and imported.fps in SUPPORTED_FPS:
+        options = replace(options, fps=int(imported.fps))
+    paths = prepare_folder(out_dir)
+    sound = Path(audio) if audio is not None else imported.audio
+    if sound is not None and not sound.is_file():
+        raise AudioError(f"audio file {sound} does not exist")
+    duration = max(imported.duration, _audio_length(sound) if sound else 0.0)
+    if sound is None:
+        sound = _silence(paths.dialogue, duration)
+        options = replace(options, level_articulation=False)
+    if imported.phonemes is not None:
+        track = imported.phonemes
+        track = replace(track, segments=fill_silence([s for s in track.segments if not s.is_silence], duration), duration=duration, audio=sound)
+        return build_shot(track, paths, options, sound)
+
+    face = inspect_face_asset(_face(paths, options.face))
+    expressions = []
+    if options.expressions:
+        expressions = [*generate_blinks(duration, options.seed), *generate_brow_raises(duration, options.seed)]
+    info = TrackInfo(
+        viseme_set=str(imported.viseme_set),
+        reduction=1,
+        source="manual",
+        engine=imported.format,
+        transcript=imported.transcript,
+        audio=os.path.relpath(sound.resolve(), paths.folder.resolve()),
+        duration=duration,
+        interpolation=options.interpolation,
+        modifier=options.modifier,
+        level_articulation=options.level_articulation,
+    )
+    write_track_layer(paths.track, info, imported.markers, expressions)
+    write_shot_layers(paths, face, sound, duration, options.fps)
+    bake(paths.shot)
+    return paths.shot

@@ -1,0 +1,107 @@
+"""Praat TextGrid with a words tier and a phones tier (the layout forced aligners such as MFA write).
+
+Export writes two interval tiers, ``words`` and ``phones``, over the whole
+line (Praat's long text format, blank intervals for silence). Phones come
+from the composed markers: a marker that merged several phonemes is split
+into equal parts, and dropped markers keep their own phoneme (clipped where
+the neighbour that absorbed them overlaps). Import reads the tiers whose
+names contain "word" and "phone" (case-insensitive), ARPAbet phone labels
+with or without stress digits, and ``""``, ``sil``, ``sp``, ``spn`` and
+``<eps>`` as silence; it gives a :class:`~usdface.track.PhonemeTrack`
+(``source="manual"``), which becomes visemes the way aligned speech does.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from praatio import textgrid as praat
+from praatio.utilities.errors import PraatioException
+
+from ..errors import InputFileError, PhonemeError
+from ..phonemes import from_cmu
+from ..track import NO_STRESS, SILENCE, PhonemeSegment, PhonemeTrack, fill_silence
+from .model import ImportedTrack, ShotTrack
+
+SILENCE_LABELS = frozenset({"", "sil", "sp", "spn", "<eps>", "<sil>"})
+WORDS, PHONES = "words", "phones"
+
+
+def phone_intervals(track: ShotTrack) -> list[tuple[float, float, str]]:
+    """(start, end, ARPAbet phone) of every phoneme of the composed markers, without silence."""
+    intervals: list[tuple[float, float, str]] = []
+    for marker in sorted(track.all_markers, key=lambda m: m.start):
+        phones = [p for p in marker.phonemes if p != SILENCE]
+        if not phones or marker.duration <= 0:
+            continue
+        step = marker.duration / len(phones)
+        for number, phone in enumerate(phones):
+            start = max(marker.start + number * step, intervals[-1][1] if intervals else 0.0)
+            end = marker.start + (number + 1) * step
+            if end - start > 1e-6:
+                intervals.append((round(start, 6), round(end, 6), phone))
+    return intervals
+
+
+def to_textgrid(track: ShotTrack) -> str:
+    """The TextGrid text (long format) of the track."""
+    grid = praat.Textgrid()
+    end = round(track.duration, 6)
+    words = [(round(w.start, 6), round(w.end, 6), w.text) for w in track.words()]
+    grid.addTier(praat.IntervalTier(WORDS, words, 0.0, end))
+    grid.addTier(praat.IntervalTier(PHONES, phone_intervals(track), 0.0, end))
+    with tempfile.TemporaryDirectory() as folder:
+        out = Path(folder) / "out.TextGrid"
+        grid.save(str(out), format="long_textgrid", includeBlankSpaces=True, reportingMode="error")
+        return out.read_text(encoding="utf-8")
+
+
+def export_textgrid(shot: Path) -> bytes:
+    """The registry's exporter."""
+    return to_textgrid(ShotTrack.from_shot(shot)).encode()
+
+
+def _tier(grid: praat.Textgrid, kind: str, path: Path) -> praat.IntervalTier | None:
+    for name in grid.tierNames:
+        if kind[:-1] in name.lower():
+            tier = grid.getTier(name)
+            if not isinstance(tier, praat.IntervalTier):
+                raise InputFileError(f"{path}: tier {name!r} is a point tier; {kind} need an interval tier")
+            return tier
+    return None
+
+
+def read_textgrid(path: Path) -> ImportedTrack:
+    """The phonemes (with words) of a TextGrid's phones and words tiers."""
+    try:
+        grid = praat.openTextgrid(str(path), includeEmptyIntervals=False, reportingMode="silence")
+    except (PraatioException, ValueError, IndexError, UnicodeDecodeError) as exc:
+        raise InputFileError(f"{path} is not a readable TextGrid: {exc}") from None
+    phones = _tier(grid, PHONES, path)
+    if phones is None:
+        raise InputFileError(f"{path} has no phones tier (tiers: {', '.join(grid.tierNames) or 'none'})")
+    words_tier = _tier(grid, WORDS, path)
+    words = [entry for entry in (words_tier.entries if words_tier else ()) if entry.label.strip().lower() not in SILENCE_LABELS]
+    segments = []
+    for entry in phones.entries:
+        label = entry.label.strip()
+        if label.lower() in SILENCE_LABELS:
+            continue
+        try:
+            phoneme, stress = from_cmu(label)
+        except PhonemeError:
+            raise PhonemeError(f"{path}: phone {label!r} at {entry.start:.3f} s is not ARPAbet (IPA tiers are not read)") from None
+        middle = (entry.start + entry.end) / 2
+        index = next((i for i, w in enumerate(words) if w.start <= middle < w.end), -1)
+        segments.append(
+            PhonemeSegment(phoneme, float(entry.start), float(entry.end), words[index].label if index >= 0 else "", index,
+                           stress if stress != NO_STRESS else NO_STRESS)
+        )
+    duration = float(grid.maxTimestamp)
+    transcript = " ".join(w.label for w in words)
+    try:
+        track = PhonemeTrack(fill_silence(segments, duration), duration, "manual", "textgrid", transcript)
+    except ValueError as exc:
+        raise InputFileError(f"{path}: {exc}") from None
+    return ImportedTrack("textgrid", duration, phonemes=track, transcript=transcript)
