@@ -136,3 +136,39 @@ def write_movie(
         if process.wait() != 0:
             raise OutputError(f"ffmpeg failed to write {target}: {errors.strip()}")
     return target
+
+
+def burn_captions(movie: str | os.PathLike[str], srt_text: str, start_seconds: float = 0.0) -> Path:
+    """Burn SubRip captions into ``movie`` (re-encoded in place, sound copied).
+
+    ``srt_text`` is timed on the stage's clock; ``start_seconds`` is the stage
+    time of the movie's first frame, so captions line up with the dialogue.
+    Rendered by ffmpeg's ``subtitles`` filter (libass).
+    """
+    import datetime
+    import tempfile
+
+    import srt
+
+    target = Path(movie)
+    if not target.is_file():
+        raise OutputError(f"no movie at {target} to caption")
+    shift = datetime.timedelta(seconds=start_seconds)
+    shifted = [
+        srt.Subtitle(c.index, max(c.start - shift, datetime.timedelta(0)), c.end - shift, c.content)
+        for c in srt.parse(srt_text)
+        if c.end > shift
+    ]
+    with tempfile.TemporaryDirectory() as folder, atomic_path(target) as tmp:
+        Path(folder, "captions.srt").write_text(srt.compose(shifted), encoding="utf-8")
+        style = "FontName=DejaVu Sans,FontSize=20,Outline=2,MarginV=18"
+        command = [
+            _ffmpeg(), "-y", "-hide_banner", "-loglevel", "error", "-nostdin", "-i", str(target.resolve()),
+            "-vf", f"subtitles=captions.srt:force_style='{style}'",
+            "-c:v", "libx264", "-preset", "veryfast", "-crf", "18", "-pix_fmt", "yuv420p",
+            "-c:a", "copy", "-movflags", "+faststart", str(tmp.resolve()),
+        ]
+        done = subprocess.run(command, cwd=folder, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise OutputError(f"ffmpeg could not burn captions into {target}: {done.stderr.strip()}")
+    return target

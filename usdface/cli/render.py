@@ -37,6 +37,7 @@ def render(
     workers: int = typer.Option(1, "--workers", help="Local render threads, each with its own scene."),
     scheduler: str | None = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:8786) to render on a cluster."),
     movie: bool = typer.Option(False, "--movie", help="Also write <shot>.mp4 with the dialogue audio."),
+    captions: bool = typer.Option(False, "--captions", help="Burn the words into the movie as captions (with --movie)."),
     contact_sheet: bool = typer.Option(False, "--contact-sheet", help="Also write <shot>.contact_sheet.png."),
     previews: bool = typer.Option(False, "--previews", help="Also write display-referred PNGs under preview/."),
     denoise: bool = typer.Option(True, "--denoise/--no-denoise", help="Add a denoised beauty (Intel OIDN, when pyoidn is installed)."),
@@ -48,6 +49,9 @@ def render(
 ) -> None:
     """Render SHOT's frames to OUT/<shot>.####.exr (RGBA + AOVs), skipping frames already done."""
     from ..render import render as run
+
+    if captions and not movie:
+        raise RenderSettingsError("--captions burns the words into the movie: add --movie")
 
     result = run(
         shot,
@@ -71,6 +75,13 @@ def render(
         progress=sys.stderr.isatty(),
         transform=transform,
     )
+    if captions and result.movie is not None:
+        from ..interchange.captions import shot_captions, to_srt
+        from ..render.movie import burn_captions
+        from ..usd.layers import open_stage
+
+        fps = open_stage(shot).GetTimeCodesPerSecond()
+        burn_captions(result.movie, to_srt(shot_captions(shot)), min(result.exrs) / fps)
     typer.echo(f"rendered {len(result.rendered)} frame(s), skipped {len(result.skipped)} already done, into {result.out_dir}")
     for extra in (result.contact_sheet, result.movie):
         if extra is not None:
