@@ -53,6 +53,25 @@ def test_generic_model_parts_and_targets(ict_dir, generic, cache):
     assert cache_dir() == cache
 
 
+def test_eyes_are_split_into_cornea_iris_and_pupil(generic):
+    """The front of the eyeball shell is a transparent cornea over an iris with a dark pupil in its middle."""
+    assert generic.part("Cornea").look.opacity == 0.0 and generic.part("Sclera").look.opacity == 1.0
+    assert max(generic.part("Pupils").look.diffuse) < 0.1 < min(generic.part("Eyeballs").look.diffuse) * 0.5
+    for side in (1.0, -1.0):  # the character's left (+X) and right eye
+
+        def on_side(name: str) -> np.ndarray:
+            points = generic.points[generic.part(name).vertices]
+            return points[np.sign(points[:, 0]) == side]
+
+        pupil, iris, cornea, inner = (on_side(name) for name in ("Pupils", "Irises", "Cornea", "Eyeballs"))
+        axis = pupil.mean(axis=0)[:2]
+        spread = {name: np.linalg.norm(points[:, :2] - axis, axis=1) for name, points in (("pupil", pupil), ("iris", iris), ("cornea", cornea))}
+        assert np.quantile(spread["pupil"], 0.9) < np.median(spread["iris"]) < np.quantile(spread["iris"], 0.9) < spread["cornea"].max()
+        assert cornea[:, 2].max() > iris[:, 2].max() > inner[:, 2].max() - 1.0  # the cornea bulges in front of the iris
+    model_faces = sum(generic.part_faces(part).size for part in generic.parts)
+    assert model_faces == generic.face_vertex_counts.size
+
+
 def test_cached_and_cold_reads_agree(ict_dir, generic):
     cold = load_ict_arrays(ict_dir, use_cache=False)
     cached = load_ict_arrays(ict_dir)
@@ -62,7 +81,8 @@ def test_cached_and_cold_reads_agree(ict_dir, generic):
 
 
 def test_identity_head_follows_eq_7_2(ict_dir, generic, identity3):
-    split = part_split(load_ict_arrays(ict_dir)["counts"], load_ict_arrays(ict_dir)["indices"], 26_719)
+    arrays = load_ict_arrays(ict_dir)
+    split = part_split(arrays["counts"], arrays["indices"], 26_719, arrays["points"])
     identity_points = split.expand(read_obj_points(ict_dir / "identity003.obj"))
     jaw_points = split.expand(read_obj_points(ict_dir / "jawOpen.obj"))
     assert np.allclose(identity3.points, identity_points)

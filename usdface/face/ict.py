@@ -148,7 +148,7 @@ def import_ict(
         raise FaceModelError("give either an identity or PCA coefficients, not both")
     arrays = load_ict_arrays(directory, use_cache=use_cache)
     generic = _generic_model(arrays)
-    split = part_split(arrays["counts"], arrays["indices"], arrays["points"].shape[0])
+    split = part_split(arrays["counts"], arrays["indices"], arrays["points"].shape[0], arrays["points"])
     if visemes == "blendshapes":
         generic = generic.with_changes(targets=generic.targets + _recipe_targets(generic))
     identities = arrays["identities"]
@@ -178,7 +178,7 @@ def _generic_model(arrays: dict[str, np.ndarray]) -> FaceModel:
     count = arrays["points"].shape[0]
     if count != int(layout["vertex_count"]):
         raise FaceModelError(f"the neutral has {count} vertices, an ICT-FaceKit FaceXModel has {layout['vertex_count']}")
-    split = part_split(arrays["counts"], arrays["indices"], count)
+    split = part_split(arrays["counts"], arrays["indices"], count, arrays["points"])
     points = arrays["points"][split.source]
     parts = tuple(
         FacePart(
@@ -240,8 +240,16 @@ class PartSplit:
         return FaceTarget(name, model_moved, dense[self.source[model_moved]])
 
 
-def part_split(counts: np.ndarray, indices: np.ndarray, count: int) -> PartSplit:
-    """Assign polygons to parts by the layout's polygon ranges and copy vertices they borrow."""
+def part_split(counts: np.ndarray, indices: np.ndarray, count: int, points: np.ndarray | None = None) -> PartSplit:
+    """Assign polygons to parts by the layout's polygon ranges and copy vertices they borrow.
+
+    A part with a ``cap`` (``{ of = PART, degrees = D }``) takes the
+    polygons of PART's ranges whose centre lies within D degrees of the
+    eye's forward axis (+Z), seen from the centre of the sphere fitted to
+    each of PART's polygon ranges (one per eye); caps are taken in layout
+    order, so a narrower one listed later takes the middle of a wider one.
+    That needs the neutral ``points``.
+    """
     layout = ict_layout()
     vertex_owner = np.full(count, -1, dtype=np.int64)
     face_owner = np.full(counts.size, -1, dtype=np.int64)
@@ -252,6 +260,10 @@ def part_split(counts: np.ndarray, indices: np.ndarray, count: int) -> PartSplit
             face_owner[start:stop] = number
     if (vertex_owner < 0).any() or (face_owner < 0).any():
         raise FaceModelError("ict_parts.toml leaves vertices or polygons without a part")
+    if any("cap" in entry for entry in layout["parts"]):
+        if points is None:
+            raise FaceModelError("splitting the ICT-FaceKit eyes needs the neutral points")
+        _take_caps(layout["parts"], counts, indices, points, vertex_owner, face_owner)
     corner_part = np.repeat(face_owner, counts)
     borrowed = vertex_owner[indices] != corner_part
     pairs = np.unique(np.stack([indices[borrowed], corner_part[borrowed]], axis=1), axis=0)
@@ -264,6 +276,88 @@ def part_split(counts: np.ndarray, indices: np.ndarray, count: int) -> PartSplit
     owner = np.concatenate([vertex_owner, pairs[:, 1]]) if pairs.size else vertex_owner
     part_vertices = tuple(np.flatnonzero(owner == number) for number in range(len(layout["parts"])))
     return PartSplit(source, new_indices, part_vertices)
+
+
+def _take_caps(parts: list[dict], counts: np.ndarray, indices: np.ndarray, points: np.ndarray, vertex_owner: np.ndarray, face_owner: np.ndarray) -> None:
+    """Give each cap part its polygons (and the vertices only they use), in place; see :func:`part_split`."""
+    names = [entry["name"] for entry in parts]
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    centres = np.add.reduceat(points[indices], starts) / counts[:, None]
+    for number, entry in enumerate(parts):
+        if "cap" not in entry:
+            continue
+        source = names.index(entry["cap"]["of"])
+        cosine = np.cos(np.radians(float(entry["cap"]["degrees"])))
+        for start, stop in parts[source]["faces"]:
+            faces = np.arange(start, stop)
+            used = np.unique(indices[np.concatenate([np.arange(starts[f], starts[f] + counts[f]) for f in faces])])
+            centre = _sphere_centre(points[used])
+            toward = centres[faces] - centre
+            inside = toward[:, 2] > cosine * np.linalg.norm(toward, axis=1)
+            # A later, narrower cap of the same part takes its middle.
+            face_owner[faces] = _without_bowties(faces, face_owner[faces], inside, number, starts, counts, indices)
+    # A vertex no polygon of its own part uses any more goes to a part that uses it.
+    corner_part = np.repeat(face_owner, counts)
+    parts_count = len(parts)
+    in_use = np.isin(np.arange(vertex_owner.size) * parts_count + vertex_owner, indices * parts_count + corner_part)
+    user = np.full(vertex_owner.size, -1, dtype=np.int64)
+    user[indices] = corner_part
+    vertex_owner[~in_use & (user >= 0)] = user[~in_use & (user >= 0)]
+
+
+def _without_bowties(
+    faces: np.ndarray, owners: np.ndarray, inside: np.ndarray, number: int, starts: np.ndarray, counts: np.ndarray, indices: np.ndarray
+) -> np.ndarray:
+    """The owners of ``faces`` once part ``number`` takes those ``inside``, grown so no part meets itself at a lone corner.
+
+    Two polygons of one part that share only a vertex would make it a
+    non-manifold vertex of that part's mesh; such a vertex's polygons all
+    join the cap.
+    """
+    corners = [indices[starts[face] : starts[face] + counts[face]].tolist() for face in faces]
+    around: dict[int, list[int]] = {}
+    for position, corner in enumerate(corners):
+        for vertex in corner:
+            around.setdefault(vertex, []).append(position)
+    inside = inside.copy()
+    while True:
+        result = np.where(inside, number, owners)
+        pinched = [
+            vertex for vertex, users in around.items()
+            if any(_fans(vertex, [u for u in users if result[u] == part], corners) > 1 for part in set(result[users].tolist()))
+        ]
+        if not pinched:
+            return result
+        for vertex in pinched:
+            inside[around[vertex]] = True
+
+
+def _fans(vertex: int, users: list[int], corners: list[list[int]]) -> int:
+    """How many edge-connected groups the polygons ``users`` form around ``vertex``."""
+    group = {user: user for user in users}
+
+    def root(user: int) -> int:
+        while group[user] != user:
+            user = group[user]
+        return user
+
+    by_edge: dict[int, int] = {}
+    for user in users:
+        corner = corners[user]
+        at = corner.index(vertex)
+        for neighbour in (corner[at - 1], corner[(at + 1) % len(corner)]):
+            if neighbour in by_edge:
+                group[root(user)] = root(by_edge[neighbour])
+            else:
+                by_edge[neighbour] = user
+    return len({root(user) for user in users})
+
+
+def _sphere_centre(points: np.ndarray) -> np.ndarray:
+    """The centre of the least-squares sphere through ``points``."""
+    system = np.c_[2.0 * points, np.ones(points.shape[0])]
+    solution = np.linalg.lstsq(system, (points**2).sum(axis=1), rcond=None)[0]
+    return solution[:3]
 
 
 def _landmarks(arrays: dict[str, np.ndarray]) -> dict[str, int]:
