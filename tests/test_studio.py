@@ -1,0 +1,209 @@
+"""The studio server on a real shot: token, Host and Origin checks, edits, conflicts, undo and redo.
+
+Each test talks HTTP to a real server on a free loopback port; the shot is
+made by ``usdface speak`` and checked on disk and with ``usdface track``.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import subprocess
+import time
+
+import httpx
+import numpy as np
+import pytest
+
+from usdface.studio import Studio
+from usdface.studio.server import is_loopback
+from usdface.testing import assert_stage_valid
+
+from .conftest import usdface_command
+
+LINE = "Bob and Pam met by the palm bay."
+
+
+@pytest.fixture(scope="module")
+def shot(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("studio") / "shot"
+    subprocess.run([*usdface_command(), "speak", LINE, "-o", str(folder)], check=True, capture_output=True, timeout=300)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def studio(shot):
+    with Studio(shot) as running:
+        yield running
+
+
+@pytest.fixture
+def client(studio):
+    with httpx.Client(base_url=studio.url, timeout=60) as http:
+        yield http
+
+
+def track_json(shot) -> dict[str, dict]:
+    out = subprocess.run([*usdface_command(), "track", str(shot), "--format", "json", "--all"], check=True, capture_output=True, text=True, timeout=120)
+    return {m["name"]: m for m in json.loads(out.stdout)}
+
+
+def weights_of(state: dict) -> np.ndarray:
+    return np.frombuffer(base64.b64decode(state["weights"]), dtype="<f4").reshape(state["frames"], len(state["channels"]))
+
+
+def movable(state: dict) -> dict:
+    """A spoken marker with a spoken neighbour on each side."""
+    active = [m for m in state["markers"] if m["active"] and m["reduction"] != "dropped"]
+    return next(m for a, m, b in zip(active, active[1:], active[2:]) if m["wordIndex"] >= 0 and a["duration"] > 0.04 and b["duration"] > 0.04)
+
+
+def test_requests_without_the_token_or_from_elsewhere_are_refused(studio, client):
+    root = f"http://localhost:{studio.port}"
+    assert httpx.get(f"{root}/api/state").status_code == 403
+    assert httpx.get(f"{root}/{'x' * len(studio.token)}/api/state").status_code == 403
+    assert httpx.get(f"{root}/{studio.token}x/api/state").status_code == 403
+    assert client.get("api/state").status_code == 200
+    assert client.get("api/state", headers={"Host": f"attacker.example:{studio.port}"}).status_code == 403
+    assert client.get("api/state", headers={"Host": "localhost:1"}).status_code == 403
+    version = client.get("api/state").json()["version"]
+    body = {"version": version, "action": {"type": "delete", "marker": "sil_start"}}
+    refused = client.post("api/edit", json=body, headers={"Origin": "http://attacker.example"})
+    assert refused.status_code == 403 and "origin" in refused.text
+    form = client.post("api/edit", content=json.dumps(body), headers={"Content-Type": "text/plain"})
+    assert form.status_code == 403
+    assert client.get("api/edit").status_code == 405
+    assert client.get("static/vendor/three-bundle.min.js").status_code == 200
+    assert client.get("static/../session.py").status_code in (403, 404)
+
+
+def test_a_retime_is_saved_as_an_override_and_rebaked(shot, client):
+    state = client.get("api/state").json()
+    before = weights_of(state)
+    marker = movable(state)
+    start = round(marker["start"] + 0.02, 3)
+    reply = client.post("api/edit", json={"version": state["version"], "action": {"type": "retime", "marker": marker["name"], "start": start, "trim": True}})
+    assert reply.status_code == 200, reply.text
+    after = reply.json()
+    assert after["version"] != state["version"]
+    assert f'over "{marker["name"]}"' in (shot / "edits.usda").read_text()
+    assert track_json(shot)[marker["name"]]["start"] == pytest.approx(start)
+    assert not np.array_equal(before, weights_of(after))
+    assert next(m for m in after["markers"] if m["name"] == marker["name"])["edited"]
+    assert_stage_valid(shot / "shot.usda")
+
+
+def test_refused_edits_leave_edits_usda_byte_identical(shot, client):
+    state = client.get("api/state").json()
+    marker = movable(state)
+    later = [m for m in state["markers"] if m["active"] and m["start"] > marker["start"] + 0.2][0]
+    before = (shot / "edits.usda").read_bytes()
+    cases = [
+        ({"type": "retime", "marker": marker["name"], "start": later["start"]}, "overlap"),
+        ({"type": "replace", "marker": marker["name"], "viseme": "NOPE"}, "NOPE"),
+        ({"type": "retime", "marker": marker["name"], "start": state["duration"] + 5}, "within the line"),
+        ({"type": "retime", "marker": "no_such_marker", "start": 0.1}, "no marker named"),
+        ({"type": "explode"}, "unknown edit action"),
+    ]
+    for action, message in cases:
+        reply = client.post("api/edit", json={"version": state["version"], "action": action})
+        assert reply.status_code == 400, (action, reply.text)
+        assert message in reply.json()["error"]
+        assert (shot / "edits.usda").read_bytes() == before
+    # A refused change does not linger in memory and ride along with the next edit.
+    reply = client.post("api/edit", json={"version": state["version"], "action": {"type": "intensity", "marker": marker["name"], "value": 0.5}})
+    assert reply.status_code == 200, reply.text
+    text = (shot / "edits.usda").read_text()
+    assert "NOPE" not in text
+    assert track_json(shot)[marker["name"]]["start"] == pytest.approx(marker["start"])
+
+
+def test_undo_and_redo_restore_the_exact_bytes(shot, client):
+    state = client.get("api/state").json()
+    marker = movable(state)
+    before = (shot / "edits.usda").read_bytes()
+    deleted = client.post("api/edit", json={"version": state["version"], "action": {"type": "delete", "marker": marker["name"]}}).json()
+    after = (shot / "edits.usda").read_bytes()
+    assert after != before and not track_json(shot)[marker["name"]]["active"]
+    undone = client.post("api/undo", json={"version": deleted["version"]})
+    assert undone.status_code == 200, undone.text
+    assert (shot / "edits.usda").read_bytes() == before
+    assert track_json(shot)[marker["name"]]["active"]
+    redone = client.post("api/redo", json={"version": undone.json()["version"]})
+    assert redone.status_code == 200, redone.text
+    assert (shot / "edits.usda").read_bytes() == after
+    assert redone.json()["history"]["redo"] == 0
+    restored = client.post("api/edit", json={"version": redone.json()["version"], "action": {"type": "restore", "marker": marker["name"]}})
+    assert restored.status_code == 200 and track_json(shot)[marker["name"]]["active"]
+
+
+def test_a_change_underneath_gives_409_and_loses_nothing(shot, client):
+    state = client.get("api/state").json()
+    marker = movable(state)
+    subprocess.run([*usdface_command(), "edit", "intensity", str(shot), marker["name"], "0.3"], check=True, capture_output=True, timeout=120)
+    cli_bytes = (shot / "edits.usda").read_bytes()
+    reply = client.post("api/edit", json={"version": state["version"], "action": {"type": "delete", "marker": marker["name"]}})
+    assert reply.status_code == 409 and reply.json()["conflict"]
+    assert (shot / "edits.usda").read_bytes() == cli_bytes
+    undo = client.post("api/undo", json={"version": state["version"]})
+    assert undo.status_code == 409 and (shot / "edits.usda").read_bytes() == cli_bytes
+    fresh = client.get("api/state").json()
+    assert fresh["version"] == reply.json()["version"]
+    assert next(m for m in fresh["markers"] if m["name"] == marker["name"])["intensity"] == pytest.approx(0.3)
+    # The undo history before the outside change is gone: undoing cannot drop the CLI's edit.
+    assert client.post("api/undo", json={"version": fresh["version"]}).status_code in (400, 409)
+    assert (shot / "edits.usda").read_bytes() == cli_bytes
+
+
+def test_expression_keys_are_added_and_moved(shot, client):
+    state = client.get("api/state").json()
+    added = client.post("api/edit", json={"version": state["version"], "action": {"type": "expression", "expression": "smileClosed", "start": 0.2, "duration": 0.8}})
+    assert added.status_code == 200, added.text
+    key = next(k for k in added.json()["expressions"] if k["expression"] == "smileClosed" and k["origin"] == "manual")
+    moved = client.post("api/edit", json={"version": added.json()["version"], "action": {"type": "moveExpression", "key": key["name"], "start": 0.5}})
+    assert moved.status_code == 200, moved.text
+    assert next(k for k in moved.json()["expressions"] if k["name"] == key["name"])["start"] == pytest.approx(0.5)
+    assert f'"{key["name"]}"' in (shot / "edits.usda").read_text()
+
+
+def test_the_face_is_sent_as_glb_with_morph_targets(client):
+    import pygltflib
+
+    reply = client.get("api/face.glb")
+    assert reply.status_code == 200 and reply.content[:4] == b"glTF"
+    gltf = pygltflib.GLTF2.load_from_bytes(reply.content)
+    names = {n for mesh in gltf.meshes for n in (mesh.extras or {}).get("targetNames", [])}
+    assert set(client.get("api/state").json()["channels"]) <= names
+    assert not gltf.animations
+
+
+def test_the_command_prints_a_working_url(shot):
+    process = subprocess.Popen([*usdface_command(), "studio", str(shot), "--no-browser"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = process.stdout.readline()
+        assert line.startswith("usdface studio: http://localhost:"), line
+        url = line.split(": ", 1)[1].strip()
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                assert httpx.get(f"{url}api/state", timeout=30).status_code == 200
+                break
+            except httpx.ConnectError:
+                assert time.monotonic() < deadline
+                time.sleep(0.1)
+        assert "<canvas" in httpx.get(url).text
+    finally:
+        process.terminate()
+        process.wait(timeout=30)
+
+
+def test_only_loopback_is_private():
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.5")
+
+
+def test_a_busy_port_is_a_clear_error(studio, shot):
+    from usdface.errors import OutputError
+
+    with pytest.raises(OutputError, match="cannot listen"):
+        Studio(shot, port=studio.port).start()

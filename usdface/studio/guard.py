@@ -1,0 +1,55 @@
+"""Request checks in front of the studio: the URL token, the Host and the Origin.
+
+The studio listens on the loopback address and answers only requests whose
+path starts with ``/<token>/``, whose ``Host`` header names the server itself
+(a page on another site cannot reach it by rebinding a DNS name), and which
+come from no other origin (no cross-site requests, so no CSRF). POST bodies
+must be JSON, which a plain HTML form cannot send. Everything else gets 403.
+"""
+
+from __future__ import annotations
+
+import secrets
+from collections.abc import Callable, Collection
+
+from starlette.responses import PlainTextResponse
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+
+class Guard:
+    """ASGI middleware: refuse with 403 unless token, Host and Origin are the server's own."""
+
+    def __init__(self, app: ASGIApp, token: str, allowed_hosts: Callable[[], Collection[str]]) -> None:
+        self.app = app
+        self.prefix = f"/{token}"
+        self.allowed_hosts = allowed_hosts
+
+    def refusal(self, scope: Scope) -> str | None:
+        """Why the request is refused, or None when it may pass."""
+        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
+        hosts = set(self.allowed_hosts())
+        if headers.get("host", "").lower() not in hosts:
+            return "unknown Host header"
+        origin = headers.get("origin")
+        if origin is not None and origin.lower() not in {f"http://{h}" for h in hosts}:
+            return "cross-origin request"
+        if headers.get("sec-fetch-site", "same-origin") not in ("same-origin", "none"):
+            return "cross-site request"
+        path: str = scope.get("path", "")
+        head = path[: len(self.prefix)]
+        if not secrets.compare_digest(head.encode(), self.prefix.encode()) or path[len(self.prefix):len(self.prefix) + 1] not in ("", "/"):
+            return "missing or wrong token"
+        if scope.get("method") == "POST" and not headers.get("content-type", "").startswith("application/json"):
+            return "POST bodies must be JSON"
+        return None
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        reason = self.refusal(scope)
+        if reason is not None:
+            await PlainTextResponse(f"403 forbidden: {reason}", status_code=403)(scope, receive, send)
+            return
+        # ASGI: "path" keeps the full path, "root_path" names the mount point.
+        await self.app({**scope, "root_path": scope.get("root_path", "") + self.prefix}, receive, send)

@@ -1,0 +1,253 @@
+"""One shot opened in the studio: its composed state, its edits, undo and redo.
+
+Every change goes through :class:`~usdface.usd.edits.ShotEditor` (or
+:func:`~usdface.usd.edits.revert_edits` for undo and redo) against the
+version of ``edits.usda`` the browser last saw, so a change made underneath
+(a CLI edit, another tab) is refused with
+:class:`~usdface.errors.EditConflictError` instead of being overwritten.
+The history lives as long as the session: each saved edit records the bytes
+of ``edits.usda`` before and after it.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import os
+import threading
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pxr import Sdf, UsdMedia, UsdSkel
+
+from ..errors import EditConflictError, EditError, StageError
+from ..phonemes import phoneme_class
+from ..usd.bake import BakeResult, face_channels
+from ..usd.edits import ShotEditor, edits_version, revert_edits
+from ..usd.shot import ANIM_PRIM, AUDIO_PRIM, ShotPaths, open_shot
+from ..usd.track_prims import ComposedTrack, read_track
+from ..visemes import viseme_set
+from .actions import apply_action
+
+WAVEFORM_RATE = 200  # peak values per second of audio
+
+
+@dataclass(frozen=True)
+class _Step:
+    """One saved change: the bytes of edits.usda before and after it."""
+
+    label: str
+    before: bytes
+    after: bytes
+
+
+class ShotSession:
+    """The studio's view of one shot; every method is safe to call from several threads."""
+
+    def __init__(self, shot: str | os.PathLike[str]) -> None:
+        self.paths = ShotPaths.of(shot)
+        # Held open so the face asset stays in USD's layer cache for every edit and bake.
+        self.stage = open_shot(self.paths.shot)
+        self._lock = threading.RLock()
+        self._undo: list[_Step] = []
+        self._redo: list[_Step] = []
+        self._waveform: dict[str, Any] | None = None
+
+    # -- reading -----------------------------------------------------------
+    def version(self) -> str:
+        """The content hash of edits.usda on disk."""
+        return edits_version(self.paths.shot)
+
+    def audio_path(self) -> Path | None:
+        """The dialogue file the shot's ``/Shot/Audio`` prim points at, if it exists."""
+        prim = self.stage.GetPrimAtPath(AUDIO_PRIM)
+        asset = UsdMedia.SpatialAudio(prim).GetFilePathAttr().Get() if prim else None
+        resolved = Path(asset.resolvedPath) if asset and asset.resolvedPath else None
+        return resolved if resolved is not None and resolved.is_file() else None
+
+    def _refresh(self) -> None:
+        """Pick up layers written by other processes (a CLI edit or bake)."""
+        for path in (self.paths.edits, self.paths.track, self.paths.anim):
+            layer = Sdf.Layer.Find(str(path.resolve()))
+            if layer is not None:
+                layer.Reload()
+
+    def _baked(self) -> tuple[tuple[str, ...], np.ndarray]:
+        prim = self.stage.GetPrimAtPath(ANIM_PRIM)
+        if not prim:
+            raise StageError(f"{self.paths.shot} has no baked animation at {ANIM_PRIM}; run usdface bake")
+        anim = UsdSkel.Animation(prim)
+        channels = tuple(str(n) for n in anim.GetBlendShapesAttr().Get() or ())
+        attribute = anim.GetBlendShapeWeightsAttr()
+        samples = attribute.GetTimeSamples()
+        weights = np.array([np.asarray(attribute.Get(t), dtype=np.float32) for t in samples], dtype=np.float32)
+        return channels, weights.reshape(len(samples), len(channels))
+
+    def state(self) -> dict[str, Any]:
+        """Everything the page shows: track, expressions, words, waveform, weights, version."""
+        with self._lock:
+            self._refresh()
+            channels, weights = self._baked()
+            return self._describe(channels, weights)
+
+    def _describe(self, channels: tuple[str, ...], weights: np.ndarray) -> dict[str, Any]:
+        composed = read_track(self.stage, generated_layer=str(self.paths.track.resolve()))
+        fps = float(self.stage.GetTimeCodesPerSecond())
+        visemes = viseme_set(composed.info.viseme_set)
+        return {
+            "version": self.version(),
+            "shot": self.paths.folder.name,
+            "fps": fps,
+            "duration": composed.info.duration,
+            "frames": int(weights.shape[0]),
+            "visemeSet": visemes.name,
+            "visemes": [{"name": v, "klass": k} for v, k in viseme_classes(visemes.phoneme_to_viseme, visemes.visemes).items()],
+            "markers": _markers(composed),
+            "words": _words(composed),
+            "expressions": [_expression(k) for k in composed.expressions],
+            "expressionNames": _expression_names(composed, face_channels(self.stage)),
+            "orphans": [o.path for o in composed.orphans],
+            "channels": list(channels),
+            "weights": base64.b64encode(np.ascontiguousarray(weights, dtype="<f4").tobytes()).decode("ascii"),
+            "history": {"undo": len(self._undo), "redo": len(self._redo)},
+            "waveform": self.waveform(composed.info.duration),
+        }
+
+    def waveform(self, duration: float) -> dict[str, Any]:
+        """Peak levels of the dialogue, ``WAVEFORM_RATE`` per second, as 0..255."""
+        if self._waveform is None:
+            from ..speech.audio import load_audio
+
+            path = self.audio_path()
+            peaks: list[int] = []
+            if path is not None:
+                audio = load_audio(path)
+                size = max(1, audio.sample_rate // WAVEFORM_RATE)
+                usable = audio.samples[: audio.samples.size // size * size].reshape(-1, size)
+                level = np.abs(usable).max(axis=1) if usable.size else np.zeros(0)
+                top = float(level.max()) if level.size else 0.0
+                peaks = np.round(255 * level / top).astype(int).tolist() if top > 0 else [0] * level.size
+            self._waveform = {"rate": WAVEFORM_RATE, "peaks": peaks, "duration": duration}
+        return self._waveform
+
+    # -- changing ----------------------------------------------------------
+    def edit(self, action: Mapping[str, Any], version: str) -> dict[str, Any]:
+        """Apply one action (see :mod:`usdface.studio.actions`) made against ``version``; save; re-bake."""
+        with self._lock:
+            self._refresh()
+            before = self.paths.edits.read_bytes()
+            try:
+                editor = ShotEditor(self.paths.shot, expected_version=version)
+                label = apply_action(editor, action)
+                result = editor.save()
+            except Exception:
+                self._discard_unsaved()
+                raise
+            self._undo.append(_Step(label, before, self.paths.edits.read_bytes()))
+            self._redo.clear()
+            return self._after(result)
+
+    def undo(self, version: str) -> dict[str, Any]:
+        """Put edits.usda back as it was before the last studio edit."""
+        return self._travel(self._undo, self._redo, version, backwards=True)
+
+    def redo(self, version: str) -> dict[str, Any]:
+        """Apply again the last edit undone."""
+        return self._travel(self._redo, self._undo, version, backwards=False)
+
+    def _travel(self, source: list[_Step], target: list[_Step], version: str, backwards: bool) -> dict[str, Any]:
+        word = "undo" if backwards else "redo"
+        with self._lock:
+            self._refresh()
+            if not source:
+                raise EditError(f"nothing to {word}")
+            step = source[-1]
+            expected = _sha(step.after if backwards else step.before)
+            if version != expected:
+                current = self.version()
+                if current != expected:
+                    source.clear()
+                    target.clear()
+                    raise EditConflictError(
+                        f"edits.usda changed outside the studio; the {word} history before that change was dropped"
+                    )
+                raise EditConflictError("this page is behind edits.usda; reload it first")
+            try:
+                result = revert_edits(self.paths.shot, step.before if backwards else step.after, expected_version=version)
+            except Exception:
+                self._discard_unsaved()
+                raise
+            target.append(source.pop())
+            return self._after(result)
+
+    def _after(self, result: BakeResult) -> dict[str, Any]:
+        self._refresh()
+        return self._describe(tuple(result.channels), np.asarray(result.weights, dtype=np.float32))
+
+    def _discard_unsaved(self) -> None:
+        """Drop in-memory changes to edits.usda left by a refused edit (USD shares open layers)."""
+        layer = Sdf.Layer.Find(str(self.paths.edits.resolve()))
+        if layer is not None:
+            layer.Reload(force=True)
+
+
+def _sha(content: bytes) -> str:
+    return hashlib.sha256(content).hexdigest()
+
+
+def viseme_classes(phoneme_to_viseme: Mapping[str, str], visemes: tuple[str, ...]) -> dict[str, str]:
+    """Each viseme's articulation class: the most common class of the phonemes it shows.
+
+    >>> from usdface.visemes import viseme_set
+    >>> fd10 = viseme_set("fd10")
+    >>> classes = viseme_classes(fd10.phoneme_to_viseme, fd10.visemes)
+    >>> classes["MBP"], classes["sil"]
+    ('plosive', 'silence')
+    """
+    counts: dict[str, Counter[str]] = {v: Counter() for v in visemes}
+    for phoneme, viseme in phoneme_to_viseme.items():
+        counts.setdefault(viseme, Counter())[phoneme_class(phoneme).value] += 1
+    return {v: (c.most_common(1)[0][0] if c else "silence") for v, c in counts.items()}
+
+
+def _markers(composed: ComposedTrack) -> list[dict[str, Any]]:
+    return [
+        {
+            "name": c.marker.name, "viseme": c.marker.viseme, "start": c.marker.start, "duration": c.marker.duration,
+            "phonemes": list(c.marker.phonemes), "word": c.marker.word, "wordIndex": c.marker.word_index,
+            "intensity": c.marker.intensity, "reduction": c.marker.reduction, "reason": c.marker.reason,
+            "active": c.active, "edited": bool(c.edited_in),
+        }
+        for c in composed.markers
+    ]
+
+
+def _words(composed: ComposedTrack) -> list[dict[str, Any]]:
+    """One span per spoken word, from the first to the last of its active markers."""
+    spans: dict[int, dict[str, Any]] = {}
+    for marker in composed.active_markers():
+        if marker.word_index < 0 or not marker.word:
+            continue
+        span = spans.setdefault(marker.word_index, {"index": marker.word_index, "word": marker.word, "start": marker.start, "end": marker.start})
+        span["start"] = min(span["start"], marker.start)
+        span["end"] = max(span["end"], marker.start + marker.duration)
+    return sorted(spans.values(), key=lambda s: s["start"])
+
+
+def _expression(key: Any) -> dict[str, Any]:
+    return {"name": key.name, "expression": key.expression, "start": key.start, "duration": key.duration,
+            "weight": key.weight, "ramp": key.ramp, "origin": key.origin}
+
+
+def _expression_names(composed: ComposedTrack, channels: tuple[str, ...]) -> list[str]:
+    """Expressions a person can add: those on the track plus the usual ones the face can show."""
+    from ..face.recipes import recipes_for_channels
+
+    usual = ("blink", "browRaise", "smileClosed")
+    known = set(channels) | set(recipes_for_channels(channels))
+    names = {k.expression for k in composed.expressions} | {n for n in usual if n in known}
+    return sorted(names)

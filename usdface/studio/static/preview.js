@@ -1,0 +1,95 @@
+// The real-time face: the shot's face asset as glTF morph targets, driven by the baked weights.
+import * as THREE from "./vendor/three-bundle.min.js";
+
+export class Preview {
+  constructor(canvas) {
+    this.canvas = canvas;
+    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+    this.renderer.setPixelRatio(window.devicePixelRatio || 1);
+    this.renderer.outputColorSpace = THREE.SRGBColorSpace;
+    this.scene = new THREE.Scene();
+    this.scene.background = new THREE.Color(0x2a2d33);
+    this.scene.add(new THREE.HemisphereLight(0xffffff, 0x404048, 1.6));
+    const key = new THREE.DirectionalLight(0xffffff, 2.2);
+    key.position.set(0.6, 0.8, 1.0);
+    this.scene.add(key);
+    this.camera3 = new THREE.PerspectiveCamera(25, 1, 0.01, 100);
+    this.controls = new THREE.OrbitControls(this.camera3, canvas);
+    this.controls.enableDamping = false;
+    this.meshes = [];
+    this.frames = 0;
+    this.rendered = 0;
+    new ResizeObserver(() => this.resize()).observe(canvas);
+  }
+
+  async load(url) {
+    const gltf = await new THREE.GLTFLoader().loadAsync(url);
+    this.root = gltf.scene;
+    this.scene.add(this.root);
+    this.root.traverse((object) => {
+      if (object.isMesh && object.morphTargetInfluences) this.meshes.push({ mesh: object, map: [] });
+    });
+    const box = new THREE.Box3().setFromObject(this.root);
+    this.centre = box.getCenter(new THREE.Vector3());
+    this.size = box.getSize(new THREE.Vector3());
+    this.camera("front");
+  }
+
+  summary() {
+    const targets = this.meshes.reduce((n, m) => n + m.mesh.morphTargetInfluences.length, 0);
+    return `${this.meshes.length} meshes, ${targets} morph targets`;
+  }
+
+  // channels: the baked blend-shape names; weights: frames x channels, row-major.
+  setWeights(channels, weights, frames) {
+    const column = new Map(channels.map((name, i) => [name, i]));
+    for (const entry of this.meshes) {
+      const names = Object.keys(entry.mesh.morphTargetDictionary || {});
+      entry.map = [];
+      for (const name of names) {
+        const c = column.get(name);
+        if (c !== undefined) entry.map.push([entry.mesh.morphTargetDictionary[name], c]);
+      }
+    }
+    this.channels = channels.length;
+    this.weights = weights;
+    this.frames = frames;
+  }
+
+  // Show a (fractional) frame: weights blended between the two nearest baked frames.
+  show(frame) {
+    if (!this.weights || this.frames === 0) return;
+    const f = Math.min(Math.max(frame, 0), this.frames - 1);
+    const f0 = Math.floor(f), f1 = Math.min(f0 + 1, this.frames - 1), a = f - f0;
+    const n = this.channels, w = this.weights;
+    for (const { mesh, map } of this.meshes) {
+      const influences = mesh.morphTargetInfluences;
+      for (const [target, c] of map) influences[target] = w[f0 * n + c] * (1 - a) + w[f1 * n + c] * a;
+    }
+    this.renderer.render(this.scene, this.camera3);
+    this.rendered += 1;
+  }
+
+  camera(name) {
+    if (!this.centre) return;
+    const height = Math.max(this.size.y, this.size.x);
+    const distance = (height * 0.62) / Math.tan(THREE.MathUtils.degToRad(this.camera3.fov / 2));
+    const angle = name === "threeQuarter" ? THREE.MathUtils.degToRad(35) : 0;
+    this.camera3.position.set(
+      this.centre.x + Math.sin(angle) * distance, this.centre.y + height * 0.02, this.centre.z + Math.cos(angle) * distance,
+    );
+    this.controls.target.copy(this.centre);
+    this.camera3.near = distance / 50;
+    this.camera3.far = distance * 50;
+    this.camera3.updateProjectionMatrix();
+    this.controls.update();
+  }
+
+  resize() {
+    const { clientWidth: w, clientHeight: h } = this.canvas;
+    if (!w || !h) return;
+    this.renderer.setSize(w, h, false);
+    this.camera3.aspect = w / h;
+    this.camera3.updateProjectionMatrix();
+  }
+}

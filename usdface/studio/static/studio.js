@@ -1,0 +1,465 @@
+// usdface studio: the Viseme Track timeline, its edits, playback and the face preview.
+import { Preview } from "./preview.js";
+
+const $ = (id) => document.getElementById(id);
+const EDGE_PX = 6;
+const S = {
+  state: null, weights: null, pps: 400, time: 0, playing: false, clockOrigin: 0,
+  selected: null, drag: null, busy: false, audio: new Audio(), audioReady: false, preview: null,
+  lastEdit: null, message: "", sequence: 0,
+};
+
+// ---------------------------------------------------------------- server
+async function api(path, body) {
+  const init = body === undefined ? {} : {
+    method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body),
+  };
+  const response = await fetch(`api/${path}`, init);
+  const data = await response.json();
+  return { status: response.status, data };
+}
+
+function decodeWeights(state) {
+  const bytes = Uint8Array.from(atob(state.weights), (c) => c.charCodeAt(0));
+  return new Float32Array(bytes.buffer);
+}
+
+function adopt(state) {
+  S.state = state;
+  S.weights = decodeWeights(state);
+  if (S.preview) S.preview.setWeights(state.channels, S.weights, state.frames);
+  if (S.selected && !findMarker(S.selected) && !findKey(S.selected)) S.selected = null;
+  $("undo").disabled = state.history.undo === 0;
+  $("redo").disabled = state.history.redo === 0;
+  render();
+}
+
+function say(text, error = false) {
+  S.message = text;
+  $("message").textContent = text;
+  $("message").classList.toggle("error", error);
+}
+
+async function send(path, body, label) {
+  if (S.busy) return;
+  S.busy = true;
+  const began = performance.now();
+  try {
+    const { status, data } = await api(path, { version: S.state.version, ...body });
+    if (status === 200) {
+      adopt(data);
+      $("conflict").hidden = true;
+      await new Promise((resolve) => requestAnimationFrame(() => { drawFace(); resolve(); }));
+      const ms = performance.now() - began;
+      S.lastEdit = { seq: ++S.sequence, status, version: data.version, ms, label };
+      say(`saved: ${label} (${ms.toFixed(0)} ms)`);
+    } else {
+      if (status === 409) $("conflict").hidden = false;
+      S.lastEdit = { seq: ++S.sequence, status, error: data.error, label };
+      say(data.error || `refused (${status})`, true);
+      render();
+    }
+  } catch (error) {
+    S.lastEdit = { seq: ++S.sequence, status: 0, error: String(error), label };
+    say(`the studio server did not answer: ${error}`, true);
+  } finally {
+    S.busy = false;
+  }
+}
+
+const edit = (action, label) => send("edit", { action }, label);
+
+async function reload() {
+  const { status, data } = await api("state");
+  if (status !== 200) { say(data.error, true); return; }
+  adopt(data);
+  $("conflict").hidden = true;
+  say("reloaded from disk");
+}
+
+// ---------------------------------------------------------------- time
+const fps = () => S.state.fps;
+const lastFrame = () => S.state.frames - 1;
+const frameOf = (t) => Math.min(lastFrame(), Math.max(0, Math.round(t * fps())));
+
+function seek(t) {
+  S.time = Math.min(Math.max(0, t), lastFrame() / fps());
+  if (S.audioReady) S.audio.currentTime = S.time;
+  S.clockOrigin = performance.now() - S.time * 1000;
+  drawPlayhead();
+}
+
+async function togglePlay() {
+  if (S.playing) {
+    S.playing = false;
+    S.audio.pause();
+    return;
+  }
+  if (S.time >= lastFrame() / fps()) seek(0);
+  S.playing = true;
+  S.clockOrigin = performance.now() - S.time * 1000;
+  S.audioClock = false;
+  if (S.audioReady) {
+    S.audio.currentTime = S.time;
+    try { await S.audio.play(); S.audioClock = true; } catch (error) { say(`audio cannot play here (${error.name}); the face plays on its own clock`); }
+  }
+}
+
+function tick() {
+  if (S.state) {
+    if (S.playing) {
+      S.time = S.audioClock && !S.audio.paused ? S.audio.currentTime : (performance.now() - S.clockOrigin) / 1000;
+      if (S.time >= lastFrame() / fps()) { S.time = lastFrame() / fps(); S.playing = false; S.audio.pause(); }
+      followPlayhead();
+    }
+    drawPlayhead();
+    drawFace();
+  }
+  requestAnimationFrame(tick);
+}
+
+function drawFace() {
+  if (S.preview && S.weights) S.preview.show(S.time * fps());
+}
+
+// ---------------------------------------------------------------- drawing
+const x = (t) => t * S.pps;
+const content = () => $("content");
+
+function render() {
+  if (!S.state) return;
+  content().style.width = `${Math.ceil(x(S.state.duration)) + 40}px`;
+  renderWords();
+  renderPhonemes();
+  renderMarkers();
+  renderKeys();
+  renderInspector();
+  drawCanvases();
+  drawPlayhead();
+}
+
+function block(row, start, duration, html, classes, title) {
+  const el = document.createElement("div");
+  el.className = `block ${classes}`;
+  el.style.left = `${x(start)}px`;
+  el.style.width = `${Math.max(2, x(duration) - 1)}px`;
+  el.innerHTML = html;
+  if (title) el.title = title;
+  row.appendChild(el);
+  return el;
+}
+
+const esc = (s) => String(s).replace(/[&<>"]/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" })[c]);
+
+function renderWords() {
+  const row = $("row-words");
+  row.replaceChildren();
+  for (const w of S.state.words) block(row, w.start, w.end - w.start, esc(w.word), "word", `word ${w.index}: ${w.word}`);
+}
+
+function renderPhonemes() {
+  // Phonemes merged into one marker have no times of their own: they share its span evenly.
+  const row = $("row-phonemes");
+  row.replaceChildren();
+  for (const m of S.state.markers) {
+    if (!m.active || m.phonemes.length === 0) continue;
+    const share = m.duration / m.phonemes.length;
+    m.phonemes.forEach((p, i) => block(row, m.start + i * share, share, esc(p), "phoneme", `${p} (${m.name})`));
+  }
+}
+
+const klass = (viseme) => (S.state.visemes.find((v) => v.name === viseme) || { klass: "silence" }).klass;
+
+function renderMarkers() {
+  const row = $("row-visemes");
+  row.replaceChildren();
+  for (const m of S.state.markers) {
+    const classes = ["marker", `klass-${klass(m.viseme)}`];
+    if (!m.active) classes.push("deleted");
+    if (m.reduction === "dropped") classes.push("dropped");
+    if (m.edited) classes.push("edited");
+    if (S.selected === m.name) classes.push("selected");
+    const why = m.reduction === "dropped" ? `dropped: ${m.reason}` : m.reason;
+    const title = `${m.name}: ${m.viseme} [${m.phonemes.join(" ")}] ${m.start.toFixed(3)} s + ${m.duration.toFixed(3)} s` +
+      `${m.active ? "" : " (deleted)"}${why ? ` \u2014 ${why}` : ""}${m.edited ? " (edited)" : ""}`;
+    const el = block(row, m.start, m.duration, `<span class="vis">${esc(m.viseme)}</span><span class="ph">${esc(m.phonemes.join(" "))}</span>`, classes.join(" "), title);
+    el.dataset.name = m.name;
+    el.addEventListener("mousedown", (event) => beginDrag(event, el, m, "marker"));
+  }
+}
+
+function renderKeys() {
+  const row = $("row-expressions");
+  row.replaceChildren();
+  for (const k of S.state.expressions) {
+    const classes = ["key", k.expression, k.origin, S.selected === k.name ? "selected" : ""].join(" ");
+    const el = block(row, k.start, k.duration, esc(k.expression), classes, `${k.name}: ${k.expression} weight ${k.weight} (${k.origin})`);
+    el.dataset.name = k.name;
+    el.addEventListener("mousedown", (event) => beginDrag(event, el, k, "key"));
+  }
+}
+
+function visibleRange() {
+  const scroller = $("scroller");
+  return { left: scroller.scrollLeft, width: scroller.clientWidth };
+}
+
+function prepareCanvas(canvas, left, width) {
+  const ratio = window.devicePixelRatio || 1;
+  canvas.style.left = `${left}px`;
+  canvas.style.width = `${width}px`;
+  canvas.width = Math.round(width * ratio);
+  canvas.height = Math.round(canvas.clientHeight * ratio);
+  const g = canvas.getContext("2d");
+  g.setTransform(ratio, 0, 0, ratio, 0, 0);
+  g.clearRect(0, 0, width, canvas.clientHeight);
+  return g;
+}
+
+function drawCanvases() {
+  const { left, width } = visibleRange();
+  const t0 = left / S.pps;
+  const t1 = (left + width) / S.pps;
+  // ruler: seconds on top, frames below
+  const ruler = $("ruler");
+  const g = prepareCanvas(ruler, left, width);
+  g.fillStyle = "#2f333a"; g.fillRect(0, 0, width, 30);
+  const steps = [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5, 10, 30, 60];
+  const step = steps.find((s) => s * S.pps >= 60) || 60;
+  g.fillStyle = "#c8ccd4"; g.strokeStyle = "#6b7280"; g.font = "10px system-ui"; g.lineWidth = 1;
+  for (let t = Math.floor(t0 / step) * step; t <= t1; t += step) {
+    const px = x(t) - left;
+    g.beginPath(); g.moveTo(px + 0.5, 0); g.lineTo(px + 0.5, 30); g.stroke();
+    g.fillText(`${+t.toFixed(2)} s`, px + 3, 11);
+  }
+  const frameStep = [1, 2, 5, 10, 25, 50, 100, 250].find((n) => (n / fps()) * S.pps >= 40) || 500;
+  g.fillStyle = "#8a8f98";
+  for (let f = Math.floor((t0 * fps()) / frameStep) * frameStep; f / fps() <= t1; f += frameStep) {
+    const px = x(f / fps()) - left;
+    g.fillRect(px, 22, 1, 8);
+    g.fillText(`${f}`, px + 2, 27);
+  }
+  // waveform
+  const wave = $("wave");
+  const w = prepareCanvas(wave, left, width);
+  w.fillStyle = "#20242a"; w.fillRect(0, 0, width, 60);
+  const { rate, peaks } = S.state.waveform;
+  w.fillStyle = "#5fa8d3";
+  for (let px = 0; px < width; px++) {
+    const a = Math.floor(((left + px) / S.pps) * rate);
+    const b = Math.max(a + 1, Math.floor(((left + px + 1) / S.pps) * rate));
+    let peak = 0;
+    for (let i = a; i < b && i < peaks.length; i++) peak = Math.max(peak, peaks[i]);
+    const h = (peak / 255) * 28;
+    w.fillRect(px, 30 - h, 1, Math.max(1, 2 * h));
+  }
+}
+
+function drawPlayhead() {
+  if (!S.state) return;
+  $("playhead").style.left = `${x(S.time)}px`;
+  $("clock").textContent = `${S.time.toFixed(3)} s \u00b7 frame ${frameOf(S.time)}`;
+  $("play").innerHTML = S.playing ? "&#10074;&#10074; Pause" : "&#9654; Play";
+}
+
+function followPlayhead() {
+  const scroller = $("scroller");
+  const px = x(S.time);
+  if (px < scroller.scrollLeft || px > scroller.scrollLeft + scroller.clientWidth - 20) {
+    scroller.scrollLeft = Math.max(0, px - 40);
+  }
+}
+
+// ---------------------------------------------------------------- inspector
+const findMarker = (name) => S.state.markers.find((m) => m.name === name);
+const findKey = (name) => S.state.expressions.find((k) => k.name === name);
+
+function fillSelect(select, names) {
+  if (select.options.length === names.length) return;
+  select.replaceChildren(...names.map((n) => new Option(n, n)));
+}
+
+function renderInspector() {
+  const names = S.state.visemes.map((v) => v.name);
+  fillSelect($("viseme-select"), names);
+  fillSelect($("insert-viseme"), names);
+  fillSelect($("expression-select"), S.state.expressionNames);
+  const m = S.selected && findMarker(S.selected);
+  $("marker-controls").hidden = !m;
+  if (!m) {
+    const k = S.selected && findKey(S.selected);
+    $("marker-info").innerHTML = k ? `<b>${esc(k.name)}</b>: ${esc(k.expression)} ${k.start.toFixed(3)} s + ${k.duration.toFixed(3)} s, weight ${k.weight} (${k.origin})`
+      : "Click a block on the viseme row.";
+    return;
+  }
+  $("marker-info").innerHTML = `<b>${esc(m.name)}</b> ${esc(m.viseme)} [${esc(m.phonemes.join(" "))}] word \u201c${esc(m.word)}\u201d<br>` +
+    `${m.start.toFixed(3)} s + ${m.duration.toFixed(3)} s \u00b7 ${esc(m.reduction)}${m.active ? "" : " \u00b7 deleted"}${m.edited ? " \u00b7 edited" : ""}` +
+    (m.reason ? `<br><span class="reason">${esc(m.reason)}</span>` : "");
+  $("viseme-select").value = m.viseme;
+  $("intensity").value = m.intensity;
+  $("intensity-value").textContent = m.intensity.toFixed(2);
+  $("delete").disabled = !m.active;
+  $("restore").disabled = m.active && m.reduction !== "dropped";
+}
+
+// ---------------------------------------------------------------- dragging
+function beginDrag(event, el, item, kind) {
+  if (event.button !== 0) return;
+  event.preventDefault();
+  event.stopPropagation();
+  if (document.activeElement && document.activeElement !== document.body) document.activeElement.blur();
+  S.selected = item.name;
+  const offset = event.clientX - el.getBoundingClientRect().left;
+  const width = el.getBoundingClientRect().width;
+  const mode = offset <= EDGE_PX ? "start" : offset >= width - EDGE_PX ? "end" : "move";
+  S.drag = { el, item, kind, mode, x0: event.clientX, moved: false };
+  renderMarkersSelection();
+}
+
+function renderMarkersSelection() {
+  for (const el of document.querySelectorAll(".marker, .key")) el.classList.toggle("selected", el.dataset.name === S.selected);
+  renderInspector();
+}
+
+function dragTimes(d, event) {
+  const dt = (event.clientX - d.x0) / S.pps;
+  const start = d.item.start, end = d.item.start + d.item.duration;
+  const round = (t) => Math.round(t * 1000) / 1000;
+  if (d.mode === "move") return { start: round(Math.max(0, start + dt)), duration: d.item.duration };
+  if (d.mode === "start") { const s = round(Math.min(end - 0.005, Math.max(0, start + dt))); return { start: s, duration: end - s }; }
+  return { start, duration: round(Math.max(0.005, d.item.duration + dt)) };
+}
+
+window.addEventListener("mousemove", (event) => {
+  const d = S.drag;
+  if (!d) return;
+  if (Math.abs(event.clientX - d.x0) > 2) d.moved = true;
+  if (!d.moved) return;
+  const { start, duration } = dragTimes(d, event);
+  d.el.style.left = `${x(start)}px`;
+  d.el.style.width = `${Math.max(2, x(duration) - 1)}px`;
+});
+
+window.addEventListener("mouseup", (event) => {
+  const d = S.drag;
+  if (!d) return;
+  S.drag = null;
+  if (!d.moved) return;
+  const { start, duration } = dragTimes(d, event);
+  const action = d.kind === "marker" ? { type: "retime", marker: d.item.name, trim: $("trim").checked }
+    : { type: "moveExpression", key: d.item.name };
+  if (d.mode !== "end") action.start = start;
+  if (d.mode !== "move") action.duration = duration;
+  edit(action, `${d.mode === "move" ? "move" : "retime"} ${d.item.name}`);
+});
+
+// ---------------------------------------------------------------- controls
+function seekFromCanvas(event) {
+  const rect = $("scroller").getBoundingClientRect();
+  seek((event.clientX - rect.left + $("scroller").scrollLeft) / S.pps);
+  drawFace();
+}
+
+function zoom(factor) {
+  const scroller = $("scroller");
+  const centre = (scroller.scrollLeft + scroller.clientWidth / 2) / S.pps;
+  S.pps = Math.min(4000, Math.max(20, S.pps * factor));
+  render();
+  scroller.scrollLeft = Math.max(0, centre * S.pps - scroller.clientWidth / 2);
+  drawCanvases();
+}
+
+function deleteSelected() {
+  const m = S.selected && findMarker(S.selected);
+  if (m && m.active) edit({ type: "delete", marker: m.name }, `delete ${m.name}`);
+}
+
+function bindControls() {
+  $("play").onclick = togglePlay;
+  $("zoom-in").onclick = () => zoom(1.5);
+  $("zoom-out").onclick = () => zoom(1 / 1.5);
+  $("undo").onclick = () => send("undo", {}, "undo");
+  $("redo").onclick = () => send("redo", {}, "redo");
+  $("reload").onclick = reload;
+  $("ruler").addEventListener("mousedown", seekFromCanvas);
+  $("wave").addEventListener("mousedown", seekFromCanvas);
+  $("scroller").addEventListener("scroll", drawCanvases);
+  $("scroller").addEventListener("wheel", (event) => {
+    if (event.ctrlKey) { event.preventDefault(); zoom(event.deltaY < 0 ? 1.25 : 0.8); }
+  }, { passive: false });
+  $("delete").onclick = deleteSelected;
+  $("restore").onclick = () => edit({ type: "restore", marker: S.selected }, `restore ${S.selected}`);
+  $("viseme-select").onchange = (e) => edit({ type: "replace", marker: S.selected, viseme: e.target.value }, `replace ${S.selected}`);
+  $("intensity").oninput = (e) => { $("intensity-value").textContent = (+e.target.value).toFixed(2); };
+  $("intensity").onchange = (e) => edit({ type: "intensity", marker: S.selected, value: +e.target.value }, `intensity of ${S.selected}`);
+  $("insert").onclick = () => edit({
+    type: "insert", viseme: $("insert-viseme").value, start: Math.round(S.time * 1000) / 1000,
+    duration: +$("insert-duration").value, trim: $("trim").checked,
+  }, `insert ${$("insert-viseme").value}`);
+  $("add-expression").onclick = () => edit({
+    type: "expression", expression: $("expression-select").value, start: Math.round(S.time * 1000) / 1000,
+    duration: +$("expression-duration").value,
+  }, `add ${$("expression-select").value}`);
+  for (const button of document.querySelectorAll("[data-camera]")) button.onclick = () => S.preview && S.preview.camera(button.dataset.camera);
+  window.addEventListener("keydown", (event) => {
+    if (event.target.closest("input, select")) return;
+    const mod = event.ctrlKey || event.metaKey;
+    if (event.code === "Space") { event.preventDefault(); togglePlay(); }
+    else if (event.key === "ArrowRight" || event.key === "ArrowLeft") {
+      event.preventDefault();
+      S.playing = false; S.audio.pause();
+      seek((frameOf(S.time) + (event.key === "ArrowRight" ? 1 : -1)) / fps());
+    } else if (event.key === "Delete" || event.key === "Backspace") { event.preventDefault(); deleteSelected(); }
+    else if (mod && event.key.toLowerCase() === "z") { event.preventDefault(); send(event.shiftKey ? "redo" : "undo", {}, event.shiftKey ? "redo" : "undo"); }
+    else if (mod && event.key.toLowerCase() === "y") { event.preventDefault(); send("redo", {}, "redo"); }
+  });
+}
+
+async function loadAudio() {
+  const response = await fetch("api/audio");
+  if (!response.ok) { say("the shot has no audio file"); return; }
+  S.audio.src = URL.createObjectURL(await response.blob());
+  S.audio.preload = "auto";
+  S.audioReady = true;
+}
+
+async function loadFace() {
+  try {
+    S.preview = new Preview($("face"));
+    await S.preview.load("api/face.glb");
+    S.preview.setWeights(S.state.channels, S.weights, S.state.frames);
+    $("face-status").textContent = S.preview.summary();
+  } catch (error) {
+    $("face-status").textContent = `no 3D preview: ${error.message || error}`;
+    S.preview = null;
+  }
+}
+
+async function main() {
+  bindControls();
+  const { status, data } = await api("state");
+  if (status !== 200) { say(data.error, true); return; }
+  $("shot-name").textContent = data.shot;
+  document.title = `${data.shot} \u2014 usdface studio`;
+  adopt(data);
+  await Promise.all([loadAudio(), loadFace()]);
+  requestAnimationFrame(tick);
+  window.usdfaceStudio.ready = true;
+}
+
+// What the page exposes for scripting and tests: state, the clock and the last edit.
+window.usdfaceStudio = {
+  ready: false,
+  get state() { return S.state; },
+  get time() { return S.time; },
+  get frame() { return S.state ? frameOf(S.time) : 0; },
+  get lastEdit() { return S.lastEdit; },
+  get message() { return S.message; },
+  get preview() { return S.preview; },
+  get pixelsPerSecond() { return S.pps; },
+  seekFrame(frame) { seek(frame / fps()); drawFace(); },
+  play: togglePlay,
+  get playing() { return S.playing; },
+};
+
+main();
