@@ -20,6 +20,7 @@ from . import interchange as _interchange
 from . import render as _render
 from . import phonemes as _phonemes
 from . import shot as _shot
+from . import studio as _studio
 
 app = typer.Typer(
     name="usdface",
@@ -37,6 +38,7 @@ app.command("sync")(_shot.sync)
 app.command("track")(_shot.track)
 app.command("bake")(_shot.bake)
 app.add_typer(_shot.edit_app, name="edit")
+app.command("studio")(_studio.studio)
 app.command("export")(_interchange.export)
 app.command("import")(_interchange.import_)
 
