@@ -15,6 +15,7 @@ import typer
 from .. import __version__
 from ..errors import UsdFaceError
 from . import env as _env
+from . import batch as _batch
 from . import face as _face
 from . import interchange as _interchange
 from . import render as _render
@@ -41,6 +42,7 @@ app.add_typer(_shot.edit_app, name="edit")
 app.command("studio")(_studio.studio)
 app.command("export")(_interchange.export)
 app.command("import")(_interchange.import_)
+app.command("batch")(_batch.batch)
 
 
 def _version(value: bool) -> None:
