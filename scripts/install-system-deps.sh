@@ -4,7 +4,7 @@
 # the missing packages and exits non-zero so the caller can stop early.
 set -euo pipefail
 
-packages=(espeak-ng libespeak-ng1 flite libllvm19 ffmpeg pocketsphinx-testdata)
+packages=(espeak-ng libespeak-ng1 flite libllvm19 ffmpeg pocketsphinx-testdata chromium)
 
 missing=()
 for pkg in "${packages[@]}"; do
