@@ -1,0 +1,96 @@
+"""`usdface batch` over a manifest of recorded lines vs running `usdface sync` once per line as a process.
+
+The lines are short English sentences (one to two seconds each) spoken by
+the project's TTS (``usdface.speech.synthesize``, espeak-ng), cached under
+``benchmarks/.cache/batch/`` with their transcripts. Every row is a ``sync``
+row (recording + transcript -> shot) on the shared built-in face, so both
+sides do the same work per line:
+
+- ``per_process``: ``python -m usdface sync take.wav --transcript ... -o shot``
+  once per line, one after the other (interpreter start, imports, decoder
+  loading and the built-in face written into each shot, every time);
+- ``batch_wN``: one ``python -m usdface batch manifest.csv -o out --workers N``
+  process (workers keep the decoder warm; the built-in face is written once).
+
+``audio_per_wall`` is seconds of dialogue per second of wall time (higher is
+faster); ``speedup`` is the per-process wall time over the batch's, measured
+in the same run. ``quick=True`` uses 6 lines instead of 24.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from .harness import HERE, Row
+
+CACHE = HERE / ".cache" / "batch"
+SENTENCES = (
+    "Move the blue map.", "Hello there, Mike.", "We leave at dawn.", "Put it on the table.",
+    "Nobody saw the fox.", "Turn left at the bridge.", "That is my coat.", "Bring two cups of tea.",
+)
+
+
+def _lines(count: int) -> list[tuple[Path, str, float]]:
+    """(wav, transcript, seconds) of ``count`` cached lines."""
+    from usdface.speech import synthesize
+
+    CACHE.mkdir(parents=True, exist_ok=True)
+    lines = []
+    for number in range(count):
+        text = SENTENCES[number % len(SENTENCES)]
+        rate = 150 + 15 * (number // len(SENTENCES))
+        key = hashlib.sha256(f"{text}|{rate}".encode()).hexdigest()[:12]
+        wav = CACHE / f"line-{key}.wav"
+        if not wav.is_file():
+            synthesize(text, wav, rate=rate)
+        import soundfile
+
+        lines.append((wav, text, float(soundfile.info(str(wav)).duration)))
+    return lines
+
+
+def _usdface(*args: str) -> list[str]:
+    return [sys.executable, "-m", "usdface", *args]
+
+
+def _run(command: list[str]) -> float:
+    started = time.perf_counter()
+    subprocess.run(command, check=True, capture_output=True, env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    return time.perf_counter() - started
+
+
+def run(quick: bool) -> list[Row]:
+    lines = _lines(6 if quick else 24)
+    audio = sum(seconds for _, _, seconds in lines)
+    work = Path(tempfile.mkdtemp(prefix="usdface-bench-batch-"))
+    try:
+        per_process = sum(_run(_usdface("sync", str(wav), "--transcript", text, "-o", str(work / "single" / f"l{n:03d}")))
+                          for n, (wav, text, _) in enumerate(lines))
+        manifest = work / "lines.csv"
+        with manifest.open("w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(["name", "audio", "transcript"])
+            writer.writerows([f"l{n:03d}", str(wav), text] for n, (wav, text, _) in enumerate(lines))
+        rows = [
+            Row("batch", f"per_process x{len(lines)}", {"audio_s": audio, "wall_s": per_process, "audio_per_wall": audio / per_process},
+                note="usdface sync once per line, sequentially"),
+        ]
+        for workers in (1, 2):
+            wall = _run(_usdface("batch", str(manifest), "-o", str(work / f"batch{workers}"), "--workers", str(workers)))
+            rows.append(Row(
+                "batch", f"batch_w{workers} x{len(lines)}",
+                {"audio_s": audio, "wall_s": wall, "audio_per_wall": audio / wall},
+                {"speedup": per_process / wall},
+                note=f"one usdface batch process, {workers} worker(s), {os.cpu_count()} CPUs",
+            ))
+        return rows
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
