@@ -203,7 +203,7 @@ def test_cli_edit_commands_write_only_edits(shot, run_cli):
     channels, weights = _weights(shot)
     assert weights[int(0.6 * 24), channels.index("smileClosed")] > 0.5
     bad = run_cli("edit", "retime", str(shot.shot), "no_such_marker", "--start", "1", check=False)
-    assert bad.returncode == 1 and "no marker named" in bad.stderr
+    assert bad.returncode == 65 and "no marker named" in bad.stderr
 
 
 def test_the_evaluated_mouth_matches_the_viseme(shot):
@@ -258,8 +258,11 @@ def test_retime_with_trim_shortens_the_neighbour(shot):
     after = {c.marker.name: c.marker for c in _markers(shot).markers}
     assert after[second.name].start == pytest.approx(first.start + first.duration + second.duration / 2)
     assert after[second.name].start + after[second.name].duration == pytest.approx(second.start + second.duration)
+    editor = ShotEditor(shot.shot)
     with pytest.raises(EditError, match="cover all of"):
-        ShotEditor(shot.shot).retime(first.name, duration=5.0, trim=True)
+        editor.retime(first.name, duration=editor.duration - first.start, trim=True)
+    with pytest.raises(EditError, match="within the line"):
+        editor.retime(first.name, duration=5.0, trim=True)
 
 
 def test_sync_aligns_recorded_dialogue_and_references_the_original_file(generated, tmp_path, run_cli):

@@ -48,11 +48,11 @@ def test_audio_with_transcript_file_and_without(run_cli, tmp_path):
 
 def test_errors_are_one_line_messages(run_cli, tmp_path):
     missing = run_cli("phonemes", str(tmp_path / "none.wav"), check=False)
-    assert missing.returncode == 1 and missing.stderr.strip().startswith("usdface: error: audio file not found")
+    assert missing.returncode == 66 and missing.stderr.strip().startswith("usdface: error: audio file not found")
     empty = run_cli("phonemes", "--text", "...", check=False)
-    assert empty.returncode == 1 and "nothing to pronounce" in empty.stderr and len(empty.stderr.strip().splitlines()) == 1
+    assert empty.returncode == 65 and "nothing to pronounce" in empty.stderr and len(empty.stderr.strip().splitlines()) == 1
     voice = run_cli("phonemes", "--text", "hi", "--engine", "flite", "--voice", "zz", check=False)
-    assert voice.returncode == 1 and "no voice" in voice.stderr
+    assert voice.returncode == 64 and "no voice" in voice.stderr
     both = run_cli("phonemes", "x.wav", "--text", "hi", check=False)
     assert both.returncode != 0
 

@@ -2,13 +2,17 @@
 
 A file is written to a temporary sibling in the same directory and renamed
 over the target only once complete, so a crash or a full disk never leaves a
-half-written file where a good one was.
+half-written file where a good one was. Temporary names carry the writer's
+process id (``.<stem>.<pid>.<random>.tmp<suffix>``), so
+:func:`remove_stale_temporaries` can clear those left by a process that was
+killed without touching the files of a writer that is still running.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,13 +20,15 @@ from typing import IO
 
 from .errors import OutputError
 
+_TEMPORARY = re.compile(r"^\.(?P<stem>.*)\.(?P<pid>\d+)\.[^.]+\.tmp(?P<suffix>\.[^.]*)?$")
+
 
 def _temporary_sibling(target: Path) -> Path:
     """Create (and close) an empty temporary file next to ``target``."""
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, name = tempfile.mkstemp(
-            prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent
+            prefix=f".{target.stem}.{os.getpid()}.", suffix=f".tmp{target.suffix}", dir=target.parent
         )
     except OSError as exc:
         raise OutputError(f"cannot write into {target.parent}: {exc.strerror}") from exc
@@ -85,6 +91,45 @@ def atomic_write_bytes(target: str | os.PathLike[str], data: bytes) -> Path:
     with atomic_open(target, "wb") as handle:
         handle.write(data)
     return Path(target)
+
+
+def remove_stale_temporaries(folder: str | os.PathLike[str]) -> list[Path]:
+    """Remove the temporary files in ``folder`` whose writing process no longer runs.
+
+    A process killed in the middle of :func:`atomic_path` leaves its
+    temporary sibling behind (the target itself is untouched). Every writer
+    of a shot folder calls this first; files of live writers are kept.
+
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (folder / ".edits.999999999.abc.tmp.usda").write_text("left by a killed writer")
+    >>> [p.name for p in remove_stale_temporaries(folder)]
+    ['.edits.999999999.abc.tmp.usda']
+    """
+    removed = []
+    try:
+        entries = list(Path(folder).iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        match = _TEMPORARY.match(entry.name)
+        if match and not _process_alive(int(match["pid"])):
+            with contextlib.suppress(OSError):
+                entry.unlink()
+                removed.append(entry)
+    return removed
+
+
+def _process_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except (ProcessLookupError, OverflowError):
+        return False
+    except PermissionError:  # alive, owned by another user
+        return True
+    return True
 
 
 def _umask() -> int:

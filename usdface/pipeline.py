@@ -14,13 +14,15 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import InputFileError
+from .errors import InputFileError, OptionError
 from .expressions import generate_blinks, generate_brow_raises
+from .interpolation import interpolators
+from .textfile import existing_file
 from .track import PhonemeTrack
 from .usd.bake import bake
-from .usd.shot import ShotPaths, inspect_face_asset, prepare_folder, write_shot_layers
+from .usd.shot import SUPPORTED_FPS, ShotPaths, inspect_face_asset, prepare_folder, write_shot_layers
 from .usd.track_prims import TrackInfo, write_track_layer
-from .visemes import markers_from_phonemes, resolve_reduction
+from .visemes import markers_from_phonemes, resolve_reduction, viseme_sets
 
 log = logging.getLogger(__name__)
 
@@ -41,19 +43,55 @@ class ShotOptions:
     expressions: bool = True
     level_articulation: bool = True
 
+    def __post_init__(self) -> None:
+        if self.fps not in SUPPORTED_FPS:
+            raise OptionError(f"fps must be one of {', '.join(map(str, SUPPORTED_FPS))}; got {self.fps}")
+        if self.reduction not in (1, 2, 3, 4):
+            raise OptionError(f"reduction level must be 1-4; got {self.reduction}")
+        if not (isinstance(self.modifier, (int, float)) and 0.0 <= self.modifier <= 1.0):
+            raise OptionError(f"the modifier M must be within 0..1; got {self.modifier}")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise OptionError(f"the seed must be an integer >= 0; got {self.seed}")
+        if self.interpolation not in interpolators():
+            raise OptionError(f"interpolator must be one of {', '.join(interpolators())}; got {self.interpolation!r}")
+        if self.visemes is not None and self.visemes not in viseme_sets():
+            raise OptionError(f"viseme set must be one of {', '.join(viseme_sets())}; got {self.visemes!r}")
+        parse_face(self.face)
+
+
+def parse_face(face: str | os.PathLike[str]) -> int | Path:
+    """The built-in variant (``builtin``, ``builtin:N``) or the asset path a ``--face`` value names.
+
+    >>> parse_face("builtin:2")
+    2
+    >>> parse_face("builtin:abc")
+    Traceback (most recent call last):
+    ...
+    usdface.errors.OptionError: face 'builtin:abc': the built-in variant must be one of 0, 1, 2
+    """
+    name = str(face)
+    if name == BUILTIN or name.startswith(f"{BUILTIN}:"):
+        from .face.builtin import builtin_variants
+
+        count = len(builtin_variants())
+        variant = name.partition(":")[2] if ":" in name else "0"
+        if not (variant.isascii() and variant.isdigit()) or int(variant) >= count:
+            raise OptionError(f"face {name!r}: the built-in variant must be one of {', '.join(map(str, range(count)))}")
+        return int(variant)
+    path = Path(face)
+    if existing_file(name) is None:
+        raise InputFileError(f"face asset {name[:200]} does not exist (use 'builtin', 'builtin:N' or a .usd/.usda/.usdc file)")
+    return path
+
 
 def _face_asset(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
     """The face asset the shot references: the built-in one is (re)written into the shot."""
-    name = str(face)
-    if name == BUILTIN or name.startswith(f"{BUILTIN}:"):
+    parsed = parse_face(face)
+    if isinstance(parsed, int):
         from .face import builtin_face, write_face_asset
 
-        variant = int(name.split(":", 1)[1]) if ":" in name else 0
-        return write_face_asset(builtin_face(variant), paths.builtin_face)
-    path = Path(face)
-    if not path.is_file():
-        raise InputFileError(f"face asset {path} does not exist (use 'builtin' or a .usd/.usda/.usdc file)")
-    return path
+        return write_face_asset(builtin_face(parsed), paths.builtin_face)
+    return parsed
 
 
 def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audio: Path) -> Path:

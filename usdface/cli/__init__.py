@@ -1,14 +1,22 @@
 """The ``usdface`` command line.
 
 Each command group lives in its own module and is added to :data:`app`
-here; ``main`` turns :class:`~usdface.errors.UsdFaceError` into a one-line
-message and exit status 1 instead of a traceback.
+here. ``main`` is the one boundary for errors: a
+:class:`~usdface.errors.UsdFaceError` becomes a one-line message and its
+class's exit status (the table in :mod:`usdface.errors`), Ctrl-C exits with
+130, and anything unexpected prints a short message with the path of a full
+log and exits with 70. ``-vv`` shows tracebacks instead.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
 
 import typer
 
@@ -39,10 +47,10 @@ app.command("sync")(_shot.sync)
 app.command("track")(_shot.track)
 app.command("bake")(_shot.bake)
 app.add_typer(_shot.edit_app, name="edit")
-app.command("studio")(_studio.studio)
 app.command("export")(_interchange.export)
 app.command("import")(_interchange.import_)
 app.command("batch")(_batch.batch)
+app.command("studio")(_studio.studio)
 
 
 def _version(value: bool) -> None:
@@ -57,14 +65,62 @@ def _root(
     verbose: int = typer.Option(0, "--verbose", "-v", count=True, help="More log output (-v info, -vv debug)."),
 ) -> None:
     """Speech to facial animation authored as Pixar USD."""
+    global _verbosity
+    _verbosity = verbose
     level = logging.WARNING - 10 * min(verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
 
 
+EXIT_INTERNAL = 70
+EXIT_INTERRUPTED = 130
+_verbosity = 0
+
+
+def crash_log(exc: BaseException) -> Path:
+    """Write the traceback of an unexpected error to a log file and return its path."""
+    from ..face.cache import cache_dir
+
+    text = f"usdface {__version__}\nargv: {sys.argv!r}\n\n" + "".join(traceback.format_exception(exc))
+    for folder in (cache_dir() / "logs", Path(tempfile.gettempdir())):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            path = folder / f"usdface-crash-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.log"
+            path.write_text(text, encoding="utf-8")
+            return path
+        except OSError:
+            continue
+    return Path("(no writable log folder)")
+
+
+def run(argv: list[str] | None = None) -> int:
+    """Run the command line on ``argv`` (default: ``sys.argv[1:]``) and return its exit status."""
+    global _verbosity
+    _verbosity = 0
+    try:
+        result = app(args=argv, prog_name="usdface", standalone_mode=False)
+        return result if isinstance(result, int) else 0
+    except UsdFaceError as exc:
+        if _verbosity >= 2:
+            traceback.print_exception(exc)
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        typer.echo(f"usdface: error: {message}", err=True)
+        return exc.exit_code
+    except (typer.Abort, KeyboardInterrupt):
+        typer.echo("usdface: interrupted; no partial files were left", err=True)
+        return EXIT_INTERRUPTED
+    except typer.Exit as exc:
+        return exc.exit_code
+    except typer.TyperException as exc:  # usage errors: a missing argument, a bad option value
+        exc.show()
+        return exc.exit_code
+    except Exception as exc:  # the boundary: anything unexpected is a bug, reported with a log
+        if _verbosity >= 2:
+            traceback.print_exception(exc)
+        log_path = crash_log(exc)
+        typer.echo(f"usdface: internal error ({type(exc).__name__}: {str(exc)[:200]}); full log in {log_path}", err=True)
+        return EXIT_INTERNAL
+
+
 def main() -> None:
     """Console-script entry point."""
-    try:
-        app()
-    except UsdFaceError as exc:
-        typer.echo(f"usdface: error: {exc}", err=True)
-        sys.exit(1)
+    sys.exit(run())

@@ -7,35 +7,24 @@ from pathlib import Path
 
 import typer
 
+from . import params
+
 
 class OutputFormat(str, enum.Enum):
     json = "json"
     tsv = "tsv"
 
 
-def _transcript_text(value: str | None) -> str | None:
-    """A transcript given as a file path (read) or as the text itself."""
-    if value is None:
-        return None
-    candidate = Path(value)
-    try:
-        if candidate.is_file():
-            return candidate.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise typer.BadParameter(f"cannot read transcript file {value}: {exc}") from exc
-    return value
-
-
 def phonemes(
     audio: Path | None = typer.Argument(None, help="A recording to align (with --transcript) or recognise.", show_default=False),
     text: str | None = typer.Option(None, "--text", "-t", help="Text to synthesise instead of reading a recording."),
     transcript: str | None = typer.Option(None, "--transcript", help="What the recording says: a text file or the text itself."),
-    engine: str = typer.Option("espeak-ng", "--engine", "-e", help="TTS engine for --text: espeak-ng or flite."),
+    engine: str = typer.Option("espeak-ng", "--engine", "-e", callback=params.engine_value, help="TTS engine for --text: espeak-ng or flite."),
     voice: str | None = typer.Option(None, "--voice", help="TTS voice (see --list-voices)."),
     rate: float | None = typer.Option(None, "--rate", help="Speaking rate in words per minute (80-450)."),
     pitch: float | None = typer.Option(None, "--pitch", help="Pitch 0-100 (50 normal)."),
     volume: float | None = typer.Option(None, "--volume", help="Volume 0-200 (100 normal)."),
-    output: Path | None = typer.Option(None, "--output", "-o", help="Where --text writes its WAV (default: a temporary file)."),
+    output: Path | None = typer.Option(None, "--output", "-o", callback=params.output_file, help="Where --text writes its WAV (default: a temporary file)."),
     output_format: OutputFormat = typer.Option(OutputFormat.json, "--format", "-f", help="json or tsv."),
     list_voices: bool = typer.Option(False, "--list-voices", help="List the voices of --engine and exit."),
 ) -> None:
@@ -59,7 +48,7 @@ def phonemes(
     else:
         if output is not None:
             raise typer.BadParameter("-o/--output goes with --text; a recording is read, not written")
-        track = speech.phonemes_for_audio(audio, _transcript_text(transcript))
+        track = speech.phonemes_for_audio(audio, params.transcript_text(transcript) if transcript is not None else None)
     for warning in track.warnings:
         typer.echo(f"usdface: warning: {warning}", err=True)
     typer.echo(track.to_json() if output_format is OutputFormat.json else track.to_tsv().rstrip("\n"))

@@ -11,6 +11,7 @@ from pathlib import Path
 import typer
 
 from ..errors import EditError
+from . import params
 
 edit_app = typer.Typer(help="Edit a shot's viseme track non-destructively (writes edits.usda only, then re-bakes).", no_args_is_help=True)
 
@@ -23,26 +24,25 @@ class OutputFormat(str, Enum):
 def _options(face: str, fps: int, visemes: str | None, reduction: int, interp: str, modifier: float, seed: int, expressions: bool):
     from ..pipeline import ShotOptions
 
-    if not 0.0 <= modifier <= 1.0:
-        raise typer.BadParameter("the modifier M must be within 0..1", param_hint="--modifier")
     return ShotOptions(face=face, fps=fps, visemes=visemes, reduction=reduction, interpolation=interp, modifier=modifier, seed=seed, expressions=expressions)
 
 
-FACE = typer.Option("builtin", "--face", help="'builtin', 'builtin:N' (a specific built-in head) or a face asset .usd file.")
-FPS = typer.Option(24, "--fps", help="Frames per second: 24, 25, 30, 48 or 60.")
-VISEMES = typer.Option(None, "--visemes", help="Viseme set (fd16, fd10, madsen4, sapi22, oculus15, polly, preston_blair, rhubarb); default from --reduction.")
+FACE = typer.Option("builtin", "--face", callback=params.face_value, help="'builtin', 'builtin:N' (a specific built-in head, N = 0, 1, 2) or a face asset .usd file.")
+FPS = typer.Option(24, "--fps", callback=params.fps_value, help="Frames per second: 24, 25, 30, 48 or 60.")
+VISEMES = typer.Option(None, "--visemes", callback=params.viseme_set_value, help="Viseme set (fd16, fd10, madsen4, sapi22, oculus15, polly, preston_blair, rhubarb); default from --reduction.")
 REDUCTION = typer.Option(3, "--reduction", min=1, max=4, help="Reduction level 1-4 (1: fd16, 2: fd10, 3: fd10 + dropping rules, 4: madsen4).")
-INTERP = typer.Option("linear", "--interp", help="Interpolator (see usdface.interpolation.interpolators()).")
-MODIFIER = typer.Option(1.0, "--modifier", help="Global articulation modifier M, 0..1.")
-SEED = typer.Option(0, "--seed", help="Seed of the generated blinks and brow raises.")
+INTERP = typer.Option("linear", "--interp", callback=params.interpolator_value, help="Interpolator: linear or cohen_massaro.")
+MODIFIER = typer.Option(1.0, "--modifier", min=0.0, max=1.0, help="Global articulation modifier M, 0..1.")
+SEED = typer.Option(0, "--seed", min=0, help="Seed (>= 0) of the generated blinks and brow raises.")
 EXPRESSIONS = typer.Option(True, "--expressions/--no-expressions", help="Generate blinks and brow raises.")
-OUT = typer.Option(..., "-o", "--out", help="The shot folder to create or update.")
+OUT = typer.Option(..., "-o", "--out", callback=params.output_folder, help="The shot folder to create or update.")
+ENGINE = typer.Option("espeak-ng", "--engine", callback=params.engine_value, help="Speech synthesiser: espeak-ng or flite.")
 
 
 def speak(
     text: str = typer.Argument(..., help="The line to say."),
     out: Path = OUT,
-    engine: str = typer.Option("espeak-ng", "--engine", help="Speech synthesiser: espeak-ng or flite."),
+    engine: str = ENGINE,
     voice: str | None = typer.Option(None, "--voice", help="Voice of the engine."),
     face: str = FACE, fps: int = FPS, visemes: str | None = VISEMES, reduction: int = REDUCTION,
     interp: str = INTERP, modifier: float = MODIFIER, seed: int = SEED, expressions: bool = EXPRESSIONS,
@@ -64,8 +64,8 @@ def sync(
     """Time recorded AUDIO and author its lip-sync shot in OUT (edits.usda is kept)."""
     from ..pipeline import sync as run
 
-    if transcript is not None and Path(transcript).is_file():
-        transcript = Path(transcript).read_text(encoding="utf-8")
+    if transcript is not None:
+        transcript = params.transcript_text(transcript)
     shot = run(audio, out, transcript=transcript, options=_options(face, fps, visemes, reduction, interp, modifier, seed, expressions))
     typer.echo(str(shot))
 

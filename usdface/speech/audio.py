@@ -19,11 +19,16 @@ import numpy as np
 import soundfile
 import soxr
 
-from ..errors import AudioError
+from ..errors import AudioError, InputLimitError
 
 log = logging.getLogger(__name__)
 
 SAMPLE_RATE = 16_000
+# The sample rates read (a header outside this range is corrupt or not speech).
+MIN_SAMPLE_RATE = 8_000
+MAX_SAMPLE_RATE = 192_000
+# The longest recording read, in seconds: 3 hours.
+MAX_DURATION_S = 3 * 3600.0
 _DITHER_SEED = 16_000
 _BLOCK_FRAMES = 1 << 16
 
@@ -69,8 +74,11 @@ def pcm16(samples: np.ndarray) -> bytes:
 def load_audio(path: str | os.PathLike[str]) -> Audio:
     """Read any common audio file as 16 kHz mono float32.
 
-    Raises :class:`~usdface.errors.AudioError` when the file is missing,
-    empty, unreadable or corrupt, or holds no samples.
+    Raises :class:`~usdface.errors.AudioError` when the file is missing, empty,
+    unreadable or corrupt, holds no samples, has a sample rate outside
+    :data:`MIN_SAMPLE_RATE`..:data:`MAX_SAMPLE_RATE`, and
+    :class:`~usdface.errors.InputLimitError` when it is longer than
+    :data:`MAX_DURATION_S`.
     """
     path = Path(path)
     if not path.is_file():
@@ -80,6 +88,7 @@ def load_audio(path: str | os.PathLike[str]) -> Audio:
     try:
         with soundfile.SoundFile(path) as handle:
             rate, channels, frames = handle.samplerate, handle.channels, handle.frames
+            _check_header(path, rate, frames)
             samples = _read_resampled(handle, rate)
     except (soundfile.LibsndfileError, RuntimeError, ValueError) as exc:
         raise AudioError(f"cannot read audio file {path}: {exc}") from exc
@@ -90,6 +99,19 @@ def load_audio(path: str | os.PathLike[str]) -> Audio:
     duration = frames / rate if frames > 0 else samples.size / SAMPLE_RATE
     log.debug("read %s: %d Hz, %d channel(s), %.3f s", path, rate, channels, duration)
     return Audio(samples, SAMPLE_RATE, rate, channels, duration, path)
+
+
+def _check_header(path: Path, rate: int, frames: int) -> None:
+    if not MIN_SAMPLE_RATE <= rate <= MAX_SAMPLE_RATE:
+        raise AudioError(
+            f"{path} says its sample rate is {rate:,} Hz; usdface reads {MIN_SAMPLE_RATE:,} to {MAX_SAMPLE_RATE:,} Hz "
+            "(the header may be corrupt: resave the file)"
+        )
+    if frames / rate > MAX_DURATION_S:
+        raise InputLimitError(
+            f"{path} is {frames / rate / 3600:.1f} hours long; usdface reads recordings of at most "
+            f"{MAX_DURATION_S / 3600:g} hours: split it into scenes"
+        )
 
 
 def from_samples(samples: np.ndarray, sample_rate: int, path: Path | None = None) -> Audio:
@@ -174,8 +196,8 @@ def loudness_envelope(audio: Audio, fps: float) -> np.ndarray:
     >>> env.shape, float(env.max())
     ((25,), 0.0)
     """
-    if fps <= 0:
-        raise ValueError(f"fps must be positive, got {fps}")
+    if not (math.isfinite(fps) and fps > 0):
+        raise AudioError(f"the loudness envelope needs a positive frame rate; got {fps}")
     levels = frame_levels_db(audio.samples, audio.sample_rate, 1.0 / fps, max(1.0 / fps, 0.02))
     reference = float(np.percentile(levels, 98))
     if reference < _SILENT_DBFS:

@@ -15,7 +15,6 @@ list use the library in this process, serialised by :data:`_LOCK`.
 
 from __future__ import annotations
 
-import difflib
 import json
 import logging
 import os
@@ -28,11 +27,12 @@ from functools import cached_property
 import numpy as np
 
 from .. import phonemes
-from ..errors import ConfigurationError, SpeechEngineError, TextError
+from ..errors import ConfigurationError, OptionError, SpeechEngineError, TextError
 from ..track import NO_STRESS, SILENCE, PhonemeSegment, PhonemeTrack
 from . import espeak_native
 from . import text as text_module
 from .engines import Mark, Synthesis, cover, output_path, write_wav
+from .matching import matched_pairs
 
 log = logging.getLogger(__name__)
 
@@ -68,6 +68,8 @@ class RawSynthesis:
 def _typed(error: espeak_native.NativeError) -> Exception:
     if error.kind == "configuration":
         return ConfigurationError(str(error))
+    if error.kind == "option":
+        return OptionError(str(error))
     return SpeechEngineError(str(error))
 
 
@@ -224,10 +226,8 @@ def track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple
 def _stresses(event_mnemonics: list[str], stress_words: list[list[tuple[str, int | None]]]) -> list[int]:
     """Stress per phoneme event, matched from the text-to-phonemes output."""
     reference = [(m, s) for word in stress_words for m, s in word]
-    matcher = difflib.SequenceMatcher(None, event_mnemonics, [m for m, _ in reference], autojunk=False)
     stresses = [NO_STRESS] * len(event_mnemonics)
-    for block in matcher.get_matching_blocks():
-        for offset in range(block.size):
-            stress = reference[block.b + offset][1]
-            stresses[block.a + offset] = 0 if stress is None else stress
+    for event_index, reference_index in matched_pairs(event_mnemonics, [m for m, _ in reference]):
+        stress = reference[reference_index][1]
+        stresses[event_index] = 0 if stress is None else stress
     return stresses

@@ -40,7 +40,7 @@ SEPARATOR = "|"
 
 
 class NativeError(Exception):
-    """Something went wrong inside libespeak-ng; ``kind`` is "configuration" or "engine"."""
+    """Something went wrong inside libespeak-ng; ``kind`` is "configuration", "option" or "engine"."""
 
     def __init__(self, message: str, kind: str = "engine") -> None:
         super().__init__(message)
@@ -168,7 +168,7 @@ class Library:
         identifier = self.languages().get(base.lower())
         if identifier and self.lib.espeak_SetVoiceByName(f"{identifier}{plus}{variant}".encode()) == 0:
             return
-        raise NativeError(f"espeak-ng has no voice {voice!r}")
+        raise NativeError(f"espeak-ng has no voice {voice!r} (usdface phonemes --list-voices lists them)", "option")
 
     def set_parameters(self, values: dict[str, float | None]) -> None:
         for name, code in PARAMETERS.items():
@@ -177,7 +177,7 @@ class Library:
                 value = self.defaults[name]
             low, high = RANGES[name]
             if not low <= value <= high:
-                raise NativeError(f"espeak-ng {name} must be between {low} and {high}, got {value}")
+                raise NativeError(f"espeak-ng {name} must be between {low} and {high}, got {value}", "option")
             self.lib.espeak_SetParameter(code, int(round(value)), 0)
 
     def synthesize(self, text: str, ssml: bool) -> tuple[bytes, list[list]]:

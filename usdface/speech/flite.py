@@ -16,6 +16,7 @@ import re
 import shutil
 import subprocess
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from functools import cached_property
 from pathlib import Path
 
@@ -23,7 +24,7 @@ import numpy as np
 import soundfile
 
 from .. import phonemes
-from ..errors import ConfigurationError, SpeechEngineError, TextError
+from ..errors import ConfigurationError, OptionError, SpeechEngineError, TextError
 from ..track import SILENCE, PhonemeSegment, PhonemeTrack
 from . import g2p
 from . import text as text_module
@@ -35,7 +36,9 @@ DEFAULT_VOICE = "slt"
 NORMAL_RATE = 175.0  # words per minute, the same scale as espeak-ng
 _LIMITED_DOMAIN_VOICES = {"awb_time"}
 _TIMEOUT_S = 600
-_MAX_PIECE_CHARS = 20_000  # well under the kernel's limit on one argument
+# flite's time grows faster than the length of one utterance: long text is
+# spoken in runs of whole sentences of about this many characters, in parallel.
+_MAX_PIECE_CHARS = 1_500
 
 
 def _executable() -> str:
@@ -98,12 +101,14 @@ class FliteEngine:
         """Speak ``text``; rate in words per minute (175 normal), pitch 0–100 (50 normal), volume 0–200."""
         voice = voice or DEFAULT_VOICE
         if voice not in self.voices():
-            raise SpeechEngineError(f"flite has no voice {voice!r}; known: {', '.join(self.voices())}")
+            raise OptionError(f"flite has no voice {voice!r}; known: {', '.join(self.voices())}")
         if volume is not None and not 0 <= volume <= 200:
-            raise SpeechEngineError(f"flite volume must be between 0 and 200, got {volume}")
+            raise OptionError(f"flite volume must be between 0 and 200, got {volume}")
         plain = text_module.normalise(text)
         command = [_executable(), "-voice", voice, *self._features(rate, pitch)]
-        pieces = [self._run(command, piece) for piece in _pieces(plain)]
+        texts = _pieces(plain)
+        with ThreadPoolExecutor(max_workers=min(len(texts), os.cpu_count() or 1)) as pool:
+            pieces = list(pool.map(lambda piece: self._run(command, piece), texts))
         sample_rate = pieces[0][1]
         pcm = np.concatenate([p for p, _, _ in pieces])
         phones: list[tuple[str, float]] = []
@@ -145,11 +150,11 @@ class FliteEngine:
         features: list[str] = []
         if rate is not None:
             if not 80 <= rate <= 450:
-                raise SpeechEngineError(f"flite rate must be between 80 and 450 words per minute, got {rate}")
+                raise OptionError(f"flite rate must be between 80 and 450 words per minute, got {rate}")
             features += ["--setf", f"duration_stretch={NORMAL_RATE / rate:.4f}"]
         if pitch is not None:
             if not 0 <= pitch <= 100:
-                raise SpeechEngineError(f"flite pitch must be between 0 and 100, got {pitch}")
+                raise OptionError(f"flite pitch must be between 0 and 100, got {pitch}")
             features += ["--setf", f"f0_shift={2.0 ** ((pitch - 50.0) / 50.0):.4f}"]
         return features
 

@@ -12,7 +12,6 @@ use its first entry; other words get espeak-ng's ``TextToPhonemes`` reading.
 
 from __future__ import annotations
 
-import difflib
 import logging
 from collections.abc import Sequence
 from functools import cache, lru_cache
@@ -20,6 +19,7 @@ from functools import cache, lru_cache
 from .. import phonemes
 from ..errors import TextError
 from ..track import NO_STRESS, SILENCE
+from .matching import matched_pairs
 
 log = logging.getLogger(__name__)
 
@@ -95,12 +95,10 @@ def label_phones(phones: Sequence[str], words: Sequence[str]) -> list[tuple[int,
         except TextError:
             log.debug("no pronunciation for %r while labelling phones", word)
     spoken = [(i, p) for i, p in enumerate(phones) if p != SILENCE]
-    matcher = difflib.SequenceMatcher(None, [p for _, p in spoken], [p for p, _, _ in reference], autojunk=False)
     matched: dict[int, tuple[int, int]] = {}
-    for block in matcher.get_matching_blocks():
-        for offset in range(block.size):
-            _, stress, word_index = reference[block.b + offset]
-            matched[spoken[block.a + offset][0]] = (word_index, stress)
+    for spoken_index, reference_index in matched_pairs([p for _, p in spoken], [p for p, _, _ in reference]):
+        _, stress, word_index = reference[reference_index]
+        matched[spoken[spoken_index][0]] = (word_index, stress)
     labels: list[tuple[int, int]] = []
     previous_word = -1
     first_word = next((w for w, _ in (matched[i] for i in sorted(matched))), 0 if words else -1)

@@ -1,14 +1,24 @@
 """Text normalisation: what a speech engine and an aligner should read.
 
-Numbers, currency, ordinals, years, clock times, abbreviations and symbols
-become words; typographic and accented characters become plain ASCII;
-sentence punctuation (``. , ; : ? !``) stays so synthesis keeps its pauses.
-The tables are in ``data/text.toml``.
+Numbers, currency, ordinals, years, dates, clock times, URLs, e-mail
+addresses, abbreviations and symbols become words; typographic and accented
+characters become plain ASCII; sentence punctuation (``. , ; : ? !``) stays
+so synthesis keeps its pauses. Numbers too long to say as a value (over
+:data:`MAX_SPOKEN_DIGITS` digits) are read digit by digit. The tables are in
+``data/text.toml``.
+
+Text is limited to :data:`MAX_TEXT_CHARS` characters and words to
+:data:`MAX_WORD_LETTERS` letters; longer input is refused at once with
+:class:`~usdface.errors.InputLimitError`.
 
 >>> normalise("Dr. Smith paid $3.50 for 2 cafés at 10:30.")
 'doctor Smith paid three dollars fifty cents for two cafes at ten thirty.'
 >>> words("It's 1999, isn't it?")
 ["it's", 'nineteen', 'ninety', 'nine', "isn't", 'it']
+>>> normalise("Mail bob@example.com or see https://usd.example.org/docs on 2026-12-16.")
+'Mail bob at example dot com or see usd dot example dot org slash docs on december sixteenth twenty twenty six.'
+>>> normalise("Call 99999999999999999999.")
+'Call nine nine nine nine nine nine nine nine nine nine nine nine nine nine nine nine nine nine nine nine.'
 """
 
 from __future__ import annotations
@@ -23,7 +33,7 @@ from typing import Any
 
 from num2words import num2words
 
-from ..errors import TextError
+from ..errors import InputLimitError, TextError
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +48,18 @@ _DOTTED = re.compile(r"\b\d+(?:\.\d+){2,}\b")
 _CLOCK = re.compile(r"\b([01]?\d|2[0-3]):([0-5]\d)\b")
 _YEAR = re.compile(r"(?<![\d,.$€£¥-])\b(1[1-9]\d\d|20\d\d)\b(?!\d|,\d|\.\d)")
 _KEPT_PUNCTUATION = ".,;:?!'"
+_ISO_DATE = re.compile(r"\b(\d{4})-(0[1-9]|1[0-2])-(0[1-9]|[12]\d|3[01])\b")
+_US_DATE = re.compile(r"\b(0?[1-9]|1[0-2])/(0?[1-9]|[12]\d|3[01])/(\d{4})\b")
+_EMAIL = re.compile(r"\b([A-Za-z0-9._%+-]+)@([A-Za-z0-9-]+(?:\.[A-Za-z0-9-]+)+)\b")
+_URL = re.compile(r"\b(?:https?://|www\.)[^\s<>\"']+", re.IGNORECASE)
+_MONTHS = ("january", "february", "march", "april", "may", "june", "july", "august", "september", "october", "november", "december")
+
+# Longest text normalise() accepts, in characters (about 13,000 words).
+MAX_TEXT_CHARS = 80_000
+# Longest word, in letters, after normalisation (the longest English dictionary words have 45).
+MAX_WORD_LETTERS = 64
+# Integers with more digits than this are read digit by digit.
+MAX_SPOKEN_DIGITS = 15
 
 
 @cache
@@ -47,12 +69,41 @@ def _tables() -> dict[str, Any]:
 
 
 def _spell(number: float | int, **options: str) -> str:
+    if isinstance(number, int) and len(str(abs(number))) > MAX_SPOKEN_DIGITS:
+        return ("minus " if number < 0 else "") + _digits(str(abs(number)))
     return num2words(number, lang="en", **options).replace("-", " ").replace(",", "")
+
+
+def _digits(text: str) -> str:
+    """Each digit of ``text`` as a word: ``"42"`` is ``"four two"``."""
+    return " ".join(num2words(int(d), lang="en") for d in text if d.isdigit())
+
+
+def _date(year: str, month: str, day: str) -> str:
+    return f"{_MONTHS[int(month) - 1]} {_spell(int(day), to='ordinal')} {_spell(int(year), to='year')}"
+
+
+def _address(text: str) -> str:
+    """A host name or path read out: dots, slashes and other separators as words."""
+    spoken = {".": " dot ", "/": " slash ", "-": " dash ", "_": " underscore ", ":": " colon ", "?": " question mark ",
+              "=": " equals ", "&": " and ", "#": " hash ", "~": " tilde ", "%": " percent ", "+": " plus "}
+    return "".join(spoken.get(char, char) for char in text.rstrip("/."))
+
+
+def _url(match: re.Match[str]) -> str:
+    url = match.group(0)
+    trailing = ""
+    while url and url[-1] in ".,;:?!)":
+        trailing, url = url[-1] + trailing, url[:-1]
+    url = re.sub(r"^(https?://)", "", url, flags=re.IGNORECASE)
+    return _address(url) + trailing
 
 
 def _currency(match: re.Match[str]) -> str:
     unit, units, sub, subs = _tables()["currency"][match.group(1)]
     whole_text, fraction = match.group(2).replace(",", ""), match.group(3)
+    if len(whole_text) > MAX_SPOKEN_DIGITS:
+        return f"{_digits(whole_text)} {units}" + (f" point {_digits(fraction)}" if fraction else "")
     whole = int(whole_text)
     cents = int(round(float("0" + fraction) * 100)) if fraction else 0
     parts = []
@@ -80,7 +131,7 @@ def _clock(match: re.Match[str]) -> str:
 
 def _number(match: re.Match[str]) -> str:
     sign, whole, fraction = match.group(1), match.group(2).replace(",", ""), match.group(3)
-    spoken = _spell(int(whole))
+    spoken = _digits(whole) if len(whole) > MAX_SPOKEN_DIGITS else _spell(int(whole))
     if fraction:
         spoken += " point " + " ".join(_spell(int(d)) for d in fraction[1:])
     return f"minus {spoken}" if sign else spoken
@@ -109,11 +160,31 @@ def normalise(text: str) -> str:
     to keep them. Raises :class:`~usdface.errors.TextError` when nothing
     pronounceable is left.
     """
+    check_length(text)
     result = _normalise_plain(MARK_PATTERN.sub(" ", text))
     if not _WORD.search(result.lower()):
         shown = text if len(text) <= 60 else text[:57] + "..."
         raise TextError(f"nothing to pronounce in the text {shown!r}")
+    if len(result) > 2 * MAX_TEXT_CHARS:
+        raise InputLimitError(
+            f"the text reads as {len(result):,} characters once numbers and symbols are spelt out; "
+            f"usdface reads at most {2 * MAX_TEXT_CHARS:,}: split it into several lines"
+        )
+    longest = max(re.findall(r"[A-Za-z]+", result), key=len)
+    if len(longest) > MAX_WORD_LETTERS:
+        raise InputLimitError(
+            f"the word {longest[:24]}... has {len(longest):,} letters; words are limited to {MAX_WORD_LETTERS} letters"
+        )
     return result
+
+
+def check_length(text: str) -> None:
+    """Refuse text over :data:`MAX_TEXT_CHARS` characters, before any work on it."""
+    if len(text) > MAX_TEXT_CHARS:
+        raise InputLimitError(
+            f"the text has {len(text):,} characters; usdface reads at most {MAX_TEXT_CHARS:,} "
+            "(about 13,000 words): split it into several lines"
+        )
 
 
 def normalise_keeping_marks(text: str) -> str:
@@ -122,6 +193,7 @@ def normalise_keeping_marks(text: str) -> str:
     >>> normalise_keeping_marks('Hi <mark name="m1"/> 2 you')
     'Hi <mark name="m1"/> two you'
     """
+    check_length(text)
     pieces = MARK_PATTERN.split(text)
     out = []
     for index, piece in enumerate(pieces):
@@ -140,6 +212,10 @@ def _normalise_plain(text: str) -> str:
     for old, new in tables["typography"].items():
         text = text.replace(old, new)
     currency_signs = "".join(re.escape(sign) for sign in tables["currency"])
+    text = _URL.sub(_url, text)
+    text = _EMAIL.sub(lambda m: f"{_address(m.group(1))} at {_address(m.group(2))}", text)
+    text = _ISO_DATE.sub(lambda m: _date(m.group(1), m.group(2), m.group(3)), text)
+    text = _US_DATE.sub(lambda m: _date(m.group(3), m.group(1), m.group(2)), text)
     text = re.sub(rf"([{currency_signs}])\s?(\d[\d,]*)(\.\d+)?", _currency, text)
     for symbol, spoken in tables["symbols"].items():
         text = text.replace(symbol, f" {spoken} ")
@@ -147,7 +223,7 @@ def _normalise_plain(text: str) -> str:
         # An abbreviation that ends the text keeps its full stop as the sentence's.
         text = re.sub(rf"(?<![\w.]){re.escape(abbreviation)}(\s*$)?", lambda m, s=spoken: s + ("." if m.group(1) is not None else ""),
                       text, flags=re.IGNORECASE)
-    text = _ORDINAL.sub(lambda m: _spell(int(m.group(1)), to="ordinal"), text)
+    text = _ORDINAL.sub(lambda m: _spell(int(m.group(1)), to="ordinal") if len(m.group(1)) <= MAX_SPOKEN_DIGITS else _digits(m.group(1)) + " " + m.group(2), text)
     text = _DECADE.sub(_decade, text)
     text = _CLOCK.sub(_clock, text)
     text = _YEAR.sub(lambda m: _spell(int(m.group(1)), to="year"), text)

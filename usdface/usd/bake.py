@@ -11,6 +11,7 @@ written as time samples of ``/Shot/Face/Anim.blendShapeWeights`` in
 from __future__ import annotations
 
 import logging
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -36,6 +37,8 @@ log = logging.getLogger(__name__)
 # Quiet speech still articulates: loudness scales articulation between this floor and 1.
 ARTICULATION_FLOOR = 0.6
 OVERLAP_TOLERANCE = 1e-6
+# Markers and keys may end this far past the line's last sample (rounding of generated times).
+RANGE_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -62,12 +65,15 @@ def face_channels(stage: Usd.Stage, face: Sdf.Path = FACE_PRIM) -> tuple[str, ..
 def check_markers(composed: ComposedTrack) -> list[VisemeMarker]:
     """The markers to bake (active, not dropped) in time order, or a clear error.
 
-    Raises :class:`EditError` for negative durations and overlaps, naming the
-    markers and the layers that edited them, and :class:`VisemeSetError` for
-    visemes the track's set does not have.
+    Raises :class:`EditError` for times that are not finite, negative or
+    outside the line (``0`` to the track's ``duration``), for overlaps and
+    for expression keys outside the line, naming the markers and the layers
+    that edited them, and :class:`VisemeSetError` for visemes the track's
+    set does not have.
     """
     known = set(viseme_set(composed.info.viseme_set).visemes)
     edited = {c.marker.name: c.edited_in for c in composed.markers}
+    length = composed.info.duration
 
     def described(marker: VisemeMarker) -> str:
         layers = edited.get(marker.name)
@@ -80,8 +86,9 @@ def check_markers(composed: ComposedTrack) -> list[VisemeMarker]:
                 f"marker {described(marker)} shows viseme {marker.viseme!r}, which set "
                 f"{composed.info.viseme_set} does not have (known: {', '.join(sorted(known))})"
             )
-        if marker.duration < 0 or marker.start < 0:
-            raise EditError(f"marker {described(marker)} has start {marker.start:g} s and duration {marker.duration:g} s")
+        _check_span(f"marker {described(marker)}", marker.start, marker.duration, length)
+        if not 0.0 <= marker.intensity <= 1.0:
+            raise EditError(f"marker {described(marker)} has intensity {marker.intensity:g}; it must be within 0..1")
         if marker.reduction != "dropped" and marker.duration > 0:
             baked.append(marker)
     for earlier, later in zip(baked, baked[1:]):
@@ -91,7 +98,22 @@ def check_markers(composed: ComposedTrack) -> list[VisemeMarker]:
                 f"{earlier.start + earlier.duration:.3f} s, {later.name} starts at {later.start:.3f} s; "
                 "retime or delete one of them (or retime with --trim)"
             )
+    for key in composed.expressions:
+        _check_span(f"expression key {key.name}", key.start, key.duration, length)
+        if not 0.0 <= key.weight <= 1.0 or not math.isfinite(key.ramp) or key.ramp < 0:
+            raise EditError(f"expression key {key.name} needs a weight within 0..1 and a ramp >= 0 s; got {key.weight:g}, {key.ramp:g}")
     return baked
+
+
+def _check_span(what: str, start: float, duration: float, length: float) -> None:
+    """Refuse a start/duration that is not finite, negative, or reaches past the line."""
+    if not (math.isfinite(start) and math.isfinite(duration)) or start < 0 or duration < 0:
+        raise EditError(f"{what} has start {start:g} s and duration {duration:g} s; both must be finite and >= 0")
+    if start + duration > length + RANGE_TOLERANCE:
+        raise EditError(
+            f"{what} runs from {start:.3f} s to {start + duration:.3f} s, past the end of the line at "
+            f"{length:.3f} s; times must stay within 0..{length:.3f} s"
+        )
 
 
 def expression_drive(expressions: Sequence[str], channels: Sequence[str]) -> np.ndarray:
@@ -155,18 +177,31 @@ def write_anim_layer(path: str | os.PathLike[str], channels: Sequence[str], weig
     return save_layer(layer, path)
 
 
-def bake(shot: str | os.PathLike[str]) -> BakeResult:
-    """Re-bake ``anim.usdc`` of a shot from its composed track."""
-    paths = ShotPaths.of(shot)
-    stage = open_shot(paths.shot)
+def bake_stage(stage: Usd.Stage, paths: ShotPaths) -> BakeResult:
+    """The weights of a composed shot stage (unsaved edits included), checked, not yet written."""
     composed = read_track(stage, generated_layer=str(paths.track.resolve()))
-    for orphan in composed.orphans:
-        log.warning("orphaned edit %s in %s: its marker is no longer generated (kept)", orphan.path, ", ".join(orphan.layers))
     fps = stage.GetTimeCodesPerSecond()
     frames = frame_count(composed.info.duration, fps)
     channels = face_channels(stage)
     if not channels:
         raise VisemeSetError(f"the face in {paths.shot} has no blend shapes to drive")
     weights = compute_weights(composed, channels, fps, frames, articulation_curve(composed, paths.folder, fps, frames))
-    anim = write_anim_layer(paths.anim, channels, weights, fps)
-    return BakeResult(anim, tuple(channels), frames, fps, weights)
+    if not np.isfinite(weights).all():
+        raise EditError(f"the composed track of {paths.shot} bakes to weights that are not finite")
+    return BakeResult(paths.anim, tuple(channels), frames, fps, weights)
+
+
+def write_bake(result: BakeResult) -> Path:
+    """Write a computed bake to its ``anim.usdc``."""
+    return write_anim_layer(result.anim, result.channels, result.weights, result.fps)
+
+
+def bake(shot: str | os.PathLike[str]) -> BakeResult:
+    """Re-bake ``anim.usdc`` of a shot from its composed track."""
+    paths = ShotPaths.of(shot)
+    stage = open_shot(paths.shot)
+    for orphan in read_track(stage, generated_layer=str(paths.track.resolve())).orphans:
+        log.warning("orphaned edit %s in %s: its marker is no longer generated (kept)", orphan.path, ", ".join(orphan.layers))
+    result = bake_stage(stage, paths)
+    write_bake(result)
+    return result

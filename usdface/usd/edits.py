@@ -10,45 +10,104 @@ the shot is re-baked after each saved edit::
     editor.retime("w001_p00", start=0.52)
     editor.delete("w002_p01")
     editor.save()
+
+Saving is safe against other writers (another command, the studio, another
+tab): it holds a lock file beside ``edits.usda`` and writes only if the
+layer's bytes on disk are still those the editor read (its
+:func:`edits_version`, a content hash); otherwise it raises
+:class:`EditConflictError` and nothing is written. The whole edit, re-bake
+included, is checked before ``edits.usda`` is replaced.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import math
 import os
 import re
+from collections.abc import Iterator
 from dataclasses import replace
 
-from pxr import Sdf, Usd
+import filelock
+from pxr import Sdf, Tf, Usd
 
 from .. import schema
-from ..errors import EditError
+from ..errors import EditConflictError, EditError, StageError
 from ..expressions import ExpressionKey
+from ..fileio import atomic_write_bytes, remove_stale_temporaries
 from ..visemes.markers import VisemeMarker
-from .bake import BakeResult, bake, check_markers
-from .layers import save_layer
+from .bake import BakeResult, bake_stage, check_markers, write_bake
+from .layers import save_layer, usd_error_summary
 from .shot import TRACK_PRIM, ShotPaths, open_shot
 from .track_prims import ComposedTrack, read_track, write_expression_key, write_marker
 
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+# How long a save waits for another writer of the same shot before giving up.
+LOCK_TIMEOUT_S = 30.0
+
+
+def edits_version(shot: str | os.PathLike[str] | ShotPaths) -> str:
+    """The version of a shot's ``edits.usda``: the SHA-256 of its bytes, in hex."""
+    paths = shot if isinstance(shot, ShotPaths) else ShotPaths.of(shot)
+    try:
+        return hashlib.sha256(paths.edits.read_bytes()).hexdigest()
+    except OSError as exc:
+        raise StageError(f"cannot read {paths.edits}: {exc.strerror}") from exc
+
+
+@contextlib.contextmanager
+def edit_lock(paths: ShotPaths, timeout: float = LOCK_TIMEOUT_S) -> Iterator[None]:
+    """Hold the shot's edit lock (``.edits.usda.lock``, released by the OS if the holder dies)."""
+    lock = filelock.FileLock(paths.folder / ".edits.usda.lock", timeout=timeout)
+    try:
+        lock.acquire()
+    except filelock.Timeout as exc:
+        raise EditConflictError(f"another edit of {paths.shot} has been saving for over {timeout:g} s; nothing was written, try again") from exc
+    try:
+        yield
+    finally:
+        lock.release()
 
 
 class ShotEditor:
     """Edits of one shot, collected in memory and saved together with :meth:`save`."""
 
-    def __init__(self, shot: str | os.PathLike[str]) -> None:
+    def __init__(self, shot: str | os.PathLike[str], expected_version: str | None = None) -> None:
+        """Open ``shot`` for editing; with ``expected_version``, refuse unless ``edits.usda`` is still that version."""
         self.paths = ShotPaths.of(shot)
+        self.version = edits_version(self.paths)
+        if expected_version is not None and expected_version != self.version:
+            raise EditConflictError(f"{self.paths.edits} changed since it was read (another edit, tab or tool); reload and edit again")
         self.stage = open_shot(self.paths.shot)
         edits = self.stage.GetLayerStack(includeSessionLayers=False)
         matching = [layer for layer in edits if layer.realPath and os.path.samefile(layer.realPath, self.paths.edits)]
         if not matching:
             raise EditError(f"{self.paths.shot} does not sublayer {self.paths.edits.name}")
         self.layer: Sdf.Layer = matching[0]
+        # The layer may be cached in this process: drop another editor's unsaved
+        # changes and pick up what other processes saved.
+        self.layer.Reload(force=self.layer.dirty)
         self.stage.SetEditTarget(Usd.EditTarget(self.layer))
+        self._content: bytes | None = None
 
     # -- queries -----------------------------------------------------------
     def track(self) -> ComposedTrack:
         """The composed track as it stands with the unsaved edits."""
         return read_track(self.stage, generated_layer=str(self.paths.track.resolve()))
+
+    @property
+    def duration(self) -> float:
+        """The length of the line in seconds: every marker and key stays within 0..duration."""
+        return self.track().info.duration
+
+    def _check_time(self, what: str, value: float, *, positive: bool = False) -> float:
+        value = float(value)
+        limit = self.duration
+        if not math.isfinite(value) or value < 0 or (positive and value == 0) or value > limit:
+            bound = "> 0" if positive else ">= 0"
+            raise EditError(f"{what} must be a number of seconds {bound} and within the line (0..{limit:.3f} s); got {value:g}")
+        return value
 
     def _marker_prim(self, name: str) -> Usd.Prim:
         prim = self.stage.GetPrimAtPath(TRACK_PRIM.AppendChild(name)) if _IDENTIFIER.match(name) else None
@@ -69,13 +128,11 @@ class ShotEditor:
         """
         prim = self._marker_prim(name)
         if start is not None:
-            if start < 0:
-                raise EditError(f"start must be >= 0 s; got {start}")
-            prim.GetAttribute("start").Set(float(start))
+            prim.GetAttribute("start").Set(self._check_time("start", start))
         if duration is not None:
-            if duration <= 0:
-                raise EditError(f"duration must be > 0 s; got {duration} (delete the marker instead)")
-            prim.GetAttribute("duration").Set(float(duration))
+            if duration == 0:
+                raise EditError("duration must be > 0 s; got 0 (delete the marker instead)")
+            prim.GetAttribute("duration").Set(self._check_time("duration", duration, positive=True))
         if trim:
             self._trim_neighbours(name)
 
@@ -127,8 +184,10 @@ class ShotEditor:
             raise EditError(f"marker name {marker.name!r} is not a valid USD identifier")
         if self.stage.GetPrimAtPath(TRACK_PRIM.AppendChild(marker.name)):
             raise EditError(f"a prim named {marker.name!r} is already on the track")
-        if marker.duration <= 0 or marker.start < 0:
-            raise EditError(f"an inserted marker needs start >= 0 and duration > 0; got {marker.start}, {marker.duration}")
+        self._check_time("start", marker.start)
+        self._check_time("duration", marker.duration, positive=True)
+        if not 0.0 <= marker.intensity <= 1.0:
+            raise EditError(f"intensity must be within 0..1; got {marker.intensity}")
         write_marker(self.layer, replace(marker, reduction="inserted", reason=marker.reason or "inserted by hand"))
 
     def add_expression(self, key: ExpressionKey) -> None:
@@ -137,20 +196,85 @@ class ShotEditor:
             raise EditError(f"expression key name {key.name!r} is not a valid USD identifier")
         if self.stage.GetPrimAtPath(TRACK_PRIM.AppendChild(key.name)):
             raise EditError(f"a prim named {key.name!r} is already on the track")
-        if key.duration <= 0 or key.start < 0 or not 0.0 <= key.weight <= 1.0:
-            raise EditError(f"expression key needs start >= 0, duration > 0, weight 0..1; got {key}")
+        self._check_time("start", key.start)
+        self._check_time("duration", key.duration, positive=True)
+        if not 0.0 <= key.weight <= 1.0 or not (math.isfinite(key.ramp) and key.ramp >= 0):
+            raise EditError(f"an expression key needs a weight within 0..1 and a ramp >= 0 s; got {key.weight}, {key.ramp}")
         write_expression_key(self.layer, replace(key, origin="manual"))
+
+    def retime_expression(self, name: str, start: float | None = None, duration: float | None = None) -> None:
+        """Move an expression key and/or change how long it is held."""
+        prim = self.stage.GetPrimAtPath(TRACK_PRIM.AppendChild(name)) if _IDENTIFIER.match(name) else None
+        if not prim or prim.GetTypeName() != schema.EXPRESSION_KEY:
+            known = ", ".join(key.name for key in self.track().expressions[:8])
+            raise EditError(f"no expression key named {name!r} on the track" + (f" (keys: {known})" if known else ""))
+        if start is not None:
+            prim.GetAttribute("start").Set(self._check_time("start", start))
+        if duration is not None:
+            prim.GetAttribute("duration").Set(self._check_time("duration", duration, positive=True))
+
+    def replace_content(self, content: bytes) -> None:
+        """Make the edits layer hold ``content`` (an earlier ``edits.usda``, for undo and redo).
+
+        :meth:`save` then writes these exact bytes, once the result is checked.
+        """
+        try:
+            text = content.decode("utf-8")
+            if not self.layer.ImportFromString(text):
+                raise StageError("USD did not accept it")
+        except (UnicodeDecodeError, Tf.ErrorException, StageError) as exc:
+            self.discard()
+            reason = usd_error_summary(exc) if isinstance(exc, Tf.ErrorException) else str(exc)
+            raise StageError(f"the content given for {self.paths.edits} is not a usda layer: {reason}") from exc
+        self._content = content
+
+    def discard(self) -> None:
+        """Drop the unsaved edits: the layer goes back to what is on disk."""
+        self.layer.Reload(force=True)
+        self._content = None
 
     # -- saving ------------------------------------------------------------
     def save(self, rebake: bool = True) -> BakeResult | None:
-        """Check the composed result, write ``edits.usda`` atomically, re-bake.
+        """Check the whole result, write ``edits.usda`` atomically, re-bake ``anim.usdc``.
 
-        On an invalid result (overlap, unknown viseme, ...) the error is
-        raised and the edits layer on disk is left unchanged.
+        Raises (and writes nothing, leaving the editor's layer as on disk)
+        for an invalid result (overlap, unknown viseme, a time outside the
+        line, weights that cannot be baked), and :class:`EditConflictError`
+        when ``edits.usda`` changed since this editor read it or another
+        save holds the lock for too long.
         """
-        check_markers(self.track())
-        save_layer(self.layer, self.paths.edits)
-        return bake(self.paths.shot) if rebake else None
+        try:
+            with edit_lock(self.paths):
+                remove_stale_temporaries(self.paths.folder)
+                if edits_version(self.paths) != self.version:
+                    raise EditConflictError(
+                        f"{self.paths.edits} changed since it was read (another edit, tab or tool); "
+                        "nothing was written: reload and edit again"
+                    )
+                check_markers(self.track())
+                result = bake_stage(self.stage, self.paths) if rebake else None
+                if self._content is not None:
+                    atomic_write_bytes(self.paths.edits, self._content)
+                    self.layer.Reload(force=True)
+                else:
+                    save_layer(self.layer, self.paths.edits)
+                self._content = None
+                self.version = edits_version(self.paths)
+                if result is not None:
+                    write_bake(result)
+                return result
+        except BaseException:
+            self.discard()
+            raise
+
+
+def revert_edits(shot: str | os.PathLike[str], content: bytes, expected_version: str) -> BakeResult:
+    """Put back an earlier ``edits.usda`` (its exact bytes), checked and re-baked like any edit."""
+    editor = ShotEditor(shot, expected_version=expected_version)
+    editor.replace_content(content)
+    result = editor.save()
+    assert result is not None
+    return result
 
 
 def unique_name(stage: Usd.Stage, stem: str) -> str:

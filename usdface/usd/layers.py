@@ -40,7 +40,39 @@ def open_stage(path: str | os.PathLike[str], load: Usd.Stage.InitialLoadSet = Us
     try:
         stage = Usd.Stage.Open(str(path), load)
     except Tf.ErrorException as exc:
-        raise StageError(f"cannot open {path} as USD: {exc}") from exc
+        raise StageError(f"cannot open {path} as USD: {usd_error_summary(exc)}") from exc
     if stage is None:
         raise StageError(f"cannot open {path} as USD")
     return stage
+
+
+def check_sublayers(stage: Usd.Stage) -> None:
+    """Raise :class:`StageError` naming the first sublayer of the root that did not load.
+
+    USD composes a stage without a sublayer it cannot read and only prints a
+    warning; usdface refuses such a stage, so an unreadable ``edits.usda``
+    is reported instead of being silently skipped (and later overwritten).
+    """
+    root = stage.GetRootLayer()
+    loaded = {layer.identifier for layer in stage.GetLayerStack(includeSessionLayers=False)}
+    for sublayer in root.subLayerPaths:
+        identifier = Sdf.ComputeAssetPathRelativeToLayer(root, sublayer)
+        if identifier in loaded or Sdf.Layer.Find(identifier) in stage.GetLayerStack(includeSessionLayers=False):
+            continue
+        try:
+            layer = Sdf.Layer.FindOrOpen(identifier)
+        except Tf.ErrorException as exc:
+            raise StageError(f"{identifier} (a sublayer of {root.realPath}) is not readable USD: {usd_error_summary(exc)}") from exc
+        if layer is None:
+            raise StageError(f"{identifier} (a sublayer of {root.realPath}) is missing or not readable USD")
+
+
+def usd_error_summary(exc: Tf.ErrorException) -> str:
+    """The first useful line of a USD error (its full text spans many lines)."""
+    for line in str(exc).splitlines():
+        line = line.strip()
+        if " : " in line and line.startswith("Error in"):
+            line = line.split(" : ", 1)[1]
+        if line:
+            return line.strip("'")[:300]
+    return "unreadable"

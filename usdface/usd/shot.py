@@ -22,12 +22,13 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from pxr import Sdf, Usd, UsdGeom, UsdMedia, UsdSkel
+from pxr import Sdf, Tf, Usd, UsdGeom, UsdMedia, UsdSkel
 
 from .. import __version__
 from ..errors import OutputError, StageError
-from ..fileio import atomic_write_text
-from .layers import open_stage, save_layer
+from ..fileio import atomic_write_text, remove_stale_temporaries
+from ..textfile import check_output_path
+from .layers import check_sublayers, open_stage, save_layer
 
 SHOT_PRIM = Sdf.Path("/Shot")
 FACE_PRIM = SHOT_PRIM.AppendChild("Face")
@@ -35,6 +36,7 @@ ANIM_PRIM = FACE_PRIM.AppendChild("Anim")
 AUDIO_PRIM = SHOT_PRIM.AppendChild("Audio")
 TRACK_PRIM = SHOT_PRIM.AppendChild("VisemeTrack")
 SUPPORTED_FPS = (24, 25, 30, 48, 60)
+MAX_FPS = 1000
 LAYER_DATA_KEY = "usdface"
 
 
@@ -89,7 +91,10 @@ def is_shot_folder(folder: Path) -> bool:
     shot = ShotPaths(folder).shot
     if not shot.is_file():
         return False
-    layer = Sdf.Layer.OpenAsAnonymous(str(shot), metadataOnly=True)
+    try:
+        layer = Sdf.Layer.OpenAsAnonymous(str(shot), metadataOnly=True)
+    except Tf.ErrorException:
+        return False
     return layer is not None and LAYER_DATA_KEY in dict(layer.customLayerData)
 
 
@@ -99,7 +104,7 @@ def prepare_folder(folder: str | os.PathLike[str]) -> ShotPaths:
     Raises :class:`OutputError` for a path that is a file, a folder holding
     other files but no usdface shot, or a folder that cannot be written.
     """
-    folder = Path(folder)
+    folder = check_output_path(folder, folder=True)
     if folder.exists() and not folder.is_dir():
         raise OutputError(f"{folder} is a file, not a shot folder")
     if folder.is_dir():
@@ -112,6 +117,7 @@ def prepare_folder(folder: str | os.PathLike[str]) -> ShotPaths:
             )
         if not os.access(folder, os.W_OK):
             raise OutputError(f"{folder} is not writable")
+        remove_stale_temporaries(folder)
     else:
         try:
             folder.mkdir(parents=True)
@@ -210,9 +216,15 @@ def _without_header(text: str) -> str:
 def open_shot(path: str | os.PathLike[str]) -> Usd.Stage:
     """Open a shot stage from disk, checking it is a usdface shot."""
     paths = ShotPaths.of(path)
+    if not paths.shot.is_file():
+        raise StageError(f"no shot at {paths.shot} (make one with usdface speak or usdface sync)")
     if not is_shot_folder(paths.folder):
-        raise StageError(f"{paths.shot} is not a usdface shot (no shot.usda with usdface layer data)")
+        raise StageError(f"{paths.shot} is not a usdface shot (not USD, or no usdface layer data)")
     stage = open_stage(paths.shot)
+    check_sublayers(stage)
+    fps = stage.GetTimeCodesPerSecond()
+    if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise StageError(f"{paths.shot} has timeCodesPerSecond {fps:g}; it must be within 0..{MAX_FPS} (usdface writes {', '.join(map(str, SUPPORTED_FPS))})")
     if not stage.GetPrimAtPath(TRACK_PRIM):
         raise StageError(f"{paths.shot} has no viseme track at {TRACK_PRIM}")
     return stage

@@ -172,50 +172,88 @@ def _get(prim: Usd.Prim, name: str) -> object:
     return prim.GetAttribute(name).Get()
 
 
+def _wrong_value(prim: Usd.Prim, name: str, value: object, expected: str) -> StageError:
+    """The error for an attribute whose composed value is not what the schema says."""
+    attribute = prim.GetAttribute(name)
+    layers = [spec.layer.realPath or spec.layer.identifier for spec in attribute.GetPropertyStack()] if attribute else []
+    where = f" (set in {layers[0]})" if layers else ""
+    return StageError(f"{prim.GetPath()}.{name} is {value!r}{where}: expected {expected}; fix or remove that opinion")
+
+
+def _number(prim: Usd.Prim, name: str, expected: str = "a number") -> float:
+    value = _get(prim, name)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _wrong_value(prim, name, value, expected)
+    return float(value)
+
+
+def _integer(prim: Usd.Prim, name: str) -> int:
+    value = _get(prim, name)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _wrong_value(prim, name, value, "an integer")
+    return value
+
+
+def _text(prim: Usd.Prim, name: str) -> str:
+    value = _get(prim, name)
+    if value is None:
+        return ""
+    if not isinstance(value, str):
+        raise _wrong_value(prim, name, value, "a token or string")
+    return value
+
+
 def _read_info(track: Usd.Prim) -> TrackInfo:
-    values = {field_name: _get(track, name) for name, _, field_name in _TRACK_ATTRIBUTES}
-    level = REDUCTION_TOKENS.index(_get(track, "reductionLevel")) + 1
+    level_token = _text(track, "reductionLevel")
+    if level_token not in REDUCTION_TOKENS:
+        raise _wrong_value(track, "reductionLevel", level_token, f"one of {', '.join(REDUCTION_TOKENS)}")
     audio = _get(track, "audio")
+    articulation = _get(track, "levelArticulation")
+    if not isinstance(articulation, bool):
+        raise _wrong_value(track, "levelArticulation", articulation, "a bool")
     return TrackInfo(
-        viseme_set=str(values["viseme_set"]),
-        reduction=level,
-        source=str(values["source"]),
-        engine=str(values["engine"]),
-        transcript=str(values["transcript"]),
-        audio=audio.path if audio else "",
-        duration=float(values["duration"]),
-        interpolation=str(values["interpolation"]),
-        modifier=float(values["modifier"]),
-        level_articulation=bool(values["level_articulation"]),
+        viseme_set=_text(track, "visemeSet"),
+        reduction=REDUCTION_TOKENS.index(level_token) + 1,
+        source=_text(track, "source"),
+        engine=_text(track, "engine"),
+        transcript=_text(track, "transcript"),
+        audio=audio.path if isinstance(audio, Sdf.AssetPath) else "",
+        duration=_number(track, "duration", "the line's length in seconds"),
+        interpolation=_text(track, "interpolation"),
+        modifier=_number(track, "modifier"),
+        level_articulation=articulation,
     )
 
 
 def read_marker(prim: Usd.Prim) -> VisemeMarker:
-    """The composed values of one marker prim."""
+    """The composed values of one marker prim (:class:`StageError` for a value of the wrong type)."""
+    phonemes = _get(prim, "phonemes") or ()
+    if isinstance(phonemes, str) or not all(isinstance(p, str) for p in phonemes):
+        raise _wrong_value(prim, "phonemes", phonemes, "a token array")
     return VisemeMarker(
         name=prim.GetName(),
-        viseme=str(_get(prim, "viseme")),
-        start=float(_get(prim, "start")),
-        duration=float(_get(prim, "duration")),
-        phonemes=tuple(str(p) for p in (_get(prim, "phonemes") or ())),
-        word=str(_get(prim, "word")),
-        word_index=int(_get(prim, "wordIndex")),
-        intensity=float(_get(prim, "intensity")),
-        reduction=str(_get(prim, "reduction")),
-        reason=str(_get(prim, "reason")),
+        viseme=_text(prim, "viseme"),
+        start=_number(prim, "start", "a time in seconds"),
+        duration=_number(prim, "duration", "a duration in seconds"),
+        phonemes=tuple(phonemes),
+        word=_text(prim, "word"),
+        word_index=_integer(prim, "wordIndex"),
+        intensity=_number(prim, "intensity", "a number within 0..1"),
+        reduction=_text(prim, "reduction"),
+        reason=_text(prim, "reason"),
     )
 
 
 def read_expression_key(prim: Usd.Prim) -> ExpressionKey:
-    """The composed values of one expression-key prim."""
+    """The composed values of one expression-key prim (:class:`StageError` for a value of the wrong type)."""
     return ExpressionKey(
         name=prim.GetName(),
-        expression=str(_get(prim, "expression")),
-        start=float(_get(prim, "start")),
-        duration=float(_get(prim, "duration")),
-        weight=float(_get(prim, "weight")),
-        ramp=float(_get(prim, "ramp")),
-        origin=str(_get(prim, "origin")),
+        expression=_text(prim, "expression"),
+        start=_number(prim, "start", "a time in seconds"),
+        duration=_number(prim, "duration", "a duration in seconds"),
+        weight=_number(prim, "weight", "a weight within 0..1"),
+        ramp=_number(prim, "ramp", "a ramp time in seconds"),
+        origin=_text(prim, "origin"),
     )
 
 
