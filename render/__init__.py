@@ -64,7 +64,7 @@ def render(
     frames: str | list[int] = "all",
     resolution: tuple[int, int] = (1920, 1080),
     spp: int = 64,
-    camera: str = "front",
+    camera: str | None = None,
     variant: str | None = None,
     workers: int = 1,
     scheduler: str | None = None,
@@ -85,6 +85,8 @@ def render(
     ``spp`` samples the beauty pass, ``aov_spp`` the albedo/normal/depth
     pass; ``variant`` forces a Mitsuba variant (default: the best usable one);
     ``scheduler`` is a Dask scheduler address (``tcp://host:8786``);
+    ``camera`` is a preset (default: the ``mouth`` close-up when a contact
+    sheet is asked for, else ``front``);
     ``movie``/``contact_sheet``/``previews`` add the review outputs, shown
     through ``transform`` (``aces``: OpenColorIO's ACES 2.0 SDR view, or
     plain ``srgb``); ``look`` and ``rig`` name a material look and light
@@ -107,7 +109,7 @@ def render(
         height=int(resolution[1]),
         spp=int(spp),
         aov_spp=int(aov_spp),
-        camera=camera,
+        camera=camera or ("mouth" if contact_sheet else "front"),
         variant=variant,
         denoise=denoise,
         look=look,

@@ -1,8 +1,10 @@
 """Cameras: presets framed from the head's bounds, or a UsdGeom.Camera from the stage.
 
 Presets: ``front`` (the whole head, straight on), ``three-quarter`` (turned
-35 degrees towards the viewer's left) and ``mouth`` (a close-up of the
-lips). A ``UsdGeom.Camera`` authored in the stage takes precedence.
+35 degrees towards the viewer's left) and ``mouth`` (a close-up, straight
+on, of the lips and jaw, which fill :data:`MOUTH_FILL` of the frame's
+width; the contact sheet's default). A ``UsdGeom.Camera`` authored in the
+stage takes precedence.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ PRESETS = ("front", "three-quarter", "mouth")
 PRESET_FOV = 24.0  # vertical degrees: a long portrait lens (about 85 mm on full frame)
 THREE_QUARTER_TURN = 35.0
 FRAME_MARGIN = 1.12
+#: Share of the frame's width the lips and jaw fill in the ``mouth`` close-up.
+MOUTH_FILL = 0.6
 
 
 @dataclass(frozen=True)
@@ -76,15 +80,16 @@ def preset_view(name: str, head: HeadFrame, aspect: float) -> CameraView:
     half_fov = math.radians(PRESET_FOV) / 2.0
     if name == "mouth":
         target = np.asarray(head.mouth)
-        frame_height, frame_width = height * 0.32, width * 0.55
+        # The jaw's width is measured at the target's depth: no margin, no depth.
+        fit_height = head.jaw_width / MOUTH_FILL / aspect / 2.0
+        distance = fit_height / math.tan(half_fov)
         direction = front
     else:
         target = bounds.center
-        frame_height, frame_width = height, width
         turn = math.radians(-THREE_QUARTER_TURN if name == "three-quarter" else 0.0)
         direction = math.cos(turn) * front + math.sin(turn) * right
-    fit_height = max(frame_height, frame_width / aspect) * FRAME_MARGIN / 2.0
-    distance = fit_height / math.tan(half_fov) + depth / 2.0
+        fit_height = max(height, width / aspect) * FRAME_MARGIN / 2.0
+        distance = fit_height / math.tan(half_fov) + depth / 2.0
     origin = target + direction * distance
     return CameraView(
         name, tuple(origin.tolist()), tuple(np.asarray(target).tolist()), tuple(up.tolist()), PRESET_FOV, "y",

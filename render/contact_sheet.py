@@ -16,6 +16,9 @@ from .preview import draw_label, frame_preview, write_image
 
 VISEMES_ATTRIBUTE = "usdface:visemes"
 GAP = 4
+#: Label text height and the band it sits on under each tile, in pixels of the sheet (readable at 100%).
+LABEL_SIZE = 22
+LABEL_BAND = 33
 
 
 def choose_frames(visemes: Mapping[int, str], max_tiles: int = 24) -> list[int]:
@@ -96,5 +99,11 @@ def write_contact_sheet(
     tiles = []
     for frame in chosen:
         preview = _shrink(frame_preview(read_exr(exr_paths[frame]), backdrop, transform), tile_width)
-        tiles.append(draw_label(preview, tile_label(frame, visemes[frame])))
+        tiles.append(labelled_tile(preview, tile_label(frame, visemes[frame])))
     return write_image(out_path, layout(tiles, columns))
+
+
+def labelled_tile(rgb: np.ndarray, text: str) -> np.ndarray:
+    """``rgb`` with a label band added below it (so the label never hides the chin), text 22 px high."""
+    band = np.zeros((LABEL_BAND, rgb.shape[1], 3), np.uint8)
+    return draw_label(np.concatenate([rgb, band]), text, size=LABEL_SIZE)

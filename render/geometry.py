@@ -51,6 +51,7 @@ class HeadFrame:
     up: tuple[float, float, float]
     front: tuple[float, float, float]
     mouth: tuple[float, float, float]
+    jaw_width: float  # the head's width across the front of the lower face (lips and jaw)
 
     @property
     def right(self) -> np.ndarray:
@@ -69,7 +70,9 @@ def head_frame(parts: dict[str, list[np.ndarray]], up_axis: str = "Y") -> HeadFr
     (the USD and ICT-FaceKit conventions). The head's bounds come from the
     skin part when there is one, else from every part; the mouth is the
     centre of the mouth, teeth and tongue parts, else a point a quarter of
-    the head's height below its centre on its front.
+    the head's height below its centre on its front. The jaw width is the
+    head's width, across its front half, in a band a tenth of its height
+    around the mouth.
     """
     if up_axis not in ("Y", "Z"):
         raise FaceModelError(f"unsupported stage up axis {up_axis!r}")
@@ -88,4 +91,14 @@ def head_frame(parts: dict[str, list[np.ndarray]], up_axis: str = "Y") -> HeadFr
         height = float(np.dot(bounds.size, up))
         depth = float(abs(np.dot(bounds.size, front)))
         mouth = bounds.center - up * height * 0.25 + front * depth * 0.35
-    return HeadFrame(bounds, tuple(up.tolist()), tuple(front.tolist()), tuple(np.asarray(mouth).tolist()))
+    return HeadFrame(bounds, tuple(up.tolist()), tuple(front.tolist()), tuple(np.asarray(mouth).tolist()), _jaw_width(head_sets, bounds, up, front, mouth))
+
+
+def _jaw_width(point_sets: list[np.ndarray], bounds: Bounds, up: np.ndarray, front: np.ndarray, mouth: np.ndarray) -> float:
+    points = np.concatenate([np.asarray(points, dtype=np.float64).reshape(-1, 3) for points in point_sets])
+    height = float(abs(np.dot(bounds.size, up)))
+    band = np.abs((points - mouth) @ up) < 0.05 * height
+    band &= (points - bounds.center) @ front > 0
+    right = np.cross(up, front)
+    across = points[band] @ right if band.any() else points @ right
+    return float(across.max() - across.min())

@@ -17,7 +17,7 @@ from usdface.render.pipeline import BASE_CHANNELS
 from usdface.render.scene import PART_IDS
 
 VARIANT = "llvm_ad_rgb" if mitsuba_setup.find_libllvm() is not None else "scalar_rgb"
-OPTIONS = {"resolution": (128, 128), "spp": 4, "variant": VARIANT}
+OPTIONS = {"resolution": (128, 128), "spp": 4, "variant": VARIANT, "camera": "front"}
 INTERIOR = [PART_IDS[part] for part in ("mouth", "teeth", "tongue")]
 
 pytestmark = [

@@ -28,7 +28,7 @@ def frames(tmp_path_factory):
     face = write_face_asset(builtin_face(), folder / "face.usda")
     shot = write_shot(folder, PLAN, face_asset=face)
     assert_stage_valid(shot)
-    result = usdface.render(shot, folder / "out", resolution=(128, 128), spp=4, variant=VARIANT, contact_sheet=True)
+    result = usdface.render(shot, folder / "out", resolution=(128, 128), spp=4, variant=VARIANT, camera="front", contact_sheet=True)
     assert result.ok
     return read_exr(result.exrs[0]), read_exr(result.exrs[1]), result
 

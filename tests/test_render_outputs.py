@@ -13,7 +13,7 @@ import pytest
 import soundfile
 
 from usdface.errors import OutputError, RenderSettingsError
-from usdface.render.contact_sheet import GAP, write_contact_sheet
+from usdface.render.contact_sheet import GAP, LABEL_BAND, write_contact_sheet
 from usdface.render.exr import Channel, read_exr, write_exr
 from usdface.render.movie import AudioClip, write_movie
 from usdface.render.preview import draw_label, frame_preview, over_backdrop, to_display, write_image
@@ -73,8 +73,14 @@ def test_contact_sheet_of_viseme_changes(tmp_path):
     sheet = write_contact_sheet(exrs, tmp_path / "sheet.png", (0.05, 0.05, 0.05), columns=2)
     image = oiio.ImageBuf(str(sheet))
     spec = image.spec()
-    # Tiles start at frames 0, 1, 3 and 5 (each change of viseme): 2 columns x 2 rows of 64x48 tiles.
-    assert (spec.width, spec.height) == (2 * 64 + 3 * GAP, 2 * 48 + 3 * GAP)
+    # Tiles start at frames 0, 1, 3 and 5 (each change of viseme): 2 columns x 2 rows of 64x48 tiles,
+    # each with its label band below it, so the label hides none of the frame.
+    assert (spec.width, spec.height) == (2 * 64 + 3 * GAP, 2 * (48 + LABEL_BAND) + 3 * GAP)
+    pixels = image.get_pixels(oiio.UINT8)
+    tile_bottom = pixels[GAP + 40 : GAP + 48, GAP : GAP + 64]  # backdrop below the frame's square
+    assert np.ptp(tile_bottom.reshape(-1, tile_bottom.shape[-1]), axis=0).max() <= 2, "the label does not cover the frame"
+    band = pixels[GAP + 48 : GAP + 48 + LABEL_BAND, GAP : GAP + 64]
+    assert band.max() > 200 and np.median(band) < 20, "white text on a dark band"
     picked = write_contact_sheet(exrs, tmp_path / "picked.jpg", (0.05, 0.05, 0.05), frames=[2], columns=4)
     assert oiio.ImageBuf(str(picked)).spec().width == 64 + 2 * GAP
     with pytest.raises(OutputError):

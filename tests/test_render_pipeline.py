@@ -23,7 +23,7 @@ SIZE = 128
 SPP = 4
 VARIANT = "llvm_ad_rgb" if mitsuba_setup.find_libllvm() is not None else "scalar_rgb"
 PLAN = ShotPlan()
-OPTIONS = {"resolution": (SIZE, SIZE), "spp": SPP, "variant": VARIANT}
+OPTIONS = {"resolution": (SIZE, SIZE), "spp": SPP, "variant": VARIANT, "camera": "front"}
 
 
 @pytest.fixture(scope="module")
@@ -61,6 +61,14 @@ def test_headers_carry_the_frame_metadata(rendered, shot):
         assert attributes["usdface:faceAsset"].endswith("face.usda")
         assert attributes["usdface:renderer"].startswith("Mitsuba 3.") and VARIANT in attributes["usdface:renderer"]
         assert "smpte:TimeCode" in attributes and attributes["compression"] == "zip"
+
+
+def test_the_contact_sheet_defaults_to_the_mouth_close_up(shot, tmp_path):
+    result = usdface.render(shot, tmp_path / "out", frames=[0], resolution=(32, 24), spp=1, variant=VARIANT, contact_sheet=True, denoise=False)
+    assert result.ok and result.contact_sheet.is_file()
+    assert read_exr(result.exrs[0]).attributes["usdface:camera"] == "mouth"
+    plain = usdface.render(shot, tmp_path / "plain", frames=[0], resolution=(32, 24), spp=1, variant=VARIANT, denoise=False)
+    assert read_exr(plain.exrs[0]).attributes["usdface:camera"] == "front"
 
 
 def _regions(alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -134,7 +142,7 @@ def test_bad_requests_are_typed_errors(shot, tmp_path):
     with pytest.raises(RenderSettingsError):
         usdface.render(shot, tmp_path, frames="5-50", **OPTIONS)
     with pytest.raises(RenderSettingsError):
-        usdface.render(shot, tmp_path, camera="side", **OPTIONS)
+        usdface.render(shot, tmp_path, **{**OPTIONS, "camera": "side"})
     with pytest.raises(RenderSettingsError):
         usdface.render(shot, tmp_path, resolution=(0, 10), variant=VARIANT)
     with pytest.raises(StageError):
@@ -160,4 +168,4 @@ def test_cli_renders_and_reports_errors(shot, tmp_path, run_cli):
     again = run_cli("render", str(shot), "-o", str(out), "--frames", "0-1", "--res", "64x48", "--spp", "2", "--variant", VARIANT, "--no-denoise")
     assert "skipped 2 already done" in again.stdout
     bad = run_cli("render", str(shot), "-o", str(out), "--res", "64by48", check=False)
-    assert bad.returncode == 1 and "resolution must look like" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 64 and "resolution must look like" in bad.stderr and "Traceback" not in bad.stderr

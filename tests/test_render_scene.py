@@ -8,7 +8,7 @@ from pxr import Gf, Usd, UsdGeom, UsdLux
 
 from usdface import mitsuba_setup
 from usdface.errors import FaceModelError
-from usdface.render.camera import preset_view, stage_camera
+from usdface.render.camera import MOUTH_FILL, preset_view, stage_camera
 from usdface.render.geometry import head_frame
 from usdface.render.lights import load_rig, parse_rig, rig_emitters, stage_emitters
 from usdface.render.looks import load_look, parse_look
@@ -108,7 +108,10 @@ def test_presets_frame_the_whole_head_or_the_mouth(mi, meshes, head, settings):
     assert front[SIZE // 2, SIZE // 2] > 0.99
     assert front[0].max() == 0 and front[-1].max() == 0 and front[:, 0].max() == 0, "the whole head is in frame"
     assert coverage["mouth"][SIZE // 2, SIZE // 2] > 0.99
-    assert coverage["mouth"].mean() > 1.5 * front.mean(), "the close-up fills more of the frame with the face"
+    # Straight on, the head across the mouth spans about MOUTH_FILL of the close-up's width
+    # (its widest part lies behind the mouth, so a little less).
+    span = (coverage["mouth"][SIZE // 2] > 0.5).mean()
+    assert MOUTH_FILL - 0.15 < span <= MOUTH_FILL + 0.02
 
 
 def test_bad_points_are_refused(scene, face):

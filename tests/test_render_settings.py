@@ -9,7 +9,7 @@ import pytest
 
 from usdface.cli.render import parse_resolution
 from usdface.errors import FaceModelError, RenderSettingsError
-from usdface.render.camera import PRESET_FOV, THREE_QUARTER_TURN, preset_view
+from usdface.render.camera import MOUTH_FILL, PRESET_FOV, THREE_QUARTER_TURN, preset_view
 from usdface.render.contact_sheet import choose_frames
 from usdface.render.frames import frame_file, parse_frames, shot_name
 from usdface.render.geometry import Bounds, head_frame
@@ -140,6 +140,11 @@ def test_camera_presets_frame_the_head():
     assert turn == pytest.approx(THREE_QUARTER_TURN)
     assert np.linalg.norm(np.subtract(mouth.origin, mouth.target)) < np.linalg.norm(front_offset) / 2
     assert mouth.target == head.mouth
+    # The lips and jaw fill 60% of the close-up's width at the mouth's depth.
+    mouth_distance = np.linalg.norm(np.subtract(mouth.origin, mouth.target))
+    frame_width = 2 * mouth_distance * math.tan(math.radians(PRESET_FOV / 2)) * 16 / 9
+    assert head.jaw_width / frame_width == pytest.approx(MOUTH_FILL)
+    assert 0.5 * head.bounds.size[0] < head.jaw_width <= head.bounds.size[0]
     with pytest.raises(RenderSettingsError):
         preset_view("side", head, 1.0)
 
