@@ -132,6 +132,10 @@ def _smooth_min(a: np.ndarray, b: np.ndarray, k: float) -> np.ndarray:
     return b + (a - b) * h - k * h * (1.0 - h)
 
 
+#: Radius (cm) of the rounded edge where the neck meets the flat bottom.
+BOTTOM_ROUNDING = 1.5
+
+
 def head_distance(spec: HeadSpec, points: np.ndarray) -> np.ndarray:
     """Signed distance (negative inside) of ``points`` (..., 3) to the head shape."""
     distance = None
@@ -146,7 +150,8 @@ def head_distance(spec: HeadSpec, points: np.ndarray) -> np.ndarray:
             distance = -_smooth_min(-distance, value, prim.blend)
         else:
             distance = _smooth_min(distance, value, prim.blend)
-    return np.maximum(distance, spec.bottom - points[..., 1])
+    # Cut flat at the bottom, the edge rounded like a bust's.
+    return -_smooth_min(-distance, points[..., 1] - spec.bottom, BOTTOM_ROUNDING)
 
 
 def fit_radii(spec: HeadSpec, directions: np.ndarray, near: float = 1.0, far: float = 26.0) -> np.ndarray:
