@@ -17,11 +17,15 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..fileio import atomic_write_bytes
 from ..pipeline import ShotOptions
 from .model import ImportedTrack, ShotTrack
 from .registry import Adapter, FormatError, adapter, adapters, resolve
+
+if TYPE_CHECKING:
+    from .livelink import ImportedAnimation
 
 __all__ = [
     "Adapter",
@@ -51,7 +55,7 @@ def import_track(path: str | os.PathLike[str], format: str | None = None) -> Imp
     return chosen.read(_input(path))
 
 
-def import_animation(path: str | os.PathLike[str], format: str | None = None):  # -> livelink.ImportedAnimation
+def import_animation(path: str | os.PathLike[str], format: str | None = None) -> ImportedAnimation:
     """The animation curves a capture file holds (Live Link Face CSV)."""
     chosen = resolve(path, format, "import")
     if chosen.imports != "animation":

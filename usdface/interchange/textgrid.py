@@ -21,7 +21,7 @@ from praatio.utilities.errors import PraatioException
 
 from ..errors import InputFileError, PhonemeError
 from ..phonemes import from_cmu
-from ..track import NO_STRESS, SILENCE, PhonemeSegment, PhonemeTrack, fill_silence
+from ..track import SILENCE, PhonemeSegment, PhonemeTrack, fill_silence
 from .model import ImportedTrack, ShotTrack
 
 SILENCE_LABELS = frozenset({"", "sil", "sp", "spn", "<eps>", "<sil>"})
@@ -96,7 +96,7 @@ def read_textgrid(path: Path) -> ImportedTrack:
         index = next((i for i, w in enumerate(words) if w.start <= middle < w.end), -1)
         segments.append(
             PhonemeSegment(phoneme, float(entry.start), float(entry.end), words[index].label if index >= 0 else "", index,
-                           stress if stress != NO_STRESS else NO_STRESS)
+                           stress)
         )
     duration = float(grid.maxTimestamp)
     transcript = " ".join(w.label for w in words)
