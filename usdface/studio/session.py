@@ -92,9 +92,12 @@ class ShotSession:
         with self._lock:
             self._refresh()
             channels, weights = self._baked()
-            return self._describe(channels, weights)
+            described = self._describe(channels, weights)
+            described["waveform"] = self.waveform(described["duration"])
+            return described
 
     def _describe(self, channels: tuple[str, ...], weights: np.ndarray) -> dict[str, Any]:
+        """The state after a change: everything but the waveform, which never changes."""
         composed = read_track(self.stage, generated_layer=str(self.paths.track.resolve()))
         fps = float(self.stage.GetTimeCodesPerSecond())
         visemes = viseme_set(composed.info.viseme_set)
@@ -114,7 +117,6 @@ class ShotSession:
             "channels": list(channels),
             "weights": base64.b64encode(np.ascontiguousarray(weights, dtype="<f4").tobytes()).decode("ascii"),
             "history": {"undo": len(self._undo), "redo": len(self._redo)},
-            "waveform": self.waveform(composed.info.duration),
         }
 
     def waveform(self, duration: float) -> dict[str, Any]:

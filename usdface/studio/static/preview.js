@@ -16,7 +16,10 @@ export class Preview {
     this.camera3 = new THREE.PerspectiveCamera(25, 1, 0.01, 100);
     this.controls = new THREE.OrbitControls(this.camera3, canvas);
     this.controls.enableDamping = false;
+    this.controls.addEventListener("change", () => { this.dirty = true; });
     this.meshes = [];
+    this.dirty = true;
+    this.shown = -1;
     this.frames = 0;
     this.rendered = 0;
     new ResizeObserver(() => this.resize()).observe(canvas);
@@ -54,12 +57,17 @@ export class Preview {
     this.channels = channels.length;
     this.weights = weights;
     this.frames = frames;
+    this.dirty = true;
   }
 
   // Show a (fractional) frame: weights blended between the two nearest baked frames.
+  // Nothing is drawn when neither the frame, the weights nor the camera changed.
   show(frame) {
     if (!this.weights || this.frames === 0) return;
     const f = Math.min(Math.max(frame, 0), this.frames - 1);
+    if (!this.dirty && f === this.shown) return;
+    this.dirty = false;
+    this.shown = f;
     const f0 = Math.floor(f), f1 = Math.min(f0 + 1, this.frames - 1), a = f - f0;
     const n = this.channels, w = this.weights;
     for (const { mesh, map } of this.meshes) {
@@ -83,6 +91,7 @@ export class Preview {
     this.camera3.far = distance * 50;
     this.camera3.updateProjectionMatrix();
     this.controls.update();
+    this.dirty = true;
   }
 
   resize() {
@@ -91,5 +100,6 @@ export class Preview {
     this.renderer.setSize(w, h, false);
     this.camera3.aspect = w / h;
     this.camera3.updateProjectionMatrix();
+    this.dirty = true;
   }
 }

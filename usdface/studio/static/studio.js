@@ -25,6 +25,7 @@ function decodeWeights(state) {
 }
 
 function adopt(state) {
+  if (!state.waveform) state.waveform = S.state.waveform;  // sent once, with the first state
   S.state = state;
   S.weights = decodeWeights(state);
   if (S.preview) S.preview.setWeights(state.channels, S.weights, state.frames);
@@ -138,42 +139,34 @@ function render() {
   drawPlayhead();
 }
 
-function block(row, start, duration, html, classes, title) {
-  const el = document.createElement("div");
-  el.className = `block ${classes}`;
-  el.style.left = `${x(start)}px`;
-  el.style.width = `${Math.max(2, x(duration) - 1)}px`;
-  el.innerHTML = html;
-  if (title) el.title = title;
-  row.appendChild(el);
-  return el;
+// Rows are built as one HTML string each (long lines have thousands of blocks);
+// dragging is handled by one listener per row (see bindControls).
+function block(start, duration, html, classes, title, name = "") {
+  const data = name ? ` data-name="${esc(name)}"` : "";
+  return `<div class="block ${classes}"${data} title="${esc(title)}" style="left:${x(start)}px;width:${Math.max(2, x(duration) - 1)}px">${html}</div>`;
 }
 
 const esc = (s) => String(s).replace(/[&<>"]/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" })[c]);
 
 function renderWords() {
-  const row = $("row-words");
-  row.replaceChildren();
-  for (const w of S.state.words) block(row, w.start, w.end - w.start, esc(w.word), "word", `word ${w.index}: ${w.word}`);
+  $("row-words").innerHTML = S.state.words.map((w) => block(w.start, w.end - w.start, esc(w.word), "word", `word ${w.index}: ${w.word}`)).join("");
 }
 
 function renderPhonemes() {
   // Phonemes merged into one marker have no times of their own: they share its span evenly.
-  const row = $("row-phonemes");
-  row.replaceChildren();
+  const html = [];
   for (const m of S.state.markers) {
     if (!m.active || m.phonemes.length === 0) continue;
     const share = m.duration / m.phonemes.length;
-    m.phonemes.forEach((p, i) => block(row, m.start + i * share, share, esc(p), "phoneme", `${p} (${m.name})`));
+    m.phonemes.forEach((p, i) => html.push(block(m.start + i * share, share, esc(p), "phoneme", `${p} (${m.name})`)));
   }
+  $("row-phonemes").innerHTML = html.join("");
 }
 
 const klass = (viseme) => (S.state.visemes.find((v) => v.name === viseme) || { klass: "silence" }).klass;
 
 function renderMarkers() {
-  const row = $("row-visemes");
-  row.replaceChildren();
-  for (const m of S.state.markers) {
+  $("row-visemes").innerHTML = S.state.markers.map((m) => {
     const classes = ["marker", `klass-${klass(m.viseme)}`];
     if (!m.active) classes.push("deleted");
     if (m.reduction === "dropped") classes.push("dropped");
@@ -182,21 +175,17 @@ function renderMarkers() {
     const why = m.reduction === "dropped" ? `dropped: ${m.reason}` : m.reason;
     const title = `${m.name}: ${m.viseme} [${m.phonemes.join(" ")}] ${m.start.toFixed(3)} s + ${m.duration.toFixed(3)} s` +
       `${m.active ? "" : " (deleted)"}${why ? ` \u2014 ${why}` : ""}${m.edited ? " (edited)" : ""}`;
-    const el = block(row, m.start, m.duration, `<span class="vis">${esc(m.viseme)}</span><span class="ph">${esc(m.phonemes.join(" "))}</span>`, classes.join(" "), title);
-    el.dataset.name = m.name;
-    el.addEventListener("mousedown", (event) => beginDrag(event, el, m, "marker"));
-  }
+    const label = `<span class="vis">${esc(m.viseme)}</span><span class="ph">${esc(m.phonemes.join(" "))}</span>` +
+      (m.reduction === "dropped" ? `<span class="why">${esc(m.reason)}</span>` : "");
+    return block(m.start, m.duration, label, classes.join(" "), title, m.name);
+  }).join("");
 }
 
 function renderKeys() {
-  const row = $("row-expressions");
-  row.replaceChildren();
-  for (const k of S.state.expressions) {
+  $("row-expressions").innerHTML = S.state.expressions.map((k) => {
     const classes = ["key", k.expression, k.origin, S.selected === k.name ? "selected" : ""].join(" ");
-    const el = block(row, k.start, k.duration, esc(k.expression), classes, `${k.name}: ${k.expression} weight ${k.weight} (${k.origin})`);
-    el.dataset.name = k.name;
-    el.addEventListener("mousedown", (event) => beginDrag(event, el, k, "key"));
-  }
+    return block(k.start, k.duration, esc(k.expression), classes, `${k.name}: ${k.expression} weight ${k.weight} (${k.origin})`, k.name);
+  }).join("");
 }
 
 function visibleRange() {
@@ -303,8 +292,10 @@ function renderInspector() {
 }
 
 // ---------------------------------------------------------------- dragging
-function beginDrag(event, el, item, kind) {
-  if (event.button !== 0) return;
+function beginDrag(event, selector, find, kind) {
+  const el = event.target.closest(selector);
+  const item = el && find(el.dataset.name);
+  if (!item || event.button !== 0) return;
   event.preventDefault();
   event.stopPropagation();
   if (document.activeElement && document.activeElement !== document.body) document.activeElement.blur();
@@ -387,6 +378,8 @@ function bindControls() {
   $("scroller").addEventListener("wheel", (event) => {
     if (event.ctrlKey) { event.preventDefault(); zoom(event.deltaY < 0 ? 1.25 : 0.8); }
   }, { passive: false });
+  $("row-visemes").addEventListener("mousedown", (event) => beginDrag(event, ".marker", findMarker, "marker"));
+  $("row-expressions").addEventListener("mousedown", (event) => beginDrag(event, ".key", findKey, "key"));
   $("delete").onclick = deleteSelected;
   $("restore").onclick = () => edit({ type: "restore", marker: S.selected }, `restore ${S.selected}`);
   $("viseme-select").onchange = (e) => edit({ type: "replace", marker: S.selected, viseme: e.target.value }, `replace ${S.selected}`);

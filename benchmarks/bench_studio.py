@@ -1,0 +1,132 @@
+"""Studio: an edit request to the new weights shown in the page (10 s and 60 s shots), and preview frame rate in headless chromium on the built-in and ICT-FaceKit heads."""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+import usdface
+from usdface import ShotOptions
+from usdface.studio import Studio
+
+from .harness import Row
+
+ICT_DIR = Path(__file__).resolve().parent.parent.parent / "shared" / "assets" / "ict-facekit" / "FaceXModel"
+CHROMIUM_ARGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+    "--autoplay-policy=no-user-gesture-required",
+]
+SENTENCE = "Bob and Pam met by the palm bay, and maybe papa will bring the map back before the boat leaves. "
+PLAY_S = 3.0
+
+
+def _line(seconds: float) -> str:
+    # espeak-ng says the sentence in about 5 s.
+    return SENTENCE * max(1, round(seconds / 5))
+
+
+def _open(browser, url: str):
+    page = browser.new_page(viewport={"width": 1400, "height": 760})
+    page.goto(url)
+    page.wait_for_function("window.usdfaceStudio && window.usdfaceStudio.ready", timeout=120_000)
+    return page
+
+
+def _page_latencies(page, repeat: int) -> list[float]:
+    """Edits made with the page's own intensity control; the page times request to rendered weights."""
+    shown = page.evaluate("window.usdfaceStudio.state")
+    marker = next(m for m in shown["markers"] if m["active"] and m["wordIndex"] >= 0 and m["reduction"] != "dropped")
+    page.locator(f'.marker[data-name="{marker["name"]}"]').click()
+    times = []
+    for number in range(repeat):
+        before = page.evaluate("(window.usdfaceStudio.lastEdit || {seq: 0}).seq")
+        page.evaluate(
+            "(v) => { const el = document.getElementById('intensity'); el.value = v; el.dispatchEvent(new Event('change')); }",
+            0.5 if number % 2 == 0 else 1.0,
+        )
+        page.wait_for_function(f"(window.usdfaceStudio.lastEdit || {{seq: 0}}).seq > {before}", timeout=60_000)
+        result = page.evaluate("window.usdfaceStudio.lastEdit")
+        if result["status"] != 200:
+            raise RuntimeError(f"the studio refused a benchmark edit: {result}")
+        times.append(result["ms"])
+    return times
+
+
+def _server_latencies(studio: Studio, repeat: int) -> list[float]:
+    """The same edit over HTTP without the page: server work (edit, save, re-bake, state) plus transfer."""
+    times = []
+    with httpx.Client(base_url=studio.url, timeout=120) as client:
+        state = client.get("api/state").json()
+        marker = next(m for m in state["markers"] if m["active"] and m["wordIndex"] >= 0 and m["reduction"] != "dropped")
+        version = state["version"]
+        for number in range(repeat):
+            started = time.perf_counter()
+            reply = client.post("api/edit", json={"version": version, "action": {"type": "intensity", "marker": marker["name"], "value": 0.4 + 0.1 * (number % 2)}})
+            times.append((time.perf_counter() - started) * 1000)
+            version = reply.json()["version"]
+    return times
+
+
+def _fps(page) -> float:
+    return page.evaluate(
+        """(seconds) => new Promise((resolve) => {
+            const studio = window.usdfaceStudio;
+            studio.seekFrame(0);
+            studio.play();
+            const first = studio.preview.rendered, began = performance.now();
+            setTimeout(() => {
+                const frames = studio.preview.rendered - first, elapsed = (performance.now() - began) / 1000;
+                if (studio.playing) studio.play();
+                resolve(frames / elapsed);
+            }, seconds * 1000);
+        })""",
+        PLAY_S,
+    )
+
+
+def run(quick: bool) -> list[Row]:
+    from playwright.sync_api import sync_playwright
+
+    repeat = 3 if quick else 7
+    rows: list[Row] = []
+    with tempfile.TemporaryDirectory() as tmp, sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
+        try:
+            for seconds in (10, 60):
+                shot = usdface.speak(_line(seconds), Path(tmp) / f"shot{seconds}")
+                with Studio(shot) as studio:
+                    page = _open(browser, studio.url)
+                    page_ms = statistics.median(_page_latencies(page, repeat))
+                    fps = _fps(page) if seconds == 10 else None
+                    page.close()
+                    server_ms = statistics.median(_server_latencies(studio, repeat))
+                    frames, duration = studio.session.state()["frames"], studio.session.state()["duration"]
+                metrics = {"page_ms": page_ms, "http_ms": server_ms, "frames": frames}
+                if fps is not None:
+                    metrics["preview_fps"] = fps
+                rows.append(Row("studio", f"built-in head, {duration:.1f} s line at 24 fps: edit -> new weights in the page",
+                                metrics=metrics, ratios={"page/goal": page_ms / 200.0},
+                                note=f"median of {repeat} intensity edits; goal <= 200 ms for 10 s; fps while playing, SwiftShader WebGL"))
+            if (ICT_DIR / "generic_neutral_mesh.obj").is_file():
+                from usdface.face import import_ict, write_face_asset
+
+                face = write_face_asset(import_ict(ICT_DIR), Path(tmp) / "ict.usdc")
+                shot = usdface.speak(_line(10), Path(tmp) / "shot_ict", options=ShotOptions(face=str(face)))
+                with Studio(shot) as studio:
+                    started = time.perf_counter()
+                    page = _open(browser, studio.url)
+                    load_s = time.perf_counter() - started
+                    page_ms = statistics.median(_page_latencies(page, repeat))
+                    fps = _fps(page)
+                    page.close()
+                rows.append(Row("studio", "ICT-FaceKit head (26,877 points, 53 shapes), 10 s line: preview",
+                                metrics={"preview_fps": fps, "page_ms": page_ms, "page_load_s": load_s},
+                                note="page load includes the glTF export of the head; SwiftShader WebGL on the CPU"))
+        finally:
+            browser.close()
+    return rows
