@@ -37,3 +37,8 @@ bench: setup
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache $(DEMO_DIR)
+
+# Rebuild the studio's vendored three.js bundle (usdface/studio/static/vendor/) from npm.
+.PHONY: studio-assets
+studio-assets:
+	bash scripts/vendor-studio-assets.sh
