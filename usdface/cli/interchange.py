@@ -6,10 +6,12 @@ from pathlib import Path
 
 import typer
 
+from . import params
+
 
 def export(
     shot: Path | None = typer.Argument(None, help="The shot.usda (or its folder)."),
-    out: Path | None = typer.Option(None, "-o", "--out", help="The file to write (its extension picks the format when unambiguous)."),
+    out: Path | None = typer.Option(None, "-o", "--out", callback=params.output_file, help="The file to write (its extension picks the format when unambiguous)."),
     format: str | None = typer.Option(None, "--format", help="The format (see --list)."),
     list_formats: bool = typer.Option(False, "--list", help="List the formats and exit."),
 ) -> None:
@@ -28,13 +30,13 @@ def export(
 
 def import_(
     source: Path = typer.Argument(..., help="The file to import (Rhubarb, Papagayo, TextGrid, Azure, Polly, Live Link Face)."),
-    out: Path = typer.Option(..., "-o", "--out", help="The shot folder to create or update (an existing shot for Live Link Face curves)."),
+    out: Path = typer.Option(..., "-o", "--out", callback=params.output_folder, help="The shot folder to create or update (an existing shot for Live Link Face curves)."),
     format: str | None = typer.Option(None, "--format", help="The format (see 'usdface export --list'); default from the extension."),
     audio: Path | None = typer.Option(None, "--audio", help="The dialogue; default: the sound the file names, else silence."),
-    face: str = typer.Option("builtin", "--face", help="'builtin', 'builtin:N' or a face asset .usd file."),
-    fps: int = typer.Option(24, "--fps", help="Frames per second (24, 25, 30, 48, 60); a Papagayo file's own rate when left at 24."),
+    face: str = typer.Option("builtin", "--face", callback=params.face_value, help="'builtin', 'builtin:N' or a face asset .usd file."),
+    fps: int = typer.Option(24, "--fps", callback=params.fps_value, help="Frames per second (24, 25, 30, 48, 60); a Papagayo file's own rate when left at 24."),
     reduction: int = typer.Option(3, "--reduction", min=1, max=4, help="Reduction level 1-4 for files that carry phonemes (TextGrid)."),
-    interp: str = typer.Option("linear", "--interp", help="Interpolator: linear or cohen_massaro."),
+    interp: str = typer.Option("linear", "--interp", callback=params.interpolator_value, help="Interpolator: linear or cohen_massaro."),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the generated blinks and brow raises."),
     expressions: bool = typer.Option(True, "--expressions/--no-expressions", help="Generate blinks and brow raises."),
 ) -> None:

@@ -20,7 +20,7 @@ import soundfile
 from ..errors import AudioError
 from ..expressions import generate_blinks, generate_brow_raises
 from ..fileio import atomic_path
-from ..pipeline import BUILTIN, ShotOptions, build_shot
+from ..pipeline import ShotOptions, build_shot, parse_face
 from ..track import fill_silence
 from ..usd.bake import bake
 from ..usd.shot import SUPPORTED_FPS, ShotPaths, inspect_face_asset, prepare_folder, write_shot_layers
@@ -48,12 +48,13 @@ def _silence(path: Path, duration: float) -> Path:
 
 
 def _face(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
-    name = str(face)
-    if name == BUILTIN or name.startswith(f"{BUILTIN}:"):
-        from ..face import builtin_face, write_face_asset
+    """The face asset the shot references: a built-in one is (re)written into the shot."""
+    choice = parse_face(face)
+    if isinstance(choice, Path):
+        return choice
+    from ..face import builtin_face, write_face_asset
 
-        return write_face_asset(builtin_face(int(name.split(":", 1)[1]) if ":" in name else 0), paths.builtin_face)
-    return Path(face)
+    return write_face_asset(builtin_face(choice), paths.builtin_face)
 
 
 def shot_from_import(
