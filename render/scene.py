@@ -32,6 +32,8 @@ log = logging.getLogger(__name__)
 PART_IDS: dict[str, int] = {part: index + 1 for index, part in enumerate(PARTS)}
 
 _UNSAFE_ID = re.compile(r"[^A-Za-z0-9_]+")
+#: The Mitsuba mesh attribute a hair card's per-vertex opacity is stored in.
+VERTEX_OPACITY = "vertex_opacity"
 
 
 @dataclass(frozen=True)
@@ -44,6 +46,7 @@ class PartMesh:
     rest_points: np.ndarray  # (n, 3) float32
     base_color: tuple[float, float, float] | None = None  # from the asset's material; None: the look's
     opacity: float = 1.0  # below 1: the BSDF is wrapped in Mitsuba's mask (cut-out) adapter
+    vertex_opacity: np.ndarray | None = None  # (n,) per-vertex opacity (hair cards): a mask read from a mesh attribute
 
     def __post_init__(self) -> None:
         points = np.asarray(self.rest_points)
@@ -121,7 +124,9 @@ def scene_dict(
 def _mitsuba_mesh(mi: ModuleType, identifier: str, mesh: PartMesh, points: np.ndarray, look: Look) -> Any:
     props = mi.Properties()
     bsdf = look.for_part(mesh.part).bsdf_dict(mesh.base_color)
-    if mesh.opacity < 1.0:
+    if mesh.vertex_opacity is not None:
+        bsdf = {"type": "mask", "opacity": {"type": "mesh_attribute", "name": VERTEX_OPACITY}, "material": bsdf}
+    elif mesh.opacity < 1.0:
         bsdf = {"type": "mask", "opacity": float(mesh.opacity), "material": bsdf}
     props["bsdf"] = mi.load_dict(bsdf)
     shape = mi.Mesh(
@@ -132,6 +137,8 @@ def _mitsuba_mesh(mi: ModuleType, identifier: str, mesh: PartMesh, points: np.nd
         has_vertex_texcoords=False,
         props=props,
     )
+    if mesh.vertex_opacity is not None:
+        shape.add_attribute(VERTEX_OPACITY, 1, np.clip(np.asarray(mesh.vertex_opacity, dtype=np.float32), 0.0, 1.0).tolist())
     params = mi.traverse(shape)
     params["vertex_positions"] = _float_buffer(params["vertex_positions"], points)
     params["faces"] = type(params["faces"])(np.ascontiguousarray(mesh.triangles, dtype=np.uint32).ravel())

@@ -157,11 +157,12 @@ class ShotFace:
         self.evaluator = FaceEvaluator.from_stage(stage)
         meshes = []
         for mesh in self.evaluator.meshes:
-            color, opacity = material_look(stage.GetPrimAtPath(mesh.path))
+            prim = stage.GetPrimAtPath(mesh.path)
+            color, opacity = material_look(prim)
             if opacity <= 0.0:
                 log.info("%s is fully transparent (opacity 0); not rendered", mesh.path)
                 continue
-            meshes.append(part_mesh(mesh, color, opacity))
+            meshes.append(part_mesh(mesh, color, opacity, vertex_opacity(prim, mesh.rest_points.shape[0])))
         if not meshes:
             raise FaceModelError(f"every mesh of {stage.GetRootLayer().identifier} is transparent")
         self.meshes = tuple(meshes)
@@ -180,13 +181,34 @@ class ShotFace:
         return {name: points[0] for name, points in evaluated.items() if name in self._rendered}
 
 
-def part_mesh(mesh: MeshData, base_color: tuple[float, float, float] | None = None, opacity: float = 1.0) -> PartMesh:
+def part_mesh(
+    mesh: MeshData, base_color: tuple[float, float, float] | None = None, opacity: float = 1.0, vertex_alpha: np.ndarray | None = None
+) -> PartMesh:
     """A renderable triangle mesh from the evaluator's mesh data."""
     counts, indices = mesh.face_vertex_counts, mesh.face_vertex_indices
     if counts.size == 0 or np.any(counts < 3) or int(counts.sum()) != indices.size:
         raise FaceModelError(f"{mesh.path}: faceVertexCounts do not match faceVertexIndices")
     triangles = triangulate(counts, indices).astype(np.uint32)
-    return PartMesh(mesh.path, mesh.part, triangles, mesh.rest_points, base_color, opacity)
+    return PartMesh(mesh.path, mesh.part, triangles, mesh.rest_points, base_color, opacity, vertex_alpha)
+
+
+def vertex_opacity(prim: Usd.Prim, count: int) -> np.ndarray | None:
+    """Per-vertex opacity where the bound UsdPreviewSurface reads it from a primvar (hair cards), else None."""
+    material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+    shader = material.ComputeSurfaceSource()[0] if material else None
+    opacity = shader.GetInput("opacity") if shader else None
+    if not opacity or not opacity.HasConnectedSource():
+        return None
+    source = opacity.GetConnectedSource()[0]
+    reader = UsdShade.Shader(source.GetPrim())
+    if not reader or reader.GetIdAttr().Get() != "UsdPrimvarReader_float":
+        return None
+    name = reader.GetInput("varname").Get() if reader.GetInput("varname") else None
+    primvar = UsdGeom.PrimvarsAPI(prim).GetPrimvar(str(name)) if name else None
+    if not primvar or primvar.GetInterpolation() not in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying):
+        return None
+    values = np.asarray(primvar.ComputeFlattened(), dtype=np.float32)
+    return values if values.shape == (count,) else None
 
 
 def material_look(prim: Usd.Prim) -> tuple[tuple[float, float, float] | None, float]:
@@ -197,6 +219,11 @@ def material_look(prim: Usd.Prim) -> tuple[tuple[float, float, float] | None, fl
         return None, 1.0
     color, opacity = shader.GetInput("diffuseColor"), shader.GetInput("opacity")
     value = color.Get() if color and not color.HasConnectedSource() else None
-    alpha = opacity.Get() if opacity and not opacity.HasConnectedSource() else None
+    if opacity and opacity.HasConnectedSource():  # read per vertex by vertex_opacity; its fallback is the constant
+        source = opacity.GetConnectedSource()[0]
+        fallback = UsdShade.Shader(source.GetPrim()).GetInput("fallback")
+        alpha = fallback.Get() if fallback else None
+    else:
+        alpha = opacity.Get() if opacity else None
     rgb = tuple(float(c) for c in value) if value is not None else None
     return rgb, float(alpha) if alpha is not None else 1.0  # type: ignore[return-value]

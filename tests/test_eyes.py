@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pxr import UsdGeom
 
 import usdface.render
 from usdface import mitsuba_setup
@@ -44,3 +45,26 @@ def test_ict_pupils_are_darker_than_the_sclera(ict_dir, tmp_path):
         dark = float(np.median(beauty[:, side][pupil_side]))
         white = float(np.median(beauty[:, side][sclera_side]))
         assert dark < 0.35 * white, f"{name} eye: pupil {dark:.3f} is not clearly darker than sclera {white:.3f}"
+
+
+def test_lash_cards_fade_from_root_to_tip(tmp_path):
+    """Lash cards get a procedural alpha: the material reads it from a primvar, the renderer as a mask."""
+    from pxr import UsdShade
+
+    from usdface.face import builtin_face, write_face_asset
+    from usdface.render.shot import material_look, vertex_opacity
+    from usdface.testing import assert_stage_valid
+
+    model = builtin_face(0)
+    stage = assert_stage_valid(write_face_asset(model, tmp_path / "face.usdc"))
+    prim = stage.GetPrimAtPath("/Face/Lashes")
+    points = np.asarray(UsdGeom.Mesh(prim).GetPointsAttr().Get())
+    alpha = vertex_opacity(prim, len(points))
+    assert alpha is not None and material_look(prim)[1] == 1.0
+    skin = model.points[model.part("Skin").vertices]
+    distance = np.array([np.linalg.norm(skin - point, axis=1).min() for point in points])
+    roots, tips = distance < np.quantile(distance, 0.2), distance > np.quantile(distance, 0.8)
+    assert alpha[roots].min() > 0.8 and alpha[tips].max() < 0.3
+    material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+    assert material.GetPrim().GetChild("CardAlpha").GetAttribute("info:id").Get() == "UsdPrimvarReader_float"
+    assert vertex_opacity(stage.GetPrimAtPath("/Face/Skin"), 10) is None

@@ -6,7 +6,8 @@ Layout (see the project README): the default prim is a ``SkelRoot``
 ``SkelBindingAPI``, ``skel:blendShapes``/``skel:blendShapeTargets`` and
 sparse ``BlendShape`` children (offsets, pointIndices, normalOffsets,
 inbetweens), a ``usdface:part`` token and a UsdPreviewSurface material per
-part. A target that moves several parts gets one BlendShape of the same
+part (a lash card's opacity read from its ``displayOpacity`` primvar, a
+procedural alpha from root to tip). A target that moves several parts gets one BlendShape of the same
 name on each mesh it moves. Landmarks and regions are stored on the mesh
 holding them as ``usdface:landmark:<name>`` / ``usdface:region:<name>``
 (local point indices).
@@ -37,6 +38,8 @@ LOOKS_NAME = "Looks"
 METERS_PER_UNIT = 0.01
 #: Normal offsets smaller than this are not stored.
 NORMAL_TOLERANCE = 1e-3
+#: The primvar lash cards carry their procedural alpha in (UsdGeom's viewport opacity primvar).
+CARD_ALPHA_PRIMVAR = "displayOpacity"
 
 
 @dataclass(frozen=True)
@@ -103,11 +106,13 @@ def build_face_stage(stage: Usd.Stage, model: FaceModel, modifier: float = 1.0, 
 
     looks = UsdGeom.Scope.Define(stage, root_path.AppendChild(LOOKS_NAME))
     pieces = [_piece(model, part, normals) for part in model.parts]
+    skin = np.concatenate([model.points[part.vertices] for part in model.parts if part.kind == "skin"] or [model.points])
     owner = model.vertex_parts()
     orphan_part = _first_skin_part(model)
     lows, highs = [], []
     for number, piece in enumerate(pieces):
-        mesh = _author_mesh(stage, root_path, piece, skeleton, looks.GetPath())
+        alpha = card_alpha(piece.points, piece.triangles, skin) if piece.part.kind == "lashes" else None
+        mesh = _author_mesh(stage, root_path, piece, skeleton, looks.GetPath(), alpha)
         shapes = []
         for target in model.targets:
             local = _local_target(target, piece, owner, number)
@@ -152,7 +157,40 @@ def _piece(model: FaceModel, part: FacePart, normals: bool) -> _MeshPiece:
     return _MeshPiece(part, points, counts, indices, triangles, rest_normals, computed, uvs, uv_indices)
 
 
-def _author_mesh(stage: Usd.Stage, root_path: Sdf.Path, piece: _MeshPiece, skeleton: UsdSkel.Skeleton, looks_path: Sdf.Path) -> UsdGeom.Mesh:
+def card_alpha(points: np.ndarray, triangles: np.ndarray, skin: np.ndarray) -> np.ndarray:
+    """Per-vertex opacity of hair cards (lashes): opaque at the root, fading out toward the tip.
+
+    Each connected card's root is where it is nearest the ``skin`` points;
+    t runs from 0 there to 1 at its farthest vertex, and the opacity is
+    0.95 * (1 - smoothstep(0.15, 1, t)), a card's own cut-out texture
+    being absent.
+    """
+    nearest = np.empty(points.shape[0])
+    for start in range(0, points.shape[0], 256):
+        block = points[start : start + 256]
+        nearest[start : start + 256] = np.sqrt(((block[:, None, :] - skin[None, :, :]) ** 2).sum(axis=-1).min(axis=1))
+    card = np.arange(points.shape[0])
+    while True:  # label each card by the smallest vertex index it holds
+        lowest = card[triangles].min(axis=1)
+        moved = card.copy()
+        for k in range(3):
+            np.minimum.at(moved, triangles[:, k], lowest)
+        moved = moved[moved]
+        if np.array_equal(moved, card):
+            break
+        card = moved
+    low = np.full(points.shape[0], np.inf)
+    high = np.full(points.shape[0], -np.inf)
+    np.minimum.at(low, card, nearest)
+    np.maximum.at(high, card, nearest)
+    t = (nearest - low[card]) / np.maximum(high[card] - low[card], 1e-9)
+    ramp = np.clip((t - 0.15) / 0.85, 0.0, 1.0)
+    return 0.95 * (1.0 - ramp * ramp * (3.0 - 2.0 * ramp))
+
+
+def _author_mesh(
+    stage: Usd.Stage, root_path: Sdf.Path, piece: _MeshPiece, skeleton: UsdSkel.Skeleton, looks_path: Sdf.Path, alpha: np.ndarray | None = None
+) -> UsdGeom.Mesh:
     part = piece.part
     mesh = UsdGeom.Mesh.Define(stage, root_path.AppendChild(part.name))
     mesh.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(piece.points.astype(np.float32)))
@@ -177,16 +215,22 @@ def _author_mesh(stage: Usd.Stage, root_path: Sdf.Path, piece: _MeshPiece, skele
         st.Set(Vt.Vec2fArray.FromNumpy(piece.uvs.astype(np.float32)))
         if piece.uv_indices is not None:
             st.SetIndices(Vt.IntArray.FromNumpy(piece.uv_indices.astype(np.int32)))
+    if alpha is not None:
+        opacity = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(CARD_ALPHA_PRIMVAR, Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
+        values, index = np.unique(alpha.astype(np.float32), return_inverse=True)
+        opacity.Set(Vt.FloatArray.FromNumpy(values))
+        opacity.SetIndices(Vt.IntArray.FromNumpy(index.reshape(-1).astype(np.int32)))
     prim = mesh.GetPrim()
     prim.CreateAttribute(PART_ATTRIBUTE, Sdf.ValueTypeNames.Token, custom=True, variability=Sdf.VariabilityUniform).Set(part.kind)
     binding = UsdSkel.BindingAPI.Apply(prim)
     binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
-    material = _author_material(stage, looks_path, piece.part)
+    material = _author_material(stage, looks_path, piece.part, alpha is not None)
     UsdShade.MaterialBindingAPI.Apply(prim).Bind(material)
     return mesh
 
 
-def _author_material(stage: Usd.Stage, looks_path: Sdf.Path, part: FacePart) -> UsdShade.Material:
+def _author_material(stage: Usd.Stage, looks_path: Sdf.Path, part: FacePart, card: bool = False) -> UsdShade.Material:
+    """The part's UsdPreviewSurface; a card's opacity is read from its ``displayOpacity`` primvar."""
     material = UsdShade.Material.Define(stage, looks_path.AppendChild(f"{part.name}Look"))
     shader = UsdShade.Shader.Define(stage, material.GetPath().AppendChild("Surface"))
     shader.CreateIdAttr("UsdPreviewSurface")
@@ -194,7 +238,15 @@ def _author_material(stage: Usd.Stage, looks_path: Sdf.Path, part: FacePart) -> 
     shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*look.diffuse))
     shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(float(look.roughness))
     shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
-    shader.CreateInput("opacity", Sdf.ValueTypeNames.Float).Set(float(look.opacity))
+    opacity = shader.CreateInput("opacity", Sdf.ValueTypeNames.Float)
+    if card:
+        reader = UsdShade.Shader.Define(stage, material.GetPath().AppendChild("CardAlpha"))
+        reader.CreateIdAttr("UsdPrimvarReader_float")
+        reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set(CARD_ALPHA_PRIMVAR)
+        reader.CreateInput("fallback", Sdf.ValueTypeNames.Float).Set(float(look.opacity))
+        opacity.ConnectToSource(reader.ConnectableAPI(), "result", UsdShade.AttributeType.Output, Sdf.ValueTypeNames.Float)
+    else:
+        opacity.Set(float(look.opacity))
     if look.clearcoat:
         shader.CreateInput("clearcoat", Sdf.ValueTypeNames.Float).Set(float(look.clearcoat))
     material.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
