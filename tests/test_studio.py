@@ -166,6 +166,21 @@ def test_expression_keys_are_added_and_moved(shot, client):
     assert f'"{key["name"]}"' in (shot / "edits.usda").read_text()
 
 
+def test_a_marker_is_inserted_with_room_made_for_it(shot, client):
+    state = client.get("api/state").json()
+    host = movable(state)
+    at = round(host["start"] + host["duration"] / 3, 3)
+    crowded = client.post("api/edit", json={"version": state["version"], "action": {"type": "insert", "viseme": "AA", "start": at, "duration": 0.05}})
+    assert crowded.status_code == 400 and "overlap" in crowded.json()["error"]
+    reply = client.post("api/edit", json={"version": state["version"], "action": {"type": "insert", "viseme": "AA", "start": at, "duration": 0.05, "trim": True}})
+    assert reply.status_code == 200, reply.text
+    inserted = next(m for m in reply.json()["markers"] if m["reduction"] == "inserted")
+    assert inserted["start"] == pytest.approx(at) and inserted["viseme"] == "AA"
+    listed = track_json(shot)
+    assert listed[inserted["name"]]["reduction"] == "inserted"
+    assert listed[host["name"]]["start"] + listed[host["name"]]["duration"] == pytest.approx(at)
+
+
 def test_the_face_is_sent_as_glb_with_morph_targets(client):
     import pygltflib
 

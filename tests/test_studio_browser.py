@@ -102,6 +102,7 @@ def drag(page, locator, dx: float, grip: str = "middle") -> None:
 
 def test_the_page_shows_the_timeline_and_the_face(page):
     shown = state(page)
+    assert shown["expressions"], "the line is long enough for a generated blink"
     assert page.locator(".marker").count() == len(shown["markers"])
     assert page.locator("#row-words .block").count() == len(shown["words"]) > 5
     assert page.locator(".marker.dropped").count() == sum(m["reduction"] == "dropped" for m in shown["markers"])
@@ -143,6 +144,19 @@ def test_dragging_a_marker_and_its_edge_retimes_it(page, shot):
     stretched = track_json(shot)[other["name"]]
     assert stretched["start"] == pytest.approx(other["start"])
     assert stretched["duration"] == pytest.approx(other["duration"] + 8 / pps, abs=2.5 / pps)
+
+
+def test_dragging_an_expression_key_moves_it(page, shot):
+    key = state(page)["expressions"][0]
+    pps = page.evaluate("window.usdfaceStudio.pixelsPerSecond")
+    page.locator("#scroller").evaluate(f"(el) => {{ el.scrollLeft = {max(0.0, key['start'] * pps - 200)}; }}")
+    before = edit_count(page)
+    drag(page, page.locator(f'.key[data-name="{key["name"]}"]'), -10)
+    assert wait_for_edit(page, before)["status"] == 200
+    assert f'over "{key["name"]}"' in (shot / "edits.usda").read_text()
+    moved = next(k for k in state(page)["expressions"] if k["name"] == key["name"])
+    assert moved["start"] == pytest.approx(key["start"] - 10 / pps, abs=1.5 / pps)
+    page.locator("#scroller").evaluate("(el) => { el.scrollLeft = 0; }")
 
 
 def test_delete_then_undo_restores_the_bytes(page, shot):
