@@ -9,16 +9,19 @@ sound at stage time ``first / fps + t``.
 
 from __future__ import annotations
 
+import datetime
 import logging
 import os
 import shutil
 import subprocess
+import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
+import srt
 
 from usdface.errors import ConfigurationError, OutputError
 from usdface.fileio import atomic_path
@@ -145,11 +148,6 @@ def burn_captions(movie: str | os.PathLike[str], srt_text: str, start_seconds: f
     time of the movie's first frame, so captions line up with the dialogue.
     Rendered by ffmpeg's ``subtitles`` filter (libass).
     """
-    import datetime
-    import tempfile
-
-    import srt
-
     target = Path(movie)
     if not target.is_file():
         raise OutputError(f"no movie at {target} to caption")

@@ -146,6 +146,8 @@ def read_manifest(manifest: str | os.PathLike[str], out_dir: str | os.PathLike[s
         text, audio = cells.get("text", ""), cells.get("audio", "")
         if bool(text) == bool(audio):
             raise BatchError(f"{where}: give either text (speak) or audio (sync), not {'both' if text else 'neither'}")
+        if text and cells.get("transcript"):
+            raise BatchError(f"{where}: a transcript goes with audio (sync); a text row says its text")
         audio_path = str((base / audio).resolve()) if audio else ""
         options = tuple((c, cells[c]) for c in OPTION_COLUMNS if cells.get(c))
         rows.append(
