@@ -134,6 +134,9 @@ def _check_structure_and_weights(shot: Path, glb: Path) -> None:
             assert number not in driven
             continue
         assert mesh.extras["targetNames"] == names
+        shapes = [UsdSkel.BlendShape(stage.GetPrimAtPath(t)) for t in UsdSkel.BindingAPI(prim).GetBlendShapeTargetsRel().GetTargets()]
+        has_normals = any(len(shape.GetNormalOffsetsAttr().Get() or ()) for shape in shapes)
+        assert all(("NORMAL" in target) == has_normals for target in targets)
         channel = driven[number]
         assert channel.target.path == "weights"
         sampler = animation.samplers[channel.sampler]
