@@ -20,6 +20,7 @@ from pxr import Pcp, Usd, UsdGeom, UsdMedia, UsdShade
 
 from usdface.errors import FaceModelError, StageError
 from usdface.schema import VISEME_MARKER
+from usdface.usd.track_prims import read_marker
 from usdface.face.evaluator import FaceEvaluator, MeshData, find_skel_root
 from usdface.face.model import triangulate
 
@@ -140,11 +141,10 @@ def _viseme_spans(stage: Usd.Stage) -> tuple[VisemeSpan, ...]:
     for prim in stage.Traverse():
         if prim.GetTypeName() != VISEME_MARKER:
             continue
-        if str(prim.GetAttribute("reduction").Get() or "kept") in HIDDEN_REDUCTIONS:
+        marker = read_marker(prim)  # a value of the wrong type is a StageError naming its layer
+        if marker.reduction in HIDDEN_REDUCTIONS:
             continue
-        start = float(prim.GetAttribute("start").Get() or 0.0)
-        duration = float(prim.GetAttribute("duration").Get() or 0.0)
-        spans.append(VisemeSpan(str(prim.GetAttribute("viseme").Get() or "sil"), start, start + duration))
+        spans.append(VisemeSpan(marker.viseme or "sil", marker.start, marker.start + marker.duration))
     return tuple(sorted(spans, key=lambda span: span.start))
 
 

@@ -5,13 +5,18 @@ from __future__ import annotations
 import csv
 import io
 import json
+from collections.abc import Callable
 from enum import Enum
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from ..errors import EditError
 from . import params
+
+if TYPE_CHECKING:
+    from ..usd.edits import ShotEditor
 
 edit_app = typer.Typer(help="Edit a shot's viseme track non-destructively (writes edits.usda only, then re-bakes).", no_args_is_help=True)
 
@@ -113,10 +118,26 @@ def bake(shot: Path = typer.Argument(..., help="The shot.usda (or its folder).")
     typer.echo(f"{result.anim}: {result.frames} frames x {len(result.channels)} channels at {result.fps:g} fps")
 
 
-def _editor(shot: Path):
+# A command-line edit applies to whatever edits.usda holds when it is saved:
+# when another edit lands first, it is applied again on top (this many tries).
+EDIT_ATTEMPTS = 5
+
+
+def _apply_edit(shot: Path, change: Callable[[ShotEditor], object]) -> object:
+    """Open ``shot``, make ``change``, save; redo it on top of an edit that landed meanwhile."""
+    from ..errors import EditConflictError
     from ..usd.edits import ShotEditor
 
-    return ShotEditor(shot)
+    for attempt in range(1, EDIT_ATTEMPTS + 1):
+        editor = ShotEditor(shot)
+        result = change(editor)
+        try:
+            editor.save()
+            return result
+        except EditConflictError:
+            if attempt == EDIT_ATTEMPTS:
+                raise
+    raise AssertionError("unreachable")
 
 
 @edit_app.command("retime")
@@ -129,41 +150,31 @@ def edit_retime(
     """Move MARKER and/or change its duration."""
     if start is None and duration is None:
         raise EditError("give --start and/or --duration")
-    editor = _editor(shot)
-    editor.retime(marker, start=start, duration=duration, trim=trim)
-    editor.save()
+    _apply_edit(shot, lambda editor: editor.retime(marker, start=start, duration=duration, trim=trim))
 
 
 @edit_app.command("delete")
 def edit_delete(shot: Path, marker: str) -> None:
     """Delete MARKER (deactivate it; 'restore' undoes it)."""
-    editor = _editor(shot)
-    editor.delete(marker)
-    editor.save()
+    _apply_edit(shot, lambda editor: editor.delete(marker))
 
 
 @edit_app.command("restore")
 def edit_restore(shot: Path, marker: str) -> None:
     """Undo a delete of MARKER, or bring back a marker the reduction pass dropped."""
-    editor = _editor(shot)
-    editor.restore(marker)
-    editor.save()
+    _apply_edit(shot, lambda editor: editor.restore(marker))
 
 
 @edit_app.command("replace")
 def edit_replace(shot: Path, marker: str, viseme: str) -> None:
     """Show VISEME for MARKER."""
-    editor = _editor(shot)
-    editor.replace_viseme(marker, viseme)
-    editor.save()
+    _apply_edit(shot, lambda editor: editor.replace_viseme(marker, viseme))
 
 
 @edit_app.command("intensity")
 def edit_intensity(shot: Path, marker: str, value: float) -> None:
     """Set the articulation of MARKER to VALUE (0..1)."""
-    editor = _editor(shot)
-    editor.set_intensity(marker, value)
-    editor.save()
+    _apply_edit(shot, lambda editor: editor.set_intensity(marker, value))
 
 
 @edit_app.command("insert")
@@ -177,11 +188,12 @@ def edit_insert(
     from ..usd.edits import unique_name
     from ..visemes.markers import VisemeMarker
 
-    editor = _editor(shot)
-    marker_name = name or unique_name(editor.stage, f"ins_{viseme}")
-    editor.insert(VisemeMarker(name=marker_name, viseme=viseme, start=start, duration=duration, phonemes=(), word="", word_index=-1, intensity=intensity, reduction="inserted", reason="inserted by hand"))
-    editor.save()
-    typer.echo(marker_name)
+    def change(editor: ShotEditor) -> str:
+        marker_name = name or unique_name(editor.stage, f"ins_{viseme}")
+        editor.insert(VisemeMarker(name=marker_name, viseme=viseme, start=start, duration=duration, phonemes=(), word="", word_index=-1, intensity=intensity, reduction="inserted", reason="inserted by hand"))
+        return marker_name
+
+    typer.echo(_apply_edit(shot, change))
 
 
 @edit_app.command("expression")
@@ -195,8 +207,9 @@ def edit_expression(
     from ..expressions import ExpressionKey
     from ..usd.edits import unique_name
 
-    editor = _editor(shot)
-    key_name = name or unique_name(editor.stage, f"key_{expression}")
-    editor.add_expression(ExpressionKey(name=key_name, expression=expression, start=start, duration=duration, weight=weight, ramp=ramp, origin="manual"))
-    editor.save()
-    typer.echo(key_name)
+    def change(editor: ShotEditor) -> str:
+        key_name = name or unique_name(editor.stage, f"key_{expression}")
+        editor.add_expression(ExpressionKey(name=key_name, expression=expression, start=start, duration=duration, weight=weight, ramp=ramp, origin="manual"))
+        return key_name
+
+    typer.echo(_apply_edit(shot, change))

@@ -35,9 +35,10 @@ from pxr import Sdf, Tf, Usd
 from .. import schema
 from ..errors import EditConflictError, EditError, StageError
 from ..expressions import ExpressionKey
+from ..face.recipes import expression_recipes
 from ..fileio import atomic_write_bytes, remove_stale_temporaries
 from ..visemes.markers import VisemeMarker
-from .bake import BakeResult, bake_stage, check_markers, write_bake
+from .bake import BakeResult, bake_stage, check_markers, expression_drive, face_channels, write_bake
 from .layers import save_layer, usd_error_summary
 from .shot import TRACK_PRIM, ShotPaths, open_shot
 from .track_prims import ComposedTrack, read_track, write_expression_key, write_marker
@@ -76,6 +77,8 @@ class ShotEditor:
     def __init__(self, shot: str | os.PathLike[str], expected_version: str | None = None) -> None:
         """Open ``shot`` for editing; with ``expected_version``, refuse unless ``edits.usda`` is still that version."""
         self.paths = ShotPaths.of(shot)
+        if not self.paths.shot.is_file():
+            raise StageError(f"no shot at {self.paths.shot} (make one with usdface speak or usdface sync)")
         self.version = edits_version(self.paths)
         if expected_version is not None and expected_version != self.version:
             raise EditConflictError(f"{self.paths.edits} changed since it was read (another edit, tab or tool); reload and edit again")
@@ -200,6 +203,13 @@ class ShotEditor:
         self._check_time("duration", key.duration, positive=True)
         if not 0.0 <= key.weight <= 1.0 or not (math.isfinite(key.ramp) and key.ramp >= 0):
             raise EditError(f"an expression key needs a weight within 0..1 and a ramp >= 0 s; got {key.weight}, {key.ramp}")
+        channels = face_channels(self.stage)
+        if not expression_drive([key.expression], channels).any():
+            known = [name for name in expression_recipes() if expression_drive([name], channels).any()]
+            raise EditError(
+                f"expression {key.expression!r} drives nothing on this face; use one of {', '.join(known)} "
+                "or a blend shape of the face (usdface face info lists them)"
+            )
         write_expression_key(self.layer, replace(key, origin="manual"))
 
     def retime_expression(self, name: str, start: float | None = None, duration: float | None = None) -> None:

@@ -10,6 +10,7 @@ person's overrides, and reports edits whose marker no longer exists.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -218,11 +219,22 @@ def _read_info(track: Usd.Prim) -> TrackInfo:
         engine=_text(track, "engine"),
         transcript=_text(track, "transcript"),
         audio=audio.path if isinstance(audio, Sdf.AssetPath) else "",
-        duration=_number(track, "duration", "the line's length in seconds"),
+        duration=_duration(track),
         interpolation=_text(track, "interpolation"),
         modifier=_number(track, "modifier"),
         level_articulation=articulation,
     )
+
+
+# The longest line a track may describe, in seconds (a day; recordings are limited to 3 hours).
+MAX_TRACK_SECONDS = 86_400.0
+
+
+def _duration(track: Usd.Prim) -> float:
+    value = _number(track, "duration", "the line's length in seconds")
+    if not (math.isfinite(value) and 0.0 < value <= MAX_TRACK_SECONDS):
+        raise _wrong_value(track, "duration", value, f"the line's length in seconds, within 0..{MAX_TRACK_SECONDS:g}")
+    return value
 
 
 def read_marker(prim: Usd.Prim) -> VisemeMarker:
