@@ -25,12 +25,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pxr import Sdf, UsdSkel
+from pxr import UsdSkel
 
 from ..errors import InputFileError, StageError
 from ..face.recipes import arkit_name
 from ..usd.bake import face_channels, write_anim_layer
-from ..usd.layers import save_layer
+from ..usd.edits import ShotEditor
 from ..usd.shot import ANIM_PRIM, ShotPaths, frame_count, open_shot
 from ..usd.track_prims import read_track
 
@@ -190,12 +190,9 @@ def apply_to_shot(animation: ImportedAnimation, shot: str | Path) -> Path:
         raise StageError(f"the face of {paths.shot} has no ARKit-named blend shapes for the captured curves")
     layer_path = paths.folder / LAYER_NAME
     write_anim_layer(layer_path, channels, weights, fps)
-    edits = Sdf.Layer.FindOrOpen(str(paths.edits))
-    if edits is None:
-        raise StageError(f"cannot open {paths.edits}")
-    edits.Reload(force=True)
     entry = f"./{LAYER_NAME}"
-    if entry not in list(edits.subLayerPaths):
-        edits.subLayerPaths.insert(0, entry)
-        save_layer(edits, paths.edits)
+    editor = ShotEditor(paths.shot)  # the edit lock and version check guard the person's layer
+    if entry not in list(editor.layer.subLayerPaths):
+        editor.layer.subLayerPaths.insert(0, entry)
+        editor.save()
     return layer_path
