@@ -64,6 +64,7 @@ def test_requests_without_the_token_or_from_elsewhere_are_refused(studio, client
     assert httpx.get(f"{root}/{'x' * len(studio.token)}/api/state").status_code == 403
     assert httpx.get(f"{root}/{studio.token}x/api/state").status_code == 403
     assert client.get("api/state").status_code == 200
+    assert httpx.get(studio.url.rstrip("/"), follow_redirects=True).text == httpx.get(studio.url).text
     assert client.get("api/state", headers={"Host": f"attacker.example:{studio.port}"}).status_code == 403
     assert client.get("api/state", headers={"Host": "localhost:1"}).status_code == 403
     version = client.get("api/state").json()["version"]
@@ -210,6 +211,12 @@ def test_the_command_prints_a_working_url(shot):
     finally:
         process.terminate()
         process.wait(timeout=30)
+
+
+def test_another_host_than_loopback_is_warned_about(shot, caplog):
+    exposed = Studio(shot, host="0.0.0.0")  # not started: tests only listen on loopback
+    assert "anyone who can reach this machine" in caplog.text
+    assert exposed.url.startswith("http://0.0.0.0:")
 
 
 def test_only_loopback_is_private():

@@ -120,9 +120,21 @@ def test_the_page_shows_the_timeline_and_the_face(page):
     page.wait_for_function(f"window.usdfaceStudio.time > {(frame + 3) / shown['fps']}", timeout=10_000)
     page.keyboard.press("Space")
     assert not page.evaluate("window.usdfaceStudio.playing")
-    page.click("#zoom-in")
-    assert page.evaluate("window.usdfaceStudio.pixelsPerSecond") > pps
-    page.click("#zoom-out")
+    for _ in range(3):
+        page.click("#zoom-in")
+    assert page.evaluate("window.usdfaceStudio.pixelsPerSecond") > 3 * pps
+    last = shown["markers"][-1]
+    page.locator("#scroller").evaluate("(el) => { el.scrollLeft = 0; }")
+    zoomed = page.evaluate("window.usdfaceStudio.pixelsPerSecond")
+    width = page.locator("#scroller").evaluate("(el) => el.clientWidth")
+    assert last["start"] * zoomed > 2 * width  # the line is long enough at this zoom
+    page.wait_for_function(f'!document.querySelector(\'.marker[data-name="{last["name"]}"]\')', timeout=5_000)
+    page.locator("#scroller").evaluate("(el) => { el.scrollLeft = el.scrollWidth; }")
+    page.wait_for_selector(f'.marker[data-name="{last["name"]}"]', timeout=5_000)
+    for _ in range(3):
+        page.click("#zoom-out")
+    page.locator("#scroller").evaluate("(el) => { el.scrollLeft = 0; }")
+    assert page.evaluate("window.usdfaceStudio.pixelsPerSecond") == pytest.approx(pps)
 
 
 def test_dragging_a_marker_and_its_edge_retimes_it(page, shot):

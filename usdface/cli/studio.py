@@ -15,13 +15,9 @@ def studio(
 ) -> None:
     """Open SHOT in the browser: timeline, edits, the dialogue and the face in real time (Ctrl+C stops)."""
     from ..studio import serve
-    from ..studio.server import is_loopback
-
-    if not is_loopback(host):
-        typer.echo(f"warning: the studio listens on {host}: anyone who can reach this machine and has the URL can edit the shot", err=True)
 
     def ready(url: str) -> None:
-        typer.echo(f"usdface studio: {url}", nl=True)
+        typer.echo(f"usdface studio: {url}")
         typer.echo("press Ctrl+C to stop", err=True)
 
     serve(shot, host=host, port=port, open_browser=not no_browser, on_ready=ready)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import secrets
 from collections.abc import Callable, Collection
 
-from starlette.responses import PlainTextResponse
+from starlette.responses import PlainTextResponse, RedirectResponse
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 
@@ -50,6 +50,9 @@ class Guard:
         reason = self.refusal(scope)
         if reason is not None:
             await PlainTextResponse(f"403 forbidden: {reason}", status_code=403)(scope, receive, send)
+            return
+        if scope["path"] == self.prefix:  # the page's relative URLs need the trailing slash
+            await RedirectResponse(f"{self.prefix}/")(scope, receive, send)
             return
         # ASGI: "path" keeps the full path, "root_path" names the mount point.
         await self.app({**scope, "root_path": scope.get("root_path", "") + self.prefix}, receive, send)

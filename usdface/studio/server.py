@@ -43,6 +43,8 @@ class Studio:
         self.session = ShotSession(shot)
         self.host = host
         self.port = port
+        if not is_loopback(host):
+            log.warning("the studio will listen on %s: anyone who can reach this machine and has the URL can edit the shot", host)
         self.token = secrets.token_urlsafe(18)
         self._hosts: frozenset[str] = frozenset()
         self.app: Guard = create_app(self.session, self.token, lambda: self._hosts)
@@ -71,8 +73,6 @@ class Studio:
         self._socket = sock
         self.port = sock.getsockname()[1]
         self._hosts = frozenset(self._host_names())
-        if not is_loopback(self.host):
-            log.warning("the studio listens on %s: anyone who can reach this machine and has the URL can edit the shot", self.host)
         config = uvicorn.Config(self.app, log_level="warning", access_log=False, lifespan="off")
         self._server = uvicorn.Server(config)
         return self.url

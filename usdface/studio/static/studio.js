@@ -5,7 +5,7 @@ const $ = (id) => document.getElementById(id);
 const EDGE_PX = 6;
 const S = {
   state: null, weights: null, pps: 400, time: 0, playing: false, clockOrigin: 0,
-  selected: null, drag: null, busy: false, audio: new Audio(), audioReady: false, preview: null,
+  selected: null, drag: null, rendered: null, busy: false, audio: new Audio(), audioReady: false, preview: null,
   lastEdit: null, message: "", sequence: 0,
 };
 
@@ -130,13 +130,29 @@ const content = () => $("content");
 function render() {
   if (!S.state) return;
   content().style.width = `${Math.ceil(x(S.state.duration)) + 40}px`;
-  renderWords();
-  renderPhonemes();
-  renderMarkers();
-  renderKeys();
+  renderRows();
   renderInspector();
   drawCanvases();
   drawPlayhead();
+}
+
+// Blocks are made for the visible part of the timeline and one screen either side;
+// scrolling past that range makes them again.
+function renderRows() {
+  const { left, width } = visibleRange();
+  const range = { from: (left - width) / S.pps, to: (left + 2 * width) / S.pps };
+  S.rendered = range;
+  const near = (start, duration) => start + duration >= range.from && start <= range.to;
+  renderWords(near);
+  renderPhonemes(near);
+  renderMarkers(near);
+  renderKeys(near);
+}
+
+function onScroll() {
+  const { left, width } = visibleRange();
+  if (S.rendered && (left / S.pps < S.rendered.from || (left + width) / S.pps > S.rendered.to)) renderRows();
+  drawCanvases();
 }
 
 // Rows are built as one HTML string each (long lines have thousands of blocks);
@@ -148,15 +164,15 @@ function block(start, duration, html, classes, title, name = "") {
 
 const esc = (s) => String(s).replace(/[&<>"]/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" })[c]);
 
-function renderWords() {
-  $("row-words").innerHTML = S.state.words.map((w) => block(w.start, w.end - w.start, esc(w.word), "word", `word ${w.index}: ${w.word}`)).join("");
+function renderWords(near) {
+  $("row-words").innerHTML = S.state.words.filter((w) => near(w.start, w.end - w.start)).map((w) => block(w.start, w.end - w.start, esc(w.word), "word", `word ${w.index}: ${w.word}`)).join("");
 }
 
-function renderPhonemes() {
+function renderPhonemes(near) {
   // Phonemes merged into one marker have no times of their own: they share its span evenly.
   const html = [];
   for (const m of S.state.markers) {
-    if (!m.active || m.phonemes.length === 0) continue;
+    if (!m.active || m.phonemes.length === 0 || !near(m.start, m.duration)) continue;
     const share = m.duration / m.phonemes.length;
     m.phonemes.forEach((p, i) => html.push(block(m.start + i * share, share, esc(p), "phoneme", `${p} (${m.name})`)));
   }
@@ -165,8 +181,8 @@ function renderPhonemes() {
 
 const klass = (viseme) => (S.state.visemes.find((v) => v.name === viseme) || { klass: "silence" }).klass;
 
-function renderMarkers() {
-  $("row-visemes").innerHTML = S.state.markers.map((m) => {
+function renderMarkers(near) {
+  $("row-visemes").innerHTML = S.state.markers.filter((m) => near(m.start, m.duration)).map((m) => {
     const classes = ["marker", `klass-${klass(m.viseme)}`];
     if (!m.active) classes.push("deleted");
     if (m.reduction === "dropped") classes.push("dropped");
@@ -181,8 +197,8 @@ function renderMarkers() {
   }).join("");
 }
 
-function renderKeys() {
-  $("row-expressions").innerHTML = S.state.expressions.map((k) => {
+function renderKeys(near) {
+  $("row-expressions").innerHTML = S.state.expressions.filter((k) => near(k.start, k.duration)).map((k) => {
     const classes = ["key", k.expression, k.origin, S.selected === k.name ? "selected" : ""].join(" ");
     return block(k.start, k.duration, esc(k.expression), classes, `${k.name}: ${k.expression} weight ${k.weight} (${k.origin})`, k.name);
   }).join("");
@@ -357,6 +373,7 @@ function zoom(factor) {
   S.pps = Math.min(4000, Math.max(20, S.pps * factor));
   render();
   scroller.scrollLeft = Math.max(0, centre * S.pps - scroller.clientWidth / 2);
+  renderRows();
   drawCanvases();
 }
 
@@ -374,7 +391,7 @@ function bindControls() {
   $("reload").onclick = reload;
   $("ruler").addEventListener("mousedown", seekFromCanvas);
   $("wave").addEventListener("mousedown", seekFromCanvas);
-  $("scroller").addEventListener("scroll", drawCanvases);
+  $("scroller").addEventListener("scroll", onScroll);
   $("scroller").addEventListener("wheel", (event) => {
     if (event.ctrlKey) { event.preventDefault(); zoom(event.deltaY < 0 ? 1.25 : 0.8); }
   }, { passive: false });
