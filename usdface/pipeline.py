@@ -84,7 +84,7 @@ def parse_face(face: str | os.PathLike[str]) -> int | Path:
     return path
 
 
-def _face_asset(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
+def face_asset(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
     """The face asset the shot references: the built-in one is (re)written into the shot."""
     parsed = parse_face(face)
     if isinstance(parsed, int):
@@ -96,7 +96,7 @@ def _face_asset(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
 
 def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audio: Path) -> Path:
     """Author the shot in ``paths`` (see :func:`prepare_folder`) from a phoneme track and its audio."""
-    face = inspect_face_asset(_face_asset(paths, options.face))
+    face = inspect_face_asset(face_asset(paths, options.face))
     viseme_set = resolve_reduction(options.visemes or "fd16", options.reduction).viseme_set
     markers = markers_from_phonemes(track, viseme_set=viseme_set, reduction=options.reduction)
     expressions = []

@@ -20,10 +20,10 @@ import soundfile
 from ..errors import AudioError
 from ..expressions import generate_blinks, generate_brow_raises
 from ..fileio import atomic_path
-from ..pipeline import ShotOptions, build_shot, parse_face
+from ..pipeline import ShotOptions, build_shot, face_asset
 from ..track import fill_silence
 from ..usd.bake import bake
-from ..usd.shot import SUPPORTED_FPS, ShotPaths, inspect_face_asset, prepare_folder, write_shot_layers
+from ..usd.shot import SUPPORTED_FPS, inspect_face_asset, prepare_folder, write_shot_layers
 from ..usd.track_prims import TrackInfo, write_track_layer
 from .model import ImportedTrack
 
@@ -45,16 +45,6 @@ def _silence(path: Path, duration: float) -> Path:
             out.setframerate(SILENT_RATE)
             out.writeframes(b"\0\0" * max(1, int(round(duration * SILENT_RATE))))
     return path
-
-
-def _face(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
-    """The face asset the shot references: a built-in one is (re)written into the shot."""
-    choice = parse_face(face)
-    if isinstance(choice, Path):
-        return choice
-    from ..face import builtin_face, write_face_asset
-
-    return write_face_asset(builtin_face(choice), paths.builtin_face)
 
 
 def shot_from_import(
@@ -80,7 +70,7 @@ def shot_from_import(
         track = replace(track, segments=fill_silence([s for s in track.segments if not s.is_silence], duration), duration=duration, audio=sound)
         return build_shot(track, paths, options, sound)
 
-    face = inspect_face_asset(_face(paths, options.face))
+    face = inspect_face_asset(face_asset(paths, options.face))
     expressions = []
     if options.expressions:
         expressions = [*generate_blinks(duration, options.seed), *generate_brow_raises(duration, options.seed)]
