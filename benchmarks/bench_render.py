@@ -66,7 +66,15 @@ def _rss_mib() -> float:
 
 
 def _overhead(shot: Path, out: Path, width: int, height: int, spp: int, frames: int, aov_spp: int = 4) -> list[Row]:
-    """Pipeline frame time (evaluate, update, 3 passes, EXR write, bookkeeping) vs mi.render of the same scene."""
+    """Pipeline frame time (evaluate, update, 3 passes, EXR write, bookkeeping) vs mi.render of the same scene.
+
+    Measured as the renderer runs a shot: each frame's EXR is written on the
+    background thread while the next frame renders, and the run ends when
+    the last EXR is on disk. Runs of pipeline frames alternate with runs of
+    raw renders so machine load affects both alike; wall-clock and process
+    CPU time (every thread) are both reported, the CPU time being the
+    steadier on a shared machine.
+    """
     from usdface.render.denoise import denoise, denoiser_available
     from usdface.render.exr import write_exr
     from usdface.render.pipeline import FrameRenderer, frame_channels
@@ -74,27 +82,34 @@ def _overhead(shot: Path, out: Path, width: int, height: int, spp: int, frames: 
 
     renderer = FrameRenderer(_job(shot, out, width, height, spp, "llvm_ad_rgb", aov_spp=aov_spp))
     renderer.render(0).result()  # compiles the kernels
-    # Frames alternate with raw renders so machine load affects both alike. Each
-    # pipeline frame waits for its EXR (no overlap with the next render): an
-    # upper bound, since on 2 cores a background write competes with the render.
-    timings, pipeline, raw = [], [], []
-    for frame in range(1, frames + 1):
-        began = time.perf_counter()
-        renderer.render(frame).result()
-        pipeline.append(time.perf_counter() - began)
-        timings.append(renderer.last_timings)
-        began = time.perf_counter()
-        renderer.scene.render_beauty(seed=frame)
-        raw.append(time.perf_counter() - began)
+    timings, pipeline, raw, pipeline_cpu, raw_cpu = [], [], [], [], []
+    run = 2
+    for start in range(1, frames + 1, run):
+        chunk = range(start, min(start + run, frames + 1))
+        began, cpu = time.perf_counter(), time.process_time()
+        written = []
+        for frame in chunk:
+            written.append(renderer.render(frame))
+            timings.append(renderer.last_timings)
+        for future in written:
+            future.result()
+        pipeline.append((time.perf_counter() - began) / len(chunk))
+        pipeline_cpu.append((time.process_time() - cpu) / len(chunk))
+        began, cpu = time.perf_counter(), time.process_time()
+        for frame in chunk:
+            renderer.scene.render_beauty(seed=frame)
+        raw.append((time.perf_counter() - began) / len(chunk))
+        raw_cpu.append((time.process_time() - cpu) / len(chunk))
     pipeline_s, raw_s = float(np.median(pipeline)), float(np.median(raw))
+    pipeline_cpu_s, raw_cpu_s = float(np.median(pipeline_cpu)), float(np.median(raw_cpu))
     passes = renderer.scene.render(seed=frames)
     channels = frame_channels(passes, None)
-    began = time.perf_counter()
+    began, cpu = time.perf_counter(), time.process_time()
     write_exr(out / "write_probe.exr", channels, renderer.attributes(frames))
-    write_s = time.perf_counter() - began
+    write_s, write_cpu_s = time.perf_counter() - began, time.process_time() - cpu
     # A frame rendered after params.update() against a scene loaded fresh at the same points.
     points = renderer.face.points(frames)
-    fresh_meshes = [PartMesh(m.name, m.part, m.triangles, points[m.name], m.base_color) for m in renderer.face.meshes]
+    fresh_meshes = [PartMesh(m.name, m.part, m.triangles, points[m.name], m.base_color, m.opacity, m.vertex_opacity) for m in renderer.face.meshes]
     fresh = FaceScene(renderer.mi, fresh_meshes, _look(), renderer.view, _rig(renderer), renderer.scene.settings)
     updated = renderer.scene.render_beauty(seed=7)
     difference = float(np.abs(updated - fresh.render_beauty(seed=7)).max())
@@ -107,14 +122,23 @@ def _overhead(shot: Path, out: Path, width: int, height: int, spp: int, frames: 
             metrics={
                 "pipeline_s": pipeline_s,
                 "raw_render_s": raw_s,
+                "pipeline_cpu_s": pipeline_cpu_s,
+                "raw_render_cpu_s": raw_cpu_s,
                 "evaluate_s": mean("evaluate"),
                 "update_s": mean("update"),
                 "passes_s": mean("render"),
                 "exr_write_s": write_s,
+                "exr_write_cpu_s": write_cpu_s,
                 "update_vs_fresh_maxdiff": difference,
             },
-            ratios={"overhead": pipeline_s / raw_s - 1.0, "aov_id_passes/raw": mean("render") / raw_s - 1.0, "exr_write/raw": write_s / raw_s},
-            note="medians; pipeline_s waits for each EXR (in a run the write overlaps the next frame); goal: overhead <= 5%",
+            ratios={
+                "overhead": pipeline_s / raw_s - 1.0,
+                "overhead_cpu": pipeline_cpu_s / raw_cpu_s - 1.0,
+                "update/raw": mean("update") / raw_s,
+                "aov_id_passes/raw": mean("render") / raw_s - 1.0,
+                "exr_write/raw": write_s / raw_s,
+            },
+            note="medians over runs of 2 frames, EXR writes overlapping the next frame as in a render; goal: overhead <= 5%",
         )
     ]
     if denoiser_available():
@@ -152,31 +176,35 @@ def _update_vs_reload(shot: Path, out: Path, width: int, height: int, spp: int, 
     scene = renderer.scene
     scene.set_points(renderer.face.points(0))
     scene.render_beauty(seed=0)
-    update_s, render_after_update, update_misses = [], [], 0
-    reload_s, render_after_reload, reload_misses = [], [], 0
+    rig = _rig(renderer)
+    update_s, render_after_update, update_cpu = [], [], []
+    reload_s, render_after_reload, reload_cpu = [], [], []
+    update_misses = reload_misses = 0
+    # Updates and reloads alternate frame by frame, so machine load affects both alike.
     with dr.scoped_set_flag(dr.JitFlag.KernelHistory):
-        dr.kernel_history_clear()
         for frame in range(1, frames + 1):
             points = renderer.face.points(frame)
+            dr.kernel_history_clear()
             began = time.perf_counter()
             scene.set_points(points)
             dr.eval()
             update_s.append(time.perf_counter() - began)
-            began = time.perf_counter()
+            began, cpu = time.perf_counter(), time.process_time()
             scene.render_beauty(seed=frame)
             render_after_update.append(time.perf_counter() - began)
-        update_misses = _kernel_misses(dr.kernel_history())
-        rig = _rig(renderer)
-        for frame in range(1, frames + 1):
-            points = renderer.face.points(frame)
-            meshes = [PartMesh(m.name, m.part, m.triangles, points[m.name], m.base_color) for m in renderer.face.meshes]
+            update_cpu.append(time.process_time() - cpu)
+            update_misses += _kernel_misses(dr.kernel_history())
+            meshes = [PartMesh(m.name, m.part, m.triangles, points[m.name], m.base_color, m.opacity, m.vertex_opacity) for m in renderer.face.meshes]
+            dr.kernel_history_clear()
             began = time.perf_counter()
             fresh = FaceScene(renderer.mi, meshes, _look(), renderer.view, rig, scene.settings)
             reload_s.append(time.perf_counter() - began)
-            began = time.perf_counter()
+            began, cpu = time.perf_counter(), time.process_time()
             fresh.render_beauty(seed=frame)
             render_after_reload.append(time.perf_counter() - began)
-        reload_misses = _kernel_misses(dr.kernel_history())
+            reload_cpu.append(time.process_time() - cpu)
+            reload_misses += _kernel_misses(dr.kernel_history())
+            del fresh
     renderer.close()
     per_update = float(np.mean(update_s) + np.mean(render_after_update))
     per_reload = float(np.mean(reload_s) + np.mean(render_after_reload))
@@ -188,13 +216,15 @@ def _update_vs_reload(shot: Path, out: Path, width: int, height: int, spp: int, 
             "reload_s": float(np.mean(reload_s)),
             "render_after_update_s": float(np.mean(render_after_update)),
             "render_after_reload_s": float(np.mean(render_after_reload)),
+            "render_after_update_cpu_s": float(np.median(update_cpu)),
+            "render_after_reload_cpu_s": float(np.median(reload_cpu)),
             "frame_with_update_s": per_update,
             "frame_with_reload_s": per_reload,
             "kernels_compiled_update": float(update_misses),
             "kernels_compiled_reload": float(reload_misses),
         },
-        ratios={"reload/update frame": per_reload / per_update},
-        note=f"{frames} frames after warm-up; kernels_compiled = kernels missing from Dr.Jit's in-memory cache",
+        ratios={"reload/update frame": per_reload / per_update, "render after update/after reload (cpu)": float(np.median(update_cpu) / np.median(reload_cpu))},
+        note=f"{frames} frames after warm-up, update and reload alternating; kernels_compiled = kernels missing from Dr.Jit's in-memory cache",
     )
 
 
@@ -239,7 +269,7 @@ def _memory(folder: Path, frames: int, reload_frames: int) -> Row:
     reload_samples = []
     for frame in range(reload_frames):
         points = renderer.face.points(frame)
-        meshes = [PartMesh(m.name, m.part, m.triangles, points[m.name], m.base_color) for m in renderer.face.meshes]
+        meshes = [PartMesh(m.name, m.part, m.triangles, points[m.name], m.base_color, m.opacity, m.vertex_opacity) for m in renderer.face.meshes]
         FaceScene(renderer.mi, meshes, _look(), renderer.view, rig, renderer.scene.settings).render_beauty(seed=frame)
         reload_samples.append((frame, _rss_mib()))
     reload = np.array(reload_samples[reload_frames // 4 :])
