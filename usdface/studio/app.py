@@ -11,7 +11,6 @@ is answered 409. :class:`~usdface.studio.guard.Guard` wraps it all.
 from __future__ import annotations
 
 import json
-import threading
 from collections.abc import Callable, Collection
 from importlib import resources
 from typing import Any
@@ -31,23 +30,6 @@ STATIC = resources.files("usdface.studio") / "static"
 NO_STORE = {"Cache-Control": "no-store"}
 
 
-class _FaceCache:
-    """The face as glTF binary, exported once per session."""
-
-    def __init__(self, session: ShotSession) -> None:
-        self.session = session
-        self._lock = threading.Lock()
-        self._glb: bytes | None = None
-
-    def glb(self) -> bytes:
-        with self._lock:
-            if self._glb is None:
-                from ..interchange.gltf import glb_bytes
-
-                self._glb = glb_bytes(self.session.stage, animation=False)
-            return self._glb
-
-
 def _error(exc: Exception, session: ShotSession) -> JSONResponse:
     status = 409 if isinstance(exc, EditConflictError) else 400
     return JSONResponse({"error": str(exc), "conflict": status == 409, "version": session.version()}, status_code=status, headers=NO_STORE)
@@ -65,8 +47,6 @@ async def _body(request: Request) -> dict[str, Any]:
 
 def create_app(session: ShotSession, token: str, allowed_hosts: Callable[[], Collection[str]]) -> Guard:
     """The guarded ASGI app serving ``session`` under ``/<token>/`` to ``allowed_hosts``."""
-    face = _FaceCache(session)
-
     async def index(request: Request) -> Response:
         return FileResponse(str(STATIC / "index.html"), headers=NO_STORE)
 
@@ -84,7 +64,7 @@ def create_app(session: ShotSession, token: str, allowed_hosts: Callable[[], Col
 
     async def face_glb(request: Request) -> Response:
         try:
-            data = await run_in_threadpool(face.glb)
+            data = await run_in_threadpool(session.face_glb)
         except (ImportError, UsdFaceError) as exc:
             return JSONResponse({"error": f"the face cannot be sent as glTF: {exc}"}, status_code=503)
         return Response(data, media_type="model/gltf-binary")

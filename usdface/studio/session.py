@@ -56,6 +56,7 @@ class ShotSession:
         self._undo: list[_Step] = []
         self._redo: list[_Step] = []
         self._waveform: dict[str, Any] | None = None
+        self._glb: bytes | None = None
 
     # -- reading -----------------------------------------------------------
     def version(self) -> str:
@@ -68,6 +69,15 @@ class ShotSession:
         asset = UsdMedia.SpatialAudio(prim).GetFilePathAttr().Get() if prim else None
         resolved = Path(asset.resolvedPath) if asset and asset.resolvedPath else None
         return resolved if resolved is not None and resolved.is_file() else None
+
+    def face_glb(self) -> bytes:
+        """The face as glTF 2.0 binary (one mesh per part, one morph target per blend shape), made once."""
+        with self._lock:
+            if self._glb is None:
+                from ..interchange.gltf import glb_bytes
+
+                self._glb = glb_bytes(self.stage, animation=False)
+            return self._glb
 
     def _refresh(self) -> None:
         """Pick up layers written by other processes (a CLI edit or bake)."""
