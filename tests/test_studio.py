@@ -156,7 +156,7 @@ def test_a_change_underneath_gives_409_and_loses_nothing(shot, client):
     assert (shot / "edits.usda").read_bytes() == cli_bytes
 
 
-def test_expression_keys_are_added_and_moved(shot, client):
+def test_expression_keys_are_added_moved_and_deleted(shot, client):
     state = client.get("api/state").json()
     added = client.post("api/edit", json={"version": state["version"], "action": {"type": "expression", "expression": "smileClosed", "start": 0.2, "duration": 0.8}})
     assert added.status_code == 200, added.text
@@ -165,6 +165,10 @@ def test_expression_keys_are_added_and_moved(shot, client):
     assert moved.status_code == 200, moved.text
     assert next(k for k in moved.json()["expressions"] if k["name"] == key["name"])["start"] == pytest.approx(0.5)
     assert f'"{key["name"]}"' in (shot / "edits.usda").read_text()
+    deleted = client.post("api/edit", json={"version": moved.json()["version"], "action": {"type": "deleteExpression", "key": key["name"]}})
+    assert deleted.status_code == 200, deleted.text
+    assert key["name"] not in {k["name"] for k in deleted.json()["expressions"]}
+    assert f'"{key["name"]}"' not in (shot / "edits.usda").read_text()
 
 
 def test_a_marker_is_inserted_with_room_made_for_it(shot, client):

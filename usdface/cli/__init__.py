@@ -98,6 +98,8 @@ def run(argv: list[str] | None = None) -> int:
     _verbosity = 0
     try:
         result = app(args=argv, prog_name="usdface", standalone_mode=False)
+        if result == EXIT_INTERRUPTED:  # typer returns Ctrl-C as this exit status
+            return _interrupted()
         return result if isinstance(result, int) else 0
     except UsdFaceError as exc:
         if _verbosity >= 2:
@@ -106,8 +108,7 @@ def run(argv: list[str] | None = None) -> int:
         typer.echo(f"usdface: error: {message}", err=True)
         return exc.exit_code
     except (typer.Abort, KeyboardInterrupt):
-        typer.echo("usdface: interrupted; no partial files were left", err=True)
-        return EXIT_INTERRUPTED
+        return _interrupted()
     except typer.Exit as exc:
         return exc.exit_code
     except typer.TyperException as exc:  # usage errors: a missing argument, a bad option value
@@ -119,6 +120,11 @@ def run(argv: list[str] | None = None) -> int:
         log_path = crash_log(exc)
         typer.echo(f"usdface: internal error ({type(exc).__name__}: {str(exc)[:200]}); full log in {log_path}", err=True)
         return EXIT_INTERNAL
+
+
+def _interrupted() -> int:
+    typer.echo("usdface: interrupted; no partial files were left", err=True)
+    return EXIT_INTERRUPTED
 
 
 def main() -> None:

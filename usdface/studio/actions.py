@@ -109,9 +109,16 @@ def _move_expression(editor: ShotEditor, action: Mapping[str, Any]) -> str:
     return f"move {name}"
 
 
+def _delete_expression(editor: ShotEditor, action: Mapping[str, Any]) -> str:
+    name = _text(action, "key")
+    editor.delete_expression(name)
+    return f"delete {name}"
+
+
 ACTIONS: dict[str, Callable[[ShotEditor, Mapping[str, Any]], str]] = {
     "retime": _retime, "delete": _delete, "restore": _restore, "replace": _replace, "intensity": _intensity,
     "insert": _insert, "expression": _expression, "moveExpression": _move_expression,
+    "deleteExpression": _delete_expression,
 }
 
 

@@ -177,9 +177,12 @@ def write_anim_layer(path: str | os.PathLike[str], channels: Sequence[str], weig
     return save_layer(layer, path)
 
 
-def bake_stage(stage: Usd.Stage, paths: ShotPaths) -> BakeResult:
-    """The weights of a composed shot stage (unsaved edits included), checked, not yet written."""
-    composed = read_track(stage, generated_layer=str(paths.track.resolve()))
+def bake_stage(stage: Usd.Stage, paths: ShotPaths, composed: ComposedTrack | None = None) -> BakeResult:
+    """The weights of a composed shot stage (unsaved edits included), checked, not yet written.
+
+    ``composed`` is the stage's track when the caller has already read it.
+    """
+    composed = composed or read_track(stage, generated_layer=str(paths.track.resolve()))
     fps = stage.GetTimeCodesPerSecond()
     frames = frame_count(composed.info.duration, fps)
     channels = face_channels(stage)

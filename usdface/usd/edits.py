@@ -212,16 +212,29 @@ class ShotEditor:
             )
         write_expression_key(self.layer, replace(key, origin="manual"))
 
-    def retime_expression(self, name: str, start: float | None = None, duration: float | None = None) -> None:
-        """Move an expression key and/or change how long it is held."""
+    def _expression_prim(self, name: str) -> Usd.Prim:
         prim = self.stage.GetPrimAtPath(TRACK_PRIM.AppendChild(name)) if _IDENTIFIER.match(name) else None
-        if not prim or prim.GetTypeName() != schema.EXPRESSION_KEY:
+        if not prim or prim.GetTypeName() != schema.EXPRESSION_KEY or not prim.IsActive():
             known = ", ".join(key.name for key in self.track().expressions[:8])
             raise EditError(f"no expression key named {name!r} on the track" + (f" (keys: {known})" if known else ""))
+        return prim
+
+    def retime_expression(self, name: str, start: float | None = None, duration: float | None = None) -> None:
+        """Move an expression key and/or change how long it is held."""
+        prim = self._expression_prim(name)
         if start is not None:
             prim.GetAttribute("start").Set(self._check_time("start", start))
         if duration is not None:
             prim.GetAttribute("duration").Set(self._check_time("duration", duration, positive=True))
+
+    def delete_expression(self, name: str) -> None:
+        """Remove an expression key: a hand-added one is taken out, a generated one deactivated."""
+        prim = self._expression_prim(name)
+        spec = self.layer.GetPrimAtPath(prim.GetPath())
+        if spec is not None and spec.specifier == Sdf.SpecifierDef:
+            del self.layer.GetPrimAtPath(TRACK_PRIM).nameChildren[name]
+        else:
+            prim.SetActive(False)
 
     def replace_content(self, content: bytes) -> None:
         """Make the edits layer hold ``content`` (an earlier ``edits.usda``, for undo and redo).
@@ -261,8 +274,9 @@ class ShotEditor:
                         f"{self.paths.edits} changed since it was read (another edit, tab or tool); "
                         "nothing was written: reload and edit again"
                     )
-                check_markers(self.track())
-                result = bake_stage(self.stage, self.paths) if rebake else None
+                composed = self.track()
+                check_markers(composed)
+                result = bake_stage(self.stage, self.paths, composed) if rebake else None
                 if self._content is not None:
                     atomic_write_bytes(self.paths.edits, self._content)
                     self.layer.Reload(force=True)

@@ -293,7 +293,7 @@ function renderInspector() {
   $("marker-controls").hidden = !m;
   if (!m) {
     const k = S.selected && findKey(S.selected);
-    $("marker-info").innerHTML = k ? `<b>${esc(k.name)}</b>: ${esc(k.expression)} ${k.start.toFixed(3)} s + ${k.duration.toFixed(3)} s, weight ${k.weight} (${k.origin})`
+    $("marker-info").innerHTML = k ? `<b>${esc(k.name)}</b>: ${esc(k.expression)} ${k.start.toFixed(3)} s + ${k.duration.toFixed(3)} s, weight ${k.weight} (${k.origin}); Delete removes it`
       : "Click a block on the viseme row.";
     return;
   }
@@ -380,6 +380,8 @@ function zoom(factor) {
 function deleteSelected() {
   const m = S.selected && findMarker(S.selected);
   if (m && m.active) edit({ type: "delete", marker: m.name }, `delete ${m.name}`);
+  const k = !m && S.selected && findKey(S.selected);
+  if (k) edit({ type: "deleteExpression", key: k.name }, `delete ${k.name}`);
 }
 
 function bindControls() {
