@@ -19,6 +19,7 @@ import json
 from pathlib import Path
 
 from ..errors import InputFileError
+from ..textfile import read_text_file
 from ..visemes import sets
 from .model import Cue, ImportedTrack, fill_rest, markers_from_cues
 
@@ -39,7 +40,7 @@ def _field(entry: dict, names: tuple[str, ...], where: str) -> int:
 def read_events(path: Path) -> ImportedTrack:
     """The viseme markers of an Azure viseme-event list."""
     try:
-        events = json.loads(path.read_text(encoding="utf-8-sig"))
+        events = json.loads(read_text_file(path))
     except json.JSONDecodeError as exc:
         raise InputFileError(f"{path} is not JSON: {exc}") from None
     if not isinstance(events, list) or not events:

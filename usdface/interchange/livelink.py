@@ -29,6 +29,7 @@ from pxr import UsdSkel
 
 from ..errors import InputFileError, StageError
 from ..face.recipes import arkit_name
+from ..textfile import read_text_file
 from ..usd.bake import face_channels, write_anim_layer
 from ..usd.edits import ShotEditor
 from ..usd.shot import ANIM_PRIM, ShotPaths, frame_count, open_shot
@@ -145,7 +146,7 @@ def read_csv(path: Path, default_rate: int = DEFAULT_RATE) -> ImportedAnimation:
     a clip shorter than that is taken at ``default_rate``.
     """
     try:
-        rows = list(csv.reader(path.read_text(encoding="utf-8-sig").splitlines()))
+        rows = list(csv.reader(read_text_file(path).splitlines()))
     except (csv.Error, UnicodeDecodeError) as exc:
         raise InputFileError(f"{path} is not a CSV file: {exc}") from None
     if len(rows) < 2 or not rows[0] or rows[0][0].strip().lower() != "timecode":

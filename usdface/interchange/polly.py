@@ -16,6 +16,7 @@ import json
 from pathlib import Path
 
 from ..errors import InputFileError, VisemeSetError
+from ..textfile import read_text_file
 from ..visemes import sets
 from .model import Cue, ImportedTrack, fill_rest, markers_from_cues
 
@@ -27,7 +28,7 @@ def read_marks(path: Path) -> ImportedTrack:
     viseme_set = sets.viseme_set(SET)
     visemes: list[tuple[float, str]] = []
     words: list[tuple[float, str]] = []
-    for number, line in enumerate(path.read_text(encoding="utf-8-sig").splitlines(), 1):
+    for number, line in enumerate(read_text_file(path).splitlines(), 1):
         if not line.strip():
             continue
         where = f"{path}:{number}"

@@ -21,6 +21,7 @@ import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
 from ..errors import InputFileError
+from ..textfile import read_text_file
 from ..visemes import sets
 from .model import Cue, ImportedTrack, ShotTrack, fill_rest, markers_from_cues, merge_repeats
 
@@ -106,7 +107,7 @@ def _imported(path: Path, cues: list[Cue], duration: float | None, sound: str, n
 def read_tsv(path: Path) -> ImportedTrack:
     """Rhubarb TSV cues (the closing line ends the last cue)."""
     rows = []
-    for number, line in enumerate(path.read_text(encoding="utf-8-sig").splitlines(), 1):
+    for number, line in enumerate(read_text_file(path).splitlines(), 1):
         if not line.strip():
             continue
         fields = line.split("\t")
@@ -122,7 +123,7 @@ def read_tsv(path: Path) -> ImportedTrack:
 def read_json(path: Path) -> ImportedTrack:
     """Rhubarb JSON cues."""
     try:
-        document = json.loads(path.read_text(encoding="utf-8-sig"))
+        document = json.loads(read_text_file(path))
         entries = document["mouthCues"]
         metadata = document.get("metadata", {})
     except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:

@@ -48,6 +48,8 @@ _DOTTED = re.compile(r"\b\d+(?:\.\d+){2,}\b")
 _CLOCK = re.compile(r"\b([01]?\d|2[0-3]):([0-5]\d)\b")
 _YEAR = re.compile(r"(?<![\d,.$€£¥-])\b(1[1-9]\d\d|20\d\d)\b(?!\d|,\d|\.\d)")
 _KEPT_PUNCTUATION = ".,;:?!'"
+_LETTER_THEN_DIGIT = re.compile(r"(?<=[A-Za-z])(?=\d)")
+_DIGIT_THEN_LETTER = re.compile(r"(?<=\d)(?=[A-Za-z])")
 _ISO_DATE = re.compile(r"\b(\d{4})-(0[1-9]|1[0-2])-(0[1-9]|[12]\d|3[01])\b")
 _US_DATE = re.compile(r"\b(0?[1-9]|1[0-2])/(0?[1-9]|[12]\d|3[01])/(\d{4})\b")
 _EMAIL = re.compile(r"\b([A-Za-z0-9._%+-]+)@([A-Za-z0-9-]+(?:\.[A-Za-z0-9-]+)+)\b")
@@ -216,19 +218,23 @@ def _normalise_plain(text: str) -> str:
     text = _EMAIL.sub(lambda m: f"{_address(m.group(1))} at {_address(m.group(2))}", text)
     text = _ISO_DATE.sub(lambda m: _date(m.group(1), m.group(2), m.group(3)), text)
     text = _US_DATE.sub(lambda m: _date(m.group(3), m.group(1), m.group(2)), text)
-    text = re.sub(rf"([{currency_signs}])\s?(\d[\d,]*)(\.\d+)?", _currency, text)
+    text = re.sub(rf"([{currency_signs}])\s?(\d[\d,]*)(\.\d+)?", lambda m: f" {_currency(m)} ", text)
     for symbol, spoken in tables["symbols"].items():
         text = text.replace(symbol, f" {spoken} ")
     for abbreviation, spoken in tables["abbreviations"].items():
         # An abbreviation that ends the text keeps its full stop as the sentence's.
         text = re.sub(rf"(?<![\w.]){re.escape(abbreviation)}(\s*$)?", lambda m, s=spoken: s + ("." if m.group(1) is not None else ""),
                       text, flags=re.IGNORECASE)
+    text = _LETTER_THEN_DIGIT.sub(" ", text)
     text = _ORDINAL.sub(lambda m: _spell(int(m.group(1)), to="ordinal") if len(m.group(1)) <= MAX_SPOKEN_DIGITS else _digits(m.group(1)) + " " + m.group(2), text)
     text = _DECADE.sub(_decade, text)
     text = _CLOCK.sub(_clock, text)
     text = _YEAR.sub(lambda m: _spell(int(m.group(1)), to="year"), text)
     text = _DOTTED.sub(lambda m: " point ".join(m.group(0).split(".")), text)
+    text = _DIGIT_THEN_LETTER.sub(" ", text)
+    text = re.sub(r"(?<![\w.])\.(\d+)", lambda m: f"point {_digits(m.group(1))}", text)
     text = _NUMBER.sub(_number, text)
+    text = re.sub(r"\d+", lambda m: f" {_digits(m.group(0))} ", text)  # digits no rule read, one by one
     text = _ascii(text)
     text = re.sub(r"(?<=[A-Za-z])-(?=[A-Za-z])", " ", text)
     text = "".join(c if c.isalnum() or c in _KEPT_PUNCTUATION or c.isspace() else " " for c in text)
