@@ -17,6 +17,7 @@ from pathlib import Path
 from .errors import InputFileError, OptionError
 from .expressions import generate_blinks, generate_brow_raises
 from .interpolation import interpolators
+from .progress import stage
 from .textfile import existing_file
 from .track import PhonemeTrack
 from .usd.bake import bake
@@ -115,11 +116,12 @@ def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audi
         modifier=options.modifier,
         level_articulation=options.level_articulation,
     )
-    write_track_layer(paths.track, info, markers, expressions)
-    write_shot_layers(paths, face, audio, track.duration, options.fps)
-    for warning in track.warnings:
-        log.warning("%s", warning)
-    bake(paths.shot)
+    with stage(f"writing {len(markers):,} markers and baking {track.duration:,.1f} s of weights"):
+        write_track_layer(paths.track, info, markers, expressions)
+        write_shot_layers(paths, face, audio, track.duration, options.fps)
+        for warning in track.warnings:
+            log.warning("%s", warning)
+        bake(paths.shot)
     return paths.shot
 
 
@@ -135,7 +137,8 @@ def speak(
 
     options = options or ShotOptions()
     paths = prepare_folder(out_dir)
-    track = synthesize(text, out_wav=paths.dialogue, engine=engine, voice=voice)
+    with stage(f"speaking {len(text):,} characters with {engine}"):
+        track = synthesize(text, out_wav=paths.dialogue, engine=engine, voice=voice)
     return build_shot(track, paths, options, paths.dialogue)
 
 
@@ -151,5 +154,6 @@ def sync(
     options = options or ShotOptions()
     audio = Path(audio)
     paths = prepare_folder(out_dir)
-    track = phonemes_for_audio(audio, transcript=transcript)
+    with stage(f"timing {audio.name}" + (" against its transcript" if transcript else " by phone recognition")):
+        track = phonemes_for_audio(audio, transcript=transcript)
     return build_shot(track, paths, options, audio)

@@ -10,6 +10,7 @@ log and exits with 70. ``-vv`` shows tracebacks instead.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import sys
@@ -22,6 +23,7 @@ import typer
 
 from .. import __version__
 from ..errors import UsdFaceError
+from ..progress import reporting
 from . import env as _env
 from . import batch as _batch
 from . import face as _face
@@ -92,12 +94,40 @@ def crash_log(exc: BaseException) -> Path:
     return Path("(no writable log folder)")
 
 
+class TerminalProgress:
+    """Progress of long steps as one line on standard error (only on a terminal)."""
+
+    def __init__(self) -> None:
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+        self._progress = Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                  TimeElapsedColumn(), console=Console(stderr=True), transient=True)
+        self._tasks: list[object] = []
+
+    def begin(self, description: str, total: int | None) -> None:
+        if not self._tasks:
+            self._progress.start()
+        self._tasks.append(self._progress.add_task(description, total=total))
+
+    def advance(self, done: int) -> None:
+        if self._tasks:
+            self._progress.update(self._tasks[-1], completed=done)
+
+    def end(self) -> None:
+        self._progress.remove_task(self._tasks.pop())
+        if not self._tasks:
+            self._progress.stop()
+
+
 def run(argv: list[str] | None = None) -> int:
     """Run the command line on ``argv`` (default: ``sys.argv[1:]``) and return its exit status."""
     global _verbosity
     _verbosity = 0
+    progress = reporting(TerminalProgress()) if sys.stderr.isatty() else contextlib.nullcontext()
     try:
-        result = app(args=argv, prog_name="usdface", standalone_mode=False)
+        with progress:
+            result = app(args=argv, prog_name="usdface", standalone_mode=False)
         if result == EXIT_INTERRUPTED:  # typer returns Ctrl-C as this exit status
             return _interrupted()
         return result if isinstance(result, int) else 0

@@ -35,6 +35,7 @@ import numpy as np
 
 from .. import phonemes
 from ..errors import SpeechEngineError
+from ..progress import advance, stage
 from ..track import NO_STRESS, SILENCE, PhonemeSegment, PhonemeTrack
 from . import g2p, sphinx
 from . import text as text_module
@@ -238,15 +239,23 @@ def _decode_pieces(audio: Audio, chunks: Sequence[Chunk], words: Sequence[str], 
         pending.append((chunk, taken, cursor, alignment, recognitions))
         cursor += len(taken)
     pieces = []
-    for index, (chunk, taken, first_word, alignment, recognitions) in enumerate(pending):
-        aligned, error = alignment.result() if alignment is not None else (None, "")
-        if error:
-            error = f"alignment failed from {chunk.offset:.2f} s: {error}"
-        sampled = tuple((w, tuple(_shifted(p, w.start) for p in future.result())) for w, future in recognitions)
-        piece = _Piece(chunk, taken, first_word, aligned, sampled, error)
-        log.debug("piece %d at %.2f s: %d words, match score %s", index, chunk.offset, len(taken), piece.match_score)
-        pieces.append(piece)
+    with stage(f"aligning {len(pending)} pieces of {audio.duration:,.1f} s of audio", total=len(pending)):
+        for index, entry in enumerate(pending):
+            pieces.append(_piece(index, *entry))
+            advance(index + 1)
     return pieces
+
+
+def _piece(index: int, chunk: Chunk, taken: tuple[str, ...], first_word: int, alignment: Future | None,
+           recognitions: list[tuple[_Window, Future]]) -> _Piece:
+    """One decoded piece, once its alignment and recognitions are done."""
+    aligned, error = alignment.result() if alignment is not None else (None, "")
+    if error:
+        error = f"alignment failed from {chunk.offset:.2f} s: {error}"
+    sampled = tuple((w, tuple(_shifted(p, w.start) for p in future.result())) for w, future in recognitions)
+    piece = _Piece(chunk, taken, first_word, aligned, sampled, error)
+    log.debug("piece %d at %.2f s: %d words, match score %s", index, chunk.offset, len(taken), piece.match_score)
+    return piece
 
 
 def _window_pcm(pcm: bytes, window: _Window) -> bytes:
