@@ -188,4 +188,4 @@ def test_cli_builtin_and_info(run_cli, tmp_path, cache):
     text = run_cli("face", "info", str(out), env=env).stdout
     assert "targets (19)" in text
     failed = run_cli("face", "builtin", "-o", str(tmp_path / "x.usda"), "--variant", "7", check=False, env=env)
-    assert failed.returncode == 1 and "variant" in failed.stderr and not (tmp_path / "x.usda").exists()
+    assert failed.returncode == 65 and "variant" in failed.stderr and not (tmp_path / "x.usda").exists()

@@ -185,4 +185,4 @@ def test_cli_import_ict(run_cli, ict_dir, cache, tmp_path):
     info = json.loads(run_cli("face", "info", str(out), "--format", "json", env=env).stdout)
     assert "jawOpen" in info["channels"] and "MBP" in info["channels"] and info["points"] >= 26_719
     failed = run_cli("face", "import-ict", str(ict_dir), "-o", str(tmp_path / "x.usdc"), "--pca", "1,zwei", check=False, env=env)
-    assert failed.returncode == 1 and "--pca" in failed.stderr
+    assert failed.returncode == 65 and "--pca" in failed.stderr
