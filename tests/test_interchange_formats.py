@@ -208,6 +208,27 @@ def test_captions_carry_the_words_at_their_times(shot, track, tmp_path):
     assert [c.start for c in captions] == [f"00:00:{s.start.total_seconds():06.3f}" for s in subtitles]
 
 
+def test_captions_follow_the_transcript_when_spoken_words_differ():
+    from usdface.interchange.captions import as_written
+    from usdface.interchange.model import Word
+
+    spoken = [Word("bob", 0.0, 0.3, 0), Word("of", 0.4, 0.6, 1), Word("valley", 0.6, 1.0, 2)]
+    folded = as_written(spoken, "Bob, of the valley.")
+    assert [w.text for w in folded] == ["Bob,", "of the", "valley."]
+    assert [(w.start, w.end) for w in folded] == [(w.start, w.end) for w in spoken]
+    numbers = as_written([Word("room", 0.0, 0.2, 0), Word("twenty", 0.2, 0.5, 1), Word("three", 0.5, 0.8, 2)], "Room 23!")
+    assert [(w.text, w.start, w.end) for w in numbers] == [("Room", 0.0, 0.2), ("23!", 0.2, 0.8)]
+    assert [w.text for w in as_written(spoken, "Something else entirely here")] == ["bob", "of", "valley"]
+    assert [w.text for w in as_written(spoken[1:], "Oh, of valley")] == ["Oh, of", "valley"]
+
+
+def test_a_line_with_a_folded_word_is_captioned_as_written(tmp_path):
+    line = "Bob, pop up a map of the valley."
+    folder = speak(line, tmp_path / "shot", options=ShotOptions(expressions=False))
+    subtitles = list(srt.parse(interchange.export(folder, tmp_path / "line.srt").read_text()))
+    assert " ".join(s.content for s in subtitles) == line
+
+
 def test_livelink_export_needs_an_arkit_face(shot, tmp_path):
     with pytest.raises(StageError, match="not ARKit-named"):
         interchange.export(shot, tmp_path / "line.csv")

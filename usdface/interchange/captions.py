@@ -11,6 +11,7 @@ into the review movie.
 from __future__ import annotations
 
 import datetime
+import difflib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,11 +57,44 @@ def _normalised(text: str) -> str:
 
 
 def as_written(words: Sequence[Word], transcript: str) -> list[Word]:
-    """``words`` spelled as in ``transcript`` (case, punctuation) when the two agree word for word."""
+    """``words`` spelled as in ``transcript`` (case, punctuation), aligned word by word.
+
+    The spoken words and the transcript's need not agree one for one: a
+    transcript word with no spoken word of its own (a "the" the aligner
+    folded into its neighbour) joins the word before it, and transcript words
+    spoken as other words ("23" said as "twenty three") become one caption
+    word spanning them. When the two hardly agree at all the spoken words are
+    kept as they are.
+
+    >>> spoken = [Word("bob", 0.0, 0.3, 0), Word("of", 0.4, 0.6, 1), Word("valley", 0.6, 1.0, 2)]
+    >>> [w.text for w in as_written(spoken, "Bob, of the valley.")]
+    ['Bob,', 'of the', 'valley.']
+    """
     tokens = transcript.split()
-    if len(tokens) != len(words) or any(_normalised(t) != _normalised(w.text) for t, w in zip(tokens, words)):
+    if not tokens or not words:
         return list(words)
-    return [Word(token, w.start, w.end, w.index) for token, w in zip(tokens, words)]
+    matcher = difflib.SequenceMatcher(None, [_normalised(t) for t in tokens], [_normalised(w.text) for w in words], autojunk=False)
+    agreed = sum(block.size for block in matcher.get_matching_blocks())
+    if agreed == 0 or 2 * agreed < min(len(tokens), len(words)):
+        return list(words)
+    written: list[Word] = []
+    leading: list[str] = []  # transcript words before the first spoken one
+    for tag, i1, i2, j1, j2 in matcher.get_opcodes():
+        if tag == "equal" or (tag == "replace" and i2 - i1 == j2 - j1):
+            written += [Word(tokens[i], words[j].start, words[j].end, words[j].index) for i, j in zip(range(i1, i2), range(j1, j2))]
+        elif tag == "replace":
+            written.append(Word(" ".join(tokens[i1:i2]), words[j1].start, words[j2 - 1].end, words[j1].index))
+        elif tag == "insert":  # spoken words the transcript lacks
+            written += words[j1:j2]
+        elif written:  # "delete": transcript words with no spoken word of their own
+            last = written[-1]
+            written[-1] = Word(" ".join([last.text, *tokens[i1:i2]]), last.start, last.end, last.index)
+        else:
+            leading += tokens[i1:i2]
+    if leading and written:
+        first = written[0]
+        written[0] = Word(" ".join([*leading, first.text]), first.start, first.end, first.index)
+    return written
 
 
 def shot_captions(shot: str | Path) -> list[Caption]:
