@@ -3,13 +3,15 @@
 One shot, one server and one page for the module: drag, delete and undo,
 a refused overlap, a CLI edit underneath (409), and the face's mouth moving
 between a closed (MBP) and an open (AA) frame while the forehead stays put.
-The last test leaves a screenshot of the studio in ``docs/images/studio.png``.
+The last test takes a screenshot of the studio; with ``USDFACE_DOCS_SCREENSHOT=1``
+it replaces ``docs/images/studio.png`` (otherwise it stays in the test's folder).
 """
 
 from __future__ import annotations
 
 import base64
 import json
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -135,6 +137,26 @@ def test_the_page_shows_the_timeline_and_the_face(page):
         page.click("#zoom-out")
     page.locator("#scroller").evaluate("(el) => { el.scrollLeft = 0; }")
     assert page.evaluate("window.usdfaceStudio.pixelsPerSecond") == pytest.approx(pps)
+
+
+def test_dragging_on_the_ruler_scrubs_the_face(page):
+    ruler = page.locator("#ruler").bounding_box()
+    pps = page.evaluate("window.usdfaceStudio.pixelsPerSecond")
+    page.locator("#scroller").evaluate("(el) => { el.scrollLeft = 0; }")
+    y = ruler["y"] + 10
+    page.mouse.move(ruler["x"] + pps * 0.4, y)
+    page.mouse.down()
+    drawn = page.evaluate("window.usdfaceStudio.preview.rendered")
+    seen = []
+    for step in range(1, 7):
+        page.mouse.move(ruler["x"] + pps * (0.4 + 0.1 * step), y)
+        page.evaluate("new Promise((resolve) => requestAnimationFrame(() => requestAnimationFrame(resolve)))")
+        seen.append(page.evaluate("window.usdfaceStudio.time"))
+    page.mouse.up()
+    assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0, abs=2 / pps)
+    assert page.evaluate("window.usdfaceStudio.preview.rendered") >= drawn + 5  # the face was drawn along the way
+    page.mouse.move(ruler["x"] + pps * 0.2, y)  # the button is up: no more scrubbing
+    assert page.evaluate("window.usdfaceStudio.time") == pytest.approx(1.0, abs=2 / pps)
 
 
 def test_dragging_a_marker_and_its_edge_retimes_it(page, shot):
@@ -275,5 +297,7 @@ def test_the_face_shows_the_baked_weights_of_the_frame(page, tmp_path):
 
     page.evaluate(f"window.usdfaceStudio.seekFrame({pairs[0][1]})")
     block(page, spoken(page, 0)["name"]).click()
-    SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(SCREENSHOT))
+    target = SCREENSHOT if os.environ.get("USDFACE_DOCS_SCREENSHOT") == "1" else tmp_path / "studio.png"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(target))
+    assert target.stat().st_size > 10_000

@@ -5,7 +5,7 @@ const $ = (id) => document.getElementById(id);
 const EDGE_PX = 6;
 const S = {
   state: null, weights: null, pps: 400, time: 0, playing: false, clockOrigin: 0,
-  selected: null, drag: null, rendered: null, busy: false, audio: new Audio(), audioReady: false, preview: null,
+  selected: null, drag: null, scrubbing: false, rendered: null, busy: false, audio: new Audio(), audioReady: false, preview: null,
   lastEdit: null, message: "", sequence: 0,
 };
 
@@ -338,6 +338,7 @@ function dragTimes(d, event) {
 }
 
 window.addEventListener("mousemove", (event) => {
+  if (S.scrubbing) { seekFromCanvas(event); return; }
   const d = S.drag;
   if (!d) return;
   if (Math.abs(event.clientX - d.x0) > 2) d.moved = true;
@@ -348,6 +349,7 @@ window.addEventListener("mousemove", (event) => {
 });
 
 window.addEventListener("mouseup", (event) => {
+  S.scrubbing = false;
   const d = S.drag;
   if (!d) return;
   S.drag = null;
@@ -391,8 +393,10 @@ function bindControls() {
   $("undo").onclick = () => send("undo", {}, "undo");
   $("redo").onclick = () => send("redo", {}, "redo");
   $("reload").onclick = reload;
-  $("ruler").addEventListener("mousedown", seekFromCanvas);
-  $("wave").addEventListener("mousedown", seekFromCanvas);
+  // click to seek; hold and drag to scrub (the face follows the playhead)
+  const scrub = (event) => { if (event.button !== 0) return; event.preventDefault(); S.scrubbing = true; seekFromCanvas(event); };
+  $("ruler").addEventListener("mousedown", scrub);
+  $("wave").addEventListener("mousedown", scrub);
   $("scroller").addEventListener("scroll", onScroll);
   $("scroller").addEventListener("wheel", (event) => {
     if (event.ctrlKey) { event.preventDefault(); zoom(event.deltaY < 0 ? 1.25 : 0.8); }
