@@ -233,3 +233,25 @@ def test_a_busy_port_is_a_clear_error(studio, shot):
 
     with pytest.raises(OutputError, match="cannot listen"):
         Studio(shot, port=studio.port).start()
+
+
+def test_a_capture_layer_over_the_bake_is_what_the_page_shows_after_an_edit(tmp_path):
+    from usdface.studio.session import ShotSession
+    from usdface.usd.bake import write_anim_layer
+    from usdface.usd.edits import ShotEditor
+
+    folder = tmp_path / "shot"
+    subprocess.run([*usdface_command(), "speak", "Map it.", "-o", str(folder)], check=True, capture_output=True, timeout=300)
+    session = ShotSession(folder)
+    before = session.state()
+    captured = np.full((before["frames"], len(before["channels"])), 0.25, dtype=np.float32)
+    write_anim_layer(folder / "capture.usdc", before["channels"], captured, before["fps"])
+    editor = ShotEditor(folder / "shot.usda")
+    editor.layer.subLayerPaths.insert(0, "./capture.usdc")
+    editor.save()
+    shown = session.state()
+    assert shown["animationLayers"] == ["./capture.usdc"]
+    assert np.allclose(weights_of(shown), 0.25)
+    reply = session.edit({"type": "intensity", "marker": movable(shown)["name"], "value": 0.3}, shown["version"])
+    assert np.allclose(weights_of(reply), 0.25)  # the capture still wins over the re-bake, as in usdview
+    assert session.state()["animationLayers"] == ["./capture.usdc"]

@@ -127,6 +127,7 @@ class ShotSession:
             "channels": list(channels),
             "weights": base64.b64encode(np.ascontiguousarray(weights, dtype="<f4").tobytes()).decode("ascii"),
             "history": {"undo": len(self._undo), "redo": len(self._redo)},
+            "animationLayers": self._animation_layers(),
         }
 
     def waveform(self, duration: float) -> dict[str, Any]:
@@ -198,7 +199,14 @@ class ShotSession:
 
     def _after(self, result: BakeResult) -> dict[str, Any]:
         self._refresh()
+        if self._animation_layers():  # a capture layer above the bake wins, as in any other USD reader
+            return self._describe(*self._baked())
         return self._describe(tuple(result.channels), np.asarray(result.weights, dtype=np.float32))
+
+    def _animation_layers(self) -> list[str]:
+        """Layers edits.usda puts above anim.usdc (a Live Link Face capture): they override the baked weights."""
+        layer = Sdf.Layer.FindOrOpen(str(self.paths.edits.resolve()))
+        return list(layer.subLayerPaths) if layer is not None else []
 
     def _discard_unsaved(self) -> None:
         """Drop in-memory changes to edits.usda left by a refused edit (USD shares open layers)."""

@@ -458,6 +458,9 @@ async function main() {
   $("shot-name").textContent = data.shot;
   document.title = `${data.shot} \u2014 usdface studio`;
   adopt(data);
+  if (data.animationLayers && data.animationLayers.length) {
+    say(`the face plays ${data.animationLayers.join(", ")} (sublayered in edits.usda over the bake): track edits are saved but do not show until that layer is removed`);
+  }
   await Promise.all([loadAudio(), loadFace()]);
   requestAnimationFrame(tick);
   window.usdfaceStudio.ready = true;
