@@ -89,3 +89,14 @@ def test_builtin_normals_follow_a_half_blink_with_its_inbetween(builtin_asset):
 def test_ict_normals_follow_the_aa_viseme(ict_dir, tmp_path):
     asset = write_face_asset(import_ict(ict_dir, visemes="blendshapes"), tmp_path / "ict.usdc")
     _check_frame(asset, {"AA": 1.0})
+
+
+def test_every_blend_shape_and_inbetween_carries_normal_offsets(builtin_asset):
+    stage = Usd.Stage.Open(str(builtin_asset))
+    shapes = [UsdSkel.BlendShape(prim) for prim in stage.Traverse() if prim.IsA(UsdSkel.BlendShape)]
+    assert len(shapes) > 50 and any(shape.GetInbetweens() for shape in shapes)
+    for shape in shapes:
+        count = len(shape.GetOffsetsAttr().Get())
+        assert len(shape.GetNormalOffsetsAttr().Get() or []) == count, shape.GetPath()
+        for inbetween in shape.GetInbetweens():
+            assert len(inbetween.GetNormalOffsets() or []) == count, f"{shape.GetPath()} {inbetween.GetAttr().GetName()}"
