@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import datetime
 import logging
+import math
 import os
 import shutil
 import subprocess
@@ -141,12 +142,44 @@ def write_movie(
     return target
 
 
-def burn_captions(movie: str | os.PathLike[str], srt_text: str, start_seconds: float = 0.0) -> Path:
+def label_band(height: int) -> int:
+    """Pixel height of the frame label band review movies carry along their bottom edge.
+
+    The same size :func:`usdface.render.preview.draw_label` gives it, so
+    burned-in captions can sit above it.
+
+    >>> label_band(72), label_band(240), label_band(1080)
+    (15, 36, 42)
+    """
+    return int(max(10, min(28, height // 10)) * 1.5)
+
+
+def _movie_height(movie: Path) -> int | None:
+    probe = shutil.which("ffprobe")
+    if probe is None:
+        return None
+    done = subprocess.run(
+        [probe, "-v", "error", "-select_streams", "v:0", "-show_entries", "stream=height", "-of", "csv=p=0", str(movie)],
+        capture_output=True, text=True,
+    )
+    try:
+        return int(done.stdout.strip().splitlines()[0])
+    except (IndexError, ValueError):
+        return None
+
+
+#: libass lays SubRip captions out on a 288-line script, scaled to the movie's height.
+_ASS_LINES = 288
+
+
+def burn_captions(movie: str | os.PathLike[str], srt_text: str, start_seconds: float = 0.0, clear_bottom: int | None = None) -> Path:
     """Burn SubRip captions into ``movie`` (re-encoded in place, sound copied).
 
     ``srt_text`` is timed on the stage's clock; ``start_seconds`` is the stage
     time of the movie's first frame, so captions line up with the dialogue.
-    Rendered by ffmpeg's ``subtitles`` filter (libass).
+    Captions sit above the bottom ``clear_bottom`` pixels (default: the
+    frame label band, :func:`label_band`). Rendered by ffmpeg's
+    ``subtitles`` filter (libass).
     """
     target = Path(movie)
     if not target.is_file():
@@ -157,9 +190,14 @@ def burn_captions(movie: str | os.PathLike[str], srt_text: str, start_seconds: f
         for c in srt.parse(srt_text)
         if c.end > shift
     ]
+    height = _movie_height(target)
+    margin = 18
+    if height:
+        clear = label_band(height) if clear_bottom is None else clear_bottom
+        margin = max(margin, math.ceil((clear + 0.03 * height) * _ASS_LINES / height))
     with tempfile.TemporaryDirectory() as folder, atomic_path(target) as tmp:
         Path(folder, "captions.srt").write_text(srt.compose(shifted), encoding="utf-8")
-        style = "FontName=DejaVu Sans,FontSize=20,Outline=2,MarginV=18"
+        style = f"FontName=DejaVu Sans,FontSize=20,Outline=2,MarginV={margin}"
         command = [
             _ffmpeg(), "-y", "-hide_banner", "-loglevel", "error", "-nostdin", "-i", str(target.resolve()),
             "-vf", f"subtitles=captions.srt:force_style='{style}'",

@@ -36,6 +36,19 @@ def test_captions_appear_in_their_time_and_only_then(tmp_path):
     assert _frame_at(movie, 0.8)[: HEIGHT // 3].max() < 80  # captions sit at the bottom
 
 
+def test_captions_sit_above_the_frame_label(tmp_path):
+    from usdface.render.movie import label_band
+    from usdface.render.preview import draw_label
+
+    labelled = draw_label(np.full((HEIGHT, WIDTH, 3), 40, dtype=np.uint8), "f0024  EHSZ")
+    plain = write_movie(list(range(24)), lambda frame: labelled, tmp_path / "plain.mp4", FPS)
+    movie = write_movie(list(range(24)), lambda frame: labelled, tmp_path / "line.mp4", FPS)
+    burn_captions(movie, to_srt([Caption(0.0, 1.0, "Bob, pop up a map of the valley.")]))
+    changed = np.flatnonzero((np.abs(_frame_at(movie, 0.5).astype(int) - _frame_at(plain, 0.5).astype(int)) > 60).any(axis=(1, 2)))
+    assert changed.size > 0  # the caption is there
+    assert changed.max() < HEIGHT - label_band(HEIGHT)  # and clear of the label band
+
+
 def test_burning_into_a_missing_movie_is_an_error(tmp_path):
     with pytest.raises(OutputError, match="no movie"):
         burn_captions(tmp_path / "none.mp4", to_srt([Caption(0, 1, "x")]))
