@@ -159,6 +159,30 @@ def test_dragging_on_the_ruler_scrubs_the_face(page):
     assert page.evaluate("window.usdfaceStudio.time") == pytest.approx(1.0, abs=2 / pps)
 
 
+def test_the_keyboard_steps_frames_after_the_menu_and_the_trim_box_are_used(page, shot):
+    marker = spoken(page, 4)
+    block(page, marker["name"]).click()
+    before = edit_count(page)
+    other = next(v["name"] for v in state(page)["visemes"] if v["name"] != marker["viseme"])
+    page.select_option("#viseme-select", other)
+    assert wait_for_edit(page, before)["status"] == 200
+    frame = page.evaluate("window.usdfaceStudio.frame")
+    page.keyboard.press("ArrowRight")  # steps a frame; does not pick the next viseme in the menu
+    assert page.evaluate("window.usdfaceStudio.frame") == frame + 1
+    page.wait_for_timeout(500)
+    assert edit_count(page) == before + 1
+    page.uncheck("#trim")
+    page.keyboard.press("Space")  # plays; does not flip the box back
+    assert not page.is_checked("#trim")
+    assert page.evaluate("window.usdfaceStudio.playing")
+    page.keyboard.press("Space")
+    page.check("#trim")
+    before = edit_count(page)
+    page.keyboard.press("Control+z")
+    assert wait_for_edit(page, before)["status"] == 200
+    assert track_json(shot)[marker["name"]]["viseme"] == marker["viseme"]
+
+
 def test_dragging_a_marker_and_its_edge_retimes_it(page, shot):
     marker = spoken(page, 0)
     pps = page.evaluate("window.usdfaceStudio.pixelsPerSecond")

@@ -405,9 +405,13 @@ function bindControls() {
   $("row-expressions").addEventListener("mousedown", (event) => beginDrag(event, ".key", findKey, "key"));
   $("delete").onclick = deleteSelected;
   $("restore").onclick = () => edit({ type: "restore", marker: S.selected }, `restore ${S.selected}`);
-  $("viseme-select").onchange = (e) => edit({ type: "replace", marker: S.selected, viseme: e.target.value }, `replace ${S.selected}`);
+  // A menu, slider or checkbox gives the keyboard back once used: otherwise the arrows
+  // would change the viseme again instead of stepping a frame, and space would flip "trim".
+  $("viseme-select").onchange = (e) => { e.target.blur(); edit({ type: "replace", marker: S.selected, viseme: e.target.value }, `replace ${S.selected}`); };
   $("intensity").oninput = (e) => { $("intensity-value").textContent = (+e.target.value).toFixed(2); };
-  $("intensity").onchange = (e) => edit({ type: "intensity", marker: S.selected, value: +e.target.value }, `intensity of ${S.selected}`);
+  $("intensity").onchange = (e) => { e.target.blur(); edit({ type: "intensity", marker: S.selected, value: +e.target.value }, `intensity of ${S.selected}`); };
+  $("trim").onchange = (e) => e.target.blur();
+  for (const button of document.querySelectorAll("button")) button.addEventListener("click", () => button.blur());
   $("insert").onclick = () => edit({
     type: "insert", viseme: $("insert-viseme").value, start: Math.round(S.time * 1000) / 1000,
     duration: +$("insert-duration").value, trim: $("trim").checked,
