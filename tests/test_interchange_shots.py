@@ -56,6 +56,16 @@ def test_import_without_audio_writes_silence_and_uses_the_files_fps(tmp_path):
     assert track.viseme_set == "preston_blair" and [w.text for w in track.words()] == ["Hello", "world"]
 
 
+def test_reimporting_into_a_shot_keeps_its_dialogue(spoken, tmp_path):
+    folder = tmp_path / "shot"
+    shutil.copytree(Path(spoken).parent, folder)
+    dialogue = (folder / "dialogue.wav").read_bytes()
+    cues = interchange.export(folder, tmp_path / "cues.tsv")  # a TSV names no sound file
+    shot = interchange.import_shot(cues, folder, options=ShotOptions(expressions=False))
+    assert (folder / "dialogue.wav").read_bytes() == dialogue
+    assert Usd.Stage.Open(str(shot)).GetPrimAtPath("/Shot/Audio").GetAttribute("filePath").Get().path == "./dialogue.wav"
+
+
 @pytest.mark.parametrize("name, format, viseme_set", [("azure.json", "azure", "sapi22"), ("polly.marks", None, "polly"), ("hello.TextGrid", None, "fd10")])
 def test_vendor_streams_become_shots(tmp_path, name, format, viseme_set):
     shot = interchange.import_shot(FIXTURES / name, tmp_path / "shot", format=format, options=ShotOptions(expressions=False))

@@ -32,7 +32,7 @@ def import_(
     source: Path = typer.Argument(..., help="The file to import (Rhubarb, Papagayo, TextGrid, Azure, Polly, Live Link Face)."),
     out: Path = typer.Option(..., "-o", "--out", callback=params.output_folder, help="The shot folder to create or update (an existing shot for Live Link Face curves)."),
     format: str | None = typer.Option(None, "--format", help="The format (see 'usdface export --list'); default from the extension."),
-    audio: Path | None = typer.Option(None, "--audio", help="The dialogue; default: the sound the file names, else silence."),
+    audio: Path | None = typer.Option(None, "--audio", help="The dialogue; default: the sound the file names, else the shot's own dialogue.wav when OUT is a shot, else silence."),
     face: str = typer.Option("builtin", "--face", callback=params.face_value, help="'builtin', 'builtin:N' or a face asset .usd file."),
     fps: int = typer.Option(24, "--fps", callback=params.fps_value, help="Frames per second (24, 25, 30, 48, 60); a Papagayo file's own rate when left at 24."),
     reduction: int = typer.Option(3, "--reduction", min=1, max=4, help="Reduction level 1-4 for files that carry phonemes (TextGrid)."),

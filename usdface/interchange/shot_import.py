@@ -4,12 +4,14 @@ Viseme markers are written to ``track.usda`` as they are (their viseme set
 becomes the track's; reduction level 1, ``source = "manual"``); phonemes go
 through the usual viseme mapping and reduction (:func:`usdface.pipeline.build_shot`).
 The dialogue is ``audio`` if given, else the sound file the format names
-when it exists, else a silent ``dialogue.wav`` of the track's length (and
+when it exists, else the ``dialogue.wav`` of the shot already in the
+folder, else a silent ``dialogue.wav`` of the track's length (and
 loudness-driven articulation is off).
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import wave
 from dataclasses import replace
@@ -28,6 +30,7 @@ from ..usd.track_prims import TrackInfo, write_track_layer
 from .model import ImportedTrack
 
 SILENT_RATE = 16000
+log = logging.getLogger(__name__)
 
 
 def _audio_length(audio: Path) -> float:
@@ -59,6 +62,9 @@ def shot_from_import(
         options = replace(options, fps=int(imported.fps))
     paths = prepare_folder(out_dir)
     sound = Path(audio) if audio is not None else imported.audio
+    if sound is None and paths.dialogue.is_file() and (paths.folder / "shot.usda").is_file():
+        sound = paths.dialogue  # re-importing into a shot keeps its dialogue rather than silencing it
+        log.info("keeping the dialogue %s of the shot", sound)
     if sound is not None and not sound.is_file():
         raise AudioError(f"audio file {sound} does not exist")
     duration = max(imported.duration, _audio_length(sound) if sound else 0.0)
