@@ -325,3 +325,18 @@ def test_the_face_shows_the_baked_weights_of_the_frame(page, tmp_path):
     target.parent.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(target))
     assert target.stat().st_size > 10_000
+
+
+def test_edits_for_markers_the_track_no_longer_has_are_reported(page, tmp_path):
+    folder = tmp_path / "shot"
+    subprocess.run([*usdface_command(), "speak", "Map it.", "-o", str(folder)], check=True, capture_output=True, timeout=300)
+    edits = folder / "edits.usda"
+    edits.write_text(edits.read_text() + '\nover "Shot"\n{\n    over "VisemeTrack"\n    {\n        over "w099_p00"\n        {\n            double intensity = 0.5\n        }\n    }\n}\n')
+    with Studio(folder) as studio:
+        tab = page.context.browser.new_page()
+        try:
+            tab.goto(studio.url)
+            tab.wait_for_function("window.usdfaceStudio && window.usdfaceStudio.ready", timeout=60_000)
+            assert "w099_p00" in tab.inner_text("#message") and "no longer has" in tab.inner_text("#message")
+        finally:
+            tab.close()

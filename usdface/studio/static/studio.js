@@ -462,9 +462,14 @@ async function main() {
   $("shot-name").textContent = data.shot;
   document.title = `${data.shot} \u2014 usdface studio`;
   adopt(data);
+  const notes = [];
   if (data.animationLayers && data.animationLayers.length) {
-    say(`the face plays ${data.animationLayers.join(", ")} (sublayered in edits.usda over the bake): track edits are saved but do not show until that layer is removed`);
+    notes.push(`the face plays ${data.animationLayers.join(", ")} (sublayered in edits.usda over the bake): track edits are saved but do not show until that layer is removed`);
   }
+  if (data.orphans && data.orphans.length) {
+    notes.push(`${data.orphans.length} edit(s) in edits.usda name markers the track no longer has (kept, not shown): ${data.orphans.map((p) => p.split("/").pop()).join(", ")}`);
+  }
+  if (notes.length) say(notes.join("; "));
   await Promise.all([loadAudio(), loadFace()]);
   requestAnimationFrame(tick);
   window.usdfaceStudio.ready = true;
