@@ -168,7 +168,7 @@ READERS = [adapter for adapter in ADAPTERS if adapter.can_import]
 FIXTURES = Path(__file__).parent / "fixtures" / "interchange"
 
 
-def _mutations(data: bytes):
+def _mutations():
     """Bytes, text and fixture-like content with parts cut, swapped or garbled."""
     seeds = [p.read_bytes() for p in sorted(FIXTURES.iterdir()) if p.is_file()] or [b""]
     return st.one_of(
@@ -181,7 +181,7 @@ def _mutations(data: bytes):
 
 
 @settings(max_examples=250, deadline=None)
-@given(st.sampled_from(READERS), _mutations(b""))
+@given(st.sampled_from(READERS), _mutations())
 def test_interchange_readers_read_or_refuse_any_bytes(adapter, data):
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / f"input{adapter.suffixes[0]}"

@@ -8,7 +8,7 @@ import pytest
 import soundfile
 
 from usdface import phonemes
-from usdface.errors import SpeechEngineError, TextError, UsdFaceError
+from usdface.errors import OptionError, SpeechEngineError, TextError, UsdFaceError
 from usdface.speech import engines, get_engine, synthesize
 from usdface.speech.espeak import EspeakEngine
 from usdface.speech.flite import parse_psdur
@@ -105,9 +105,9 @@ def test_espeak_rate_voice_and_marks(tmp_path):
     assert result.marks[0].time <= two.start + 1e-6 and result.marks[1].time <= three.start + 1e-6
     assert result.marks[0].time < result.marks[1].time
     assert result.track.words() == ["one", "two", "three"]
-    with pytest.raises(SpeechEngineError):
+    with pytest.raises(OptionError, match="no voice"):
         synthesize("hello", tmp_path / "x.wav", voice="no-such-voice")
-    with pytest.raises(SpeechEngineError):
+    with pytest.raises(OptionError, match="rate"):
         synthesize("hello", tmp_path / "x.wav", rate=5)
 
 
@@ -129,7 +129,7 @@ def test_flite_voices_and_kal_overshoot_is_clamped(tmp_path):
     louder = synthesize("Smooth planks", tmp_path / "loud.wav", engine="flite", volume=150)
     quieter = synthesize("Smooth planks", tmp_path / "quiet.wav", engine="flite", volume=50)
     assert abs(soundfile.read(louder.audio)[0]).max() > 2 * abs(soundfile.read(quieter.audio)[0]).max()
-    with pytest.raises(SpeechEngineError):
+    with pytest.raises(OptionError, match="no voice"):
         synthesize("hello", tmp_path / "x.wav", engine="flite", voice="nobody")
 
 
