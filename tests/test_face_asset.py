@@ -93,7 +93,8 @@ def test_evaluator_equals_bake_skinning_with_inbetweens(asset):
         assert np.abs(points - ours[path]).max() <= 1e-5 * size
     chunks = list(evaluator.iter_evaluate(weights, chunk_frames=5))
     assert [piece.start for piece, _ in chunks] == [0, 5, 10]
-    assert np.array_equal(np.concatenate([part["/Face/Skin"] for _, part in chunks]), ours["/Face/Skin"])
+    # The same numbers to float precision (BLAS may sum a smaller chunk in another order).
+    assert np.abs(np.concatenate([part["/Face/Skin"] for _, part in chunks]) - ours["/Face/Skin"]).max() <= 1e-6 * size
 
 
 def test_animation_weights_and_bad_weights(asset):

@@ -77,9 +77,14 @@ def builtin_asset(tmp_path_factory):
     return write_face_asset(builtin_face(1), tmp_path_factory.mktemp("normals") / "builtin.usdc")
 
 
-@pytest.mark.parametrize("weight", [1.0, 0.85])
+@pytest.mark.parametrize("weight", [1.0, 0.85, 0.6, 0.3])
 def test_builtin_normals_follow_the_aa_viseme(builtin_asset, weight):
     _check_frame(builtin_asset, {"AA": weight})
+
+
+def test_builtin_normals_at_a_spoken_aa_frame(builtin_asset):
+    """The weights of an AA frame of a spoken shot ("Bob saw a big apple."): AA blending out of MBP."""
+    _check_frame(builtin_asset, {"AA": 0.71, "MBP": 0.28})
 
 
 def test_builtin_normals_follow_a_half_blink_with_its_inbetween(builtin_asset):

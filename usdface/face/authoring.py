@@ -38,6 +38,11 @@ LOOKS_NAME = "Looks"
 METERS_PER_UNIT = 0.01
 #: Normal offsets smaller than this are not stored.
 NORMAL_TOLERANCE = 1e-3
+#: Where a shape without inbetweens of its own gets one that only refines its normals
+#: (its points are exactly halfway), so normals stay close at partial weights.
+NORMAL_INBETWEEN = 0.5
+#: ... when blending the end shape's normal offsets linearly would be off by more than this (degrees) there.
+NORMAL_INBETWEEN_ANGLE = 1.0
 #: The primvar lash cards carry their procedural alpha in (UsdGeom's viewport opacity primvar).
 CARD_ALPHA_PRIMVAR = "displayOpacity"
 
@@ -283,12 +288,19 @@ def _empty_target(target: FaceTarget, count: int) -> _LocalTarget:
 
 def _author_blend_shape(stage: Usd.Stage, mesh: UsdGeom.Mesh, piece: _MeshPiece, target: _LocalTarget) -> tuple[str, Sdf.Path]:
     shape = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(target.name))
-    dense_shapes = [target.offsets, *(offsets for _, offsets in target.inbetweens)]
+    inbetweens = list(target.inbetweens)
+    dense_shapes = [target.offsets, *(offsets for _, offsets in inbetweens)]
     changed = np.zeros(piece.points.shape[0], dtype=bool)
     changed[target.indices] = True
     normal_offsets: list[np.ndarray | None] = [None] * len(dense_shapes)
     if piece.computed_normals is not None:
         normal_offsets = [vertex_normals(piece.points + offsets, piece.triangles) - piece.computed_normals for offsets in dense_shapes]
+        if not any(0.0 < weight < 1.0 for weight, _ in inbetweens):
+            halfway = _normals_inbetween(piece, target.offsets, normal_offsets[0])
+            if halfway is not None:
+                inbetweens.append((NORMAL_INBETWEEN, target.offsets * NORMAL_INBETWEEN))
+                dense_shapes.append(inbetweens[-1][1])
+                normal_offsets.append(halfway)
         for values in normal_offsets:
             changed |= np.abs(values).max(axis=1) > NORMAL_TOLERANCE
     indices = np.flatnonzero(changed)
@@ -296,13 +308,29 @@ def _author_blend_shape(stage: Usd.Stage, mesh: UsdGeom.Mesh, piece: _MeshPiece,
     shape.CreateOffsetsAttr().Set(Vt.Vec3fArray.FromNumpy(dense_shapes[0][indices].astype(np.float32)))
     if normal_offsets[0] is not None:
         shape.CreateNormalOffsetsAttr().Set(Vt.Vec3fArray.FromNumpy(normal_offsets[0][indices].astype(np.float32)))
-    for (weight, offsets), normals in zip(target.inbetweens, normal_offsets[1:]):
+    for (weight, offsets), normals in zip(inbetweens, normal_offsets[1:]):
         inbetween = shape.CreateInbetween(_inbetween_name(weight))
         inbetween.SetWeight(float(weight))
         inbetween.SetOffsets(Vt.Vec3fArray.FromNumpy(offsets[indices].astype(np.float32)))
         if normals is not None:
             inbetween.SetNormalOffsets(Vt.Vec3fArray.FromNumpy(normals[indices].astype(np.float32)))
     return target.name, shape.GetPath()
+
+
+def _normals_inbetween(piece: _MeshPiece, offsets: np.ndarray, full: np.ndarray) -> np.ndarray | None:
+    """The normal offsets of a halfway inbetween, where blending the end shape's linearly is off by more than 1 degree.
+
+    Normals do not blend linearly: such an inbetween (its points exactly
+    halfway, so the points deform as before) keeps them close at partial
+    weights. None where linear blending is close enough everywhere.
+    """
+    rest = piece.computed_normals
+    halfway = vertex_normals(piece.points + offsets * NORMAL_INBETWEEN, piece.triangles)
+    blended = rest + NORMAL_INBETWEEN * full
+    blended /= np.maximum(np.linalg.norm(blended, axis=1, keepdims=True), 1e-12)
+    if np.einsum("ij,ij->i", blended, halfway).min() >= np.cos(np.radians(NORMAL_INBETWEEN_ANGLE)):
+        return None
+    return halfway - rest
 
 
 def _inbetween_name(weight: float) -> str:
