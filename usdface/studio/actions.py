@@ -9,6 +9,7 @@ An action is a JSON object with ``"type"`` and its fields (times in seconds)::
     {"type": "insert", "viseme": "AA", "start": 1.2, "duration": 0.15, "trim": true}
     {"type": "expression", "expression": "smileClosed", "start": 0.5, "duration": 1.5, "weight": 1.0}
     {"type": "moveExpression", "key": "key_smileClosed", "start": 0.8}
+    {"type": "deleteExpression", "key": "key_smileClosed"}
 
 A request names markers and keys only, never files. Malformed requests raise
 :class:`~usdface.errors.EditError`; the editor raises the rest.
