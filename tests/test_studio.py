@@ -255,3 +255,20 @@ def test_a_capture_layer_over_the_bake_is_what_the_page_shows_after_an_edit(tmp_
     reply = session.edit({"type": "intensity", "marker": movable(shown)["name"], "value": 0.3}, shown["version"])
     assert np.allclose(weights_of(reply), 0.25)  # the capture still wins over the re-bake, as in usdview
     assert session.state()["animationLayers"] == ["./capture.usdc"]
+
+
+def test_the_address_a_connection_came_in_on_is_an_allowed_host():
+    from usdface.studio.guard import Guard
+
+    guard = Guard(lambda scope, receive, send: None, "T" * 24, lambda: {"localhost:8800", "127.0.0.1:8800"})
+
+    def scope(host: str, server: tuple[str, int], origin: str | None = None) -> dict:
+        headers = [(b"host", host.encode())] + ([(b"origin", origin.encode())] if origin else [])
+        return {"type": "http", "method": "GET", "path": f"/{'T' * 24}/api/state", "headers": headers, "server": server}
+
+    assert guard.refusal(scope("192.168.1.5:8800", ("192.168.1.5", 8800))) is None  # --host 0.0.0.0, reached by IP
+    assert guard.refusal(scope("192.168.1.5:8800", ("192.168.1.5", 8800), origin="http://192.168.1.5:8800")) is None
+    assert guard.refusal(scope("[fe80::1]:8800", ("fe80::1", 8800))) is None
+    assert guard.refusal(scope("192.168.1.6:8800", ("192.168.1.5", 8800))) == "unknown Host header"
+    assert guard.refusal(scope("attacker.example:8800", ("192.168.1.5", 8800))) == "unknown Host header"
+    assert guard.refusal(scope("192.168.1.5:8800", ("192.168.1.5", 8800), origin="http://attacker.example")) == "cross-origin request"

@@ -2,7 +2,9 @@
 
 The studio listens on the loopback address and answers only requests whose
 path starts with ``/<token>/``, whose ``Host`` header names the server itself
-(a page on another site cannot reach it by rebinding a DNS name), and which
+(a page on another site cannot reach it by rebinding a DNS name; the IP
+address a connection came in on is the server's own too, so ``--host
+0.0.0.0`` answers other machines that use this one's IP), and which
 come from no other origin (no cross-site requests, so no CSRF). POST bodies
 must be JSON, which a plain HTML form cannot send. Everything else gets 403.
 """
@@ -28,6 +30,10 @@ class Guard:
         """Why the request is refused, or None when it may pass."""
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
         hosts = set(self.allowed_hosts())
+        server = scope.get("server")
+        if server and server[1] is not None:  # the address this connection came in on, as an IP literal
+            address = f"[{server[0]}]" if ":" in str(server[0]) else str(server[0])
+            hosts.add(f"{address}:{server[1]}".lower())
         if headers.get("host", "").lower() not in hosts:
             return "unknown Host header"
         origin = headers.get("origin")
