@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from usdface.errors import OutputError, RenderSettingsError
+from usdface.fileio import remove_stale_temporaries
 from usdface.usd.layers import open_stage
 
 from .camera import PRESETS
@@ -121,6 +122,7 @@ def render(
     if done:
         log.info("%d frame(s) already rendered; skipping them (force=True renders them again)", len(done))
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out)
     results = run_frames(job, todo, workers=workers, scheduler=scheduler, retries=retries, progress=progress)
     failures = tuple(result for result in results if not result.ok)
     failed = {result.frame for result in failures}

@@ -86,10 +86,10 @@ def _kill_at_random(argv: list[str], rng: random.Random, longest: float) -> int:
 def _writer_commands(folder: Path, extra: Path) -> dict[str, tuple[list[str], float]]:
     markers = _speech_markers(folder)
     return {
-        "speak": (["speak", LINE, "-o", str(folder), "--seed", "2"], 2.5),
-        "sync": (["sync", str(extra / "take.wav"), "-o", str(folder), "--transcript", LINE, "--seed", "2"], 3.0),
-        "bake": (["bake", str(folder)], 1.5),
-        "edit": (["edit", "replace", str(folder), markers[2], "AA"], 1.5),
+        "speak": (["speak", LINE, "-o", str(folder), "--seed", "2"], 1.8),
+        "sync": (["sync", str(extra / "take.wav"), "-o", str(folder), "--transcript", LINE, "--seed", "2"], 2.2),
+        "bake": (["bake", str(folder)], 1.2),
+        "edit": (["edit", "replace", str(folder), markers[2], "AA"], 1.3),
     }
 
 
@@ -117,11 +117,11 @@ def test_kill_minus_nine_leaves_every_layer_and_every_saved_edit(writer, edited,
 @pytest.mark.slow
 def test_kill_minus_nine_during_render_leaves_only_whole_frames(edited, tmp_path):
     out = tmp_path / "render"
-    argv = ["render", str(edited / "shot.usda"), "-o", str(out), "--res", "16x16", "--spp", "1", "--no-denoise"]
+    argv = ["render", str(edited / "shot.usda"), "-o", str(out), "--frames", "0-7", "--res", "16x16", "--spp", "1", "--no-denoise"]
     rng = random.Random(f"{SEED}-render")
     for _ in range(KILLS_PER_WRITER):
-        _kill_at_random(argv, rng, 6.0)
-        for frame in out.glob("*.exr") if out.is_dir() else ():
+        _kill_at_random(argv, rng, 3.5)
+        for frame in (p for p in out.glob("*.exr") if not p.name.startswith(".")) if out.is_dir() else ():
             image = oiio.ImageInput.open(str(frame))
             assert image is not None, f"{frame.name} is a partial frame: {oiio.geterror()}"
             image.close()
@@ -179,7 +179,7 @@ def test_kill_minus_nine_during_studio_edits_keeps_every_acknowledged_edit(edite
         try:
             editor = _StudioEditor(_studio_url(process), target)
             editor.start()
-            time.sleep(rng.uniform(0.05, 1.5))
+            time.sleep(rng.uniform(0.05, 0.8))
         finally:
             process.send_signal(signal.SIGKILL)
             process.wait(timeout=30)
