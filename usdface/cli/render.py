@@ -32,7 +32,7 @@ def render(
     res: str = typer.Option("1920x1080", "--res", help="Resolution WIDTHxHEIGHT."),
     spp: int = typer.Option(64, "--spp", help="Samples per pixel of the beauty pass."),
     aov_spp: int = typer.Option(4, "--aov-spp", help="Samples per pixel of the albedo/normal/depth pass."),
-    camera: str = typer.Option("front", "--camera", help="Camera preset: front, three-quarter or mouth (a UsdGeom.Camera in the stage wins)."),
+    camera: str | None = typer.Option(None, "--camera", help="Camera preset: front, three-quarter or mouth (default: mouth with --contact-sheet, else front; a UsdGeom.Camera in the stage wins)."),
     variant: str | None = typer.Option(None, "--variant", help="Force a Mitsuba variant (cuda_ad_rgb, llvm_ad_rgb, scalar_rgb)."),
     workers: int = typer.Option(1, "--workers", help="Local render threads, each with its own scene."),
     scheduler: str | None = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:8786) to render on a cluster."),
