@@ -160,7 +160,7 @@ def _movie_height(movie: Path) -> int | None:
         return None
     done = subprocess.run(
         [probe, "-v", "error", "-select_streams", "v:0", "-show_entries", "stream=height", "-of", "csv=p=0", str(movie)],
-        capture_output=True, text=True,
+        capture_output=True, text=True, check=False,
     )
     try:
         return int(done.stdout.strip().splitlines()[0])
@@ -204,7 +204,7 @@ def burn_captions(movie: str | os.PathLike[str], srt_text: str, start_seconds: f
             "-c:v", "libx264", "-preset", "veryfast", "-crf", "18", "-pix_fmt", "yuv420p",
             "-c:a", "copy", "-movflags", "+faststart", str(tmp.resolve()),
         ]
-        done = subprocess.run(command, cwd=folder, capture_output=True, text=True)
+        done = subprocess.run(command, cwd=folder, capture_output=True, text=True, check=False)
         if done.returncode != 0:
             raise OutputError(f"ffmpeg could not burn captions into {target}: {done.stderr.strip()}")
     return target
