@@ -19,6 +19,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
+from usdface.cluster import dask_client
 from usdface.errors import RenderError, RenderSettingsError, UsdFaceError
 
 from .pipeline import FrameRenderer, RenderJob
@@ -156,14 +157,9 @@ def render_frame_task(job: RenderJob, frame: int) -> str:
 def _run_distributed(
     job: RenderJob, frames: Sequence[int], scheduler: str, retries: int, advance: Callable[[FrameResult], None]
 ) -> list[FrameResult]:
-    try:
-        from distributed import Client, as_completed
-    except ImportError as exc:
-        raise RenderSettingsError("--scheduler needs the 'distributed' package (pip install distributed)") from exc
-    try:
-        client = Client(scheduler, timeout=30, set_as_default=False)
-    except (OSError, TimeoutError) as exc:
-        raise RenderError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
+    client = dask_client(scheduler, RenderError)
+    from distributed import as_completed
+
     token = uuid.uuid4().hex[:8]
     results: list[FrameResult] = []
     try:

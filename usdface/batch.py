@@ -42,6 +42,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from . import __version__
+from .cluster import dask_client
 from .errors import InputFileError, OutputError, UsdFaceError
 from .fileio import atomic_open, atomic_write_text
 
@@ -318,14 +319,9 @@ def _run_local(rows: Sequence[BatchRow], face: str | None, workers: int, schedul
 
 
 def _run_distributed(rows: Sequence[BatchRow], face: str | None, workers: int, scheduler: str | None) -> Iterator[RowResult]:
-    try:
-        from distributed import Client, as_completed as completed
-    except ImportError as exc:
-        raise BatchError("--scheduler needs the 'distributed' package (pip install distributed)") from exc
-    try:
-        client = Client(scheduler, timeout=30, set_as_default=False)
-    except (OSError, TimeoutError) as exc:
-        raise BatchError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
+    client = dask_client(scheduler, BatchError)
+    from distributed import as_completed as completed
+
     token = uuid.uuid4().hex[:8]
     try:
         futures = [client.submit(run_row, row, face, key=f"usdface-batch-{row.name}-{token}", pure=False) for row in rows]
