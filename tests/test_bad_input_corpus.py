@@ -137,7 +137,7 @@ def _cases() -> list[Case]:
         "bake": ("bake", "{shot}"),
         "edit-delete": ("edit", "delete", "{shot}", "w000_p00"),
         "edit-retime": ("edit", "retime", "{shot}", "w001_p00", "--start", "0.5"),
-        "render": ("render", "{shot}/shot.usda", "-o", "{work}/render", "--res", "8x8", "--spp", "1", "--frames", "0", "--no-denoise"),
+        "render": ("render", "{shot}", "-o", "{work}/render", "--res", "8x8", "--spp", "1", "--frames", "0", "--no-denoise"),
     }
     for damage in _DAMAGES:
         for label, command in shot_commands.items():

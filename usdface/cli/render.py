@@ -26,7 +26,7 @@ def parse_resolution(text: str) -> tuple[int, int]:
 
 
 def render(
-    shot: Path = typer.Argument(..., help="The shot stage (shot.usda) or any stage with a SkelRoot with blend shapes."),
+    shot: Path = typer.Argument(..., help="The shot (shot.usda or its folder) or any stage with a SkelRoot with blend shapes."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder for <shot>.####.exr and the review outputs."),
     frames: str = typer.Option("all", "--frames", help="Frames to render: all, 12, 1-120 or 1,5,9-12."),
     res: str = typer.Option("1920x1080", "--res", help="Resolution WIDTHxHEIGHT."),
@@ -54,7 +54,7 @@ def render(
         raise RenderSettingsError("--captions burns the words into the movie: add --movie")
 
     result = run(
-        shot,
+        shot / "shot.usda" if shot.is_dir() else shot,
         out,
         frames=frames,
         resolution=parse_resolution(res),
