@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -48,3 +49,20 @@ def run_cli():
         return result
 
     return run
+
+
+def studio_url(process: subprocess.Popen, timeout: float = 60.0) -> str:
+    """The URL a ``usdface studio`` process printed, once its server answers."""
+    import httpx
+
+    line = process.stdout.readline()
+    assert line.startswith("usdface studio: http://localhost:"), line
+    url = line.split(": ", 1)[1].strip()
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            assert httpx.get(f"{url}api/state", timeout=30).status_code == 200
+            return url
+        except httpx.ConnectError:
+            assert time.monotonic() < deadline, "the studio did not answer"
+            time.sleep(0.05)

@@ -31,7 +31,7 @@ from usdface.usd.edits import ShotEditor, edits_version
 from usdface.usd.shot import ShotPaths, open_shot
 from usdface.usd.track_prims import read_track
 
-from .conftest import usdface_command
+from .conftest import studio_url, usdface_command
 
 LINE = "Bob, pop up a map."
 KILLS_PER_WRITER = 20
@@ -129,20 +129,6 @@ def test_kill_minus_nine_during_render_leaves_only_whole_frames(edited, tmp_path
     assert _temporaries(out) == []
 
 
-def _studio_url(process: subprocess.Popen) -> str:
-    line = process.stdout.readline()
-    assert line.startswith("usdface studio: "), line
-    url = line.split(": ", 1)[1].strip()
-    deadline = time.monotonic() + 60
-    while True:
-        try:
-            httpx.get(f"{url}api/state", timeout=30)
-            return url
-        except httpx.ConnectError:
-            assert time.monotonic() < deadline, "the studio did not answer"
-            time.sleep(0.05)
-
-
 class _StudioEditor(threading.Thread):
     """Sends replace edits to a running studio, one after another, until the server dies."""
 
@@ -177,7 +163,7 @@ def test_kill_minus_nine_during_studio_edits_keeps_every_acknowledged_edit(edite
     for _ in range(KILLS_PER_WRITER):
         process = subprocess.Popen([*usdface_command(), "studio", str(folder), "--no-browser"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         try:
-            editor = _StudioEditor(_studio_url(process), target)
+            editor = _StudioEditor(studio_url(process), target)
             editor.start()
             time.sleep(rng.uniform(0.05, 0.8))
         finally:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import base64
 import json
 import subprocess
-import time
 
 import httpx
 import numpy as np
@@ -19,7 +18,7 @@ from usdface.studio import Studio
 from usdface.studio.server import is_loopback
 from usdface.testing import assert_stage_valid
 
-from .conftest import usdface_command
+from .conftest import studio_url, usdface_command
 
 LINE = "Bob and Pam met by the palm bay."
 
@@ -200,17 +199,7 @@ def test_the_face_is_sent_as_glb_with_morph_targets(client):
 def test_the_command_prints_a_working_url(shot):
     process = subprocess.Popen([*usdface_command(), "studio", str(shot), "--no-browser"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        line = process.stdout.readline()
-        assert line.startswith("usdface studio: http://localhost:"), line
-        url = line.split(": ", 1)[1].strip()
-        deadline = time.monotonic() + 30
-        while True:
-            try:
-                assert httpx.get(f"{url}api/state", timeout=30).status_code == 200
-                break
-            except httpx.ConnectError:
-                assert time.monotonic() < deadline
-                time.sleep(0.1)
+        url = studio_url(process)
         assert "<canvas" in httpx.get(url).text
     finally:
         process.terminate()
