@@ -1,4 +1,4 @@
-"""``usdface face``: write the built-in face or an ICT-FaceKit face as a USD asset, and describe assets."""
+"""``usdface face``: write the built-in face, an ICT-FaceKit face or an adapted head as a USD asset, and describe assets."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import typer
 
 from ..errors import FaceModelError
 
-face_app = typer.Typer(help="Face assets: the built-in head, ICT-FaceKit import, asset info.", no_args_is_help=True)
+face_app = typer.Typer(help="Face assets: the built-in head, ICT-FaceKit import, adapting a head of any topology, asset info.", no_args_is_help=True)
 
 
 def _parse_pca(text: str) -> list[float]:
@@ -72,3 +72,24 @@ def info(
     typer.echo(f"targets ({len(summary['targets'])}):")
     for name, paths in summary["targets"].items():
         typer.echo(f"  {name:<20} on {len(paths)} mesh(es): {', '.join(path.rsplit('/', 1)[-1] for path in paths)}")
+
+
+@face_app.command("adapt")
+def adapt(
+    head: Path = typer.Argument(..., help="The head mesh: OBJ, glTF/GLB, USD, PLY or STL, any topology, scale and orientation."),
+    output: Path = typer.Option(..., "--output", "-o", help="Face asset to write (.usda, .usdc or .usd)."),
+    source: str = typer.Option("builtin", "--source", help="Whose targets to adapt: builtin (16 visemes, blink, brows, smile) or ict (53 ARKit shapes)."),
+    landmarks: str = typer.Option(..., "--landmarks", help="JSON file of named landmarks on the head (see docs/ADAPT.md); 'auto' is not available."),
+    ict_dir: Path | None = typer.Option(None, "--ict-dir", help="The ICT-FaceKit FaceXModel folder (with --source ict)."),
+    units: float | None = typer.Option(None, "--units", help="Centimetres per unit of the head file, when the file does not say (default: guessed from its size)."),
+    modifier: float = typer.Option(1.0, "--modifier", help="Articulation modifier M of eq. 7.3 (scales every target)."),
+) -> None:
+    """Adapt the source face's targets onto a head of any topology and write it as a face asset."""
+    from ..errors import OptionError
+    from ..face import write_face_asset
+    from ..face.adapt import adapt as adapt_head
+
+    if landmarks == "auto":
+        raise OptionError("--landmarks auto (a landmark detector) is not available; give a landmarks JSON file (docs/ADAPT.md)")
+    model = adapt_head(head, source, Path(landmarks), ict_dir=ict_dir, units=units)
+    typer.echo(str(write_face_asset(model, output, modifier=modifier)))

@@ -3,6 +3,7 @@
 - :func:`builtin_face` — the procedural built-in head (variant 0 generic, 1.. specific heads)
 - :func:`import_ict` — an ICT-FaceKit ``FaceXModel`` folder as a face model
 - :func:`specialise` — the thesis's eq. 7.3: generic targets on a specific neutral
+- :func:`adapt` — a face's targets on a head of any topology (landmarks, NICP, local frames)
 - :func:`write_face_asset` — a face model as a UsdSkel asset (BlendShapes per part)
 - :class:`FaceEvaluator` — deformed points for many frames from a face stage
 - :mod:`usdface.face.recipes` — fd16 visemes and expressions as ARKit weights
@@ -10,6 +11,7 @@
 
 from __future__ import annotations
 
+from .adapt import adapt
 from .authoring import write_face_asset
 from .builtin import builtin_face, builtin_variants
 from .evaluator import FaceEvaluator, MeshData
@@ -33,6 +35,7 @@ __all__ = [
     "Inbetween",
     "MeshData",
     "PartLook",
+    "adapt",
     "arkit_name",
     "builtin_face",
     "builtin_variants",

@@ -1,0 +1,193 @@
+"""Adapting a face's targets onto a head of another topology (usdface.face.adapt)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usdface.errors import FaceModelError, InputFileError
+from usdface.face import FaceEvaluator, FaceProbe, builtin_face, import_ict, write_face_asset
+from usdface.face.adapt import LANDMARK_NAMES, adapt, builtin_source, ict_source, read_landmarks
+from usdface.face.adapt_quality import compare, remesh_skin
+from usdface.face.mesh_io import HeadMesh, read_mesh
+from usdface.face.recipes import recipes_for_channels
+from usdface.face.names import FD16_VISEMES
+from usdface.testing import assert_stage_valid
+from usdface.usd.layers import open_stage
+
+IDENTITY = 3
+#: The head file's frame: metres, turned 23° about Y and moved, so alignment has work to do.
+TURN = np.radians(23.0)
+ROTATION = np.array([[np.cos(TURN), 0.0, np.sin(TURN)], [0.0, 1.0, 0.0], [-np.sin(TURN), 0.0, np.cos(TURN)]])
+SHIFT = np.array([0.3, 1.2, -0.5])
+
+
+def _in_file_frame(points: np.ndarray) -> np.ndarray:
+    return (points @ ROTATION.T) * 0.01 + SHIFT
+
+
+def _landmark_file(path: Path, positions: dict[str, np.ndarray]) -> Path:
+    path.write_text(json.dumps({"landmarks": {name: [float(v) for v in point] for name, point in positions.items()}}), encoding="utf-8")
+    return path
+
+
+def _dense(model, weights: dict[str, float]) -> np.ndarray:  # noqa: ANN001
+    offsets = np.zeros((model.vertex_count, 3))
+    for name, weight in weights.items():
+        target = model.target(name)
+        offsets[target.indices] += weight * target.offsets
+    return offsets
+
+
+def _weights(evaluator: FaceEvaluator, weights: dict[str, float]) -> np.ndarray:
+    row = np.zeros((1, len(evaluator.channels)), dtype=np.float32)
+    for name, weight in weights.items():
+        row[0, evaluator.channels.index(name)] = weight
+    return row
+
+
+@pytest.fixture(scope="module")
+def ict_adapted(ict_dir: Path, tmp_path_factory: pytest.TempPathFactory):
+    """ICT identity 3's skin remeshed to a quarter of its triangles, in metres and turned; the generic's shapes adapted onto it."""
+    specific = import_ict(ict_dir, identity=IDENTITY)
+    source = ict_source(ict_dir)
+    remeshed = remesh_skin(specific, ("Skin",), keep=0.25)
+    head = HeadMesh(_in_file_frame(remeshed.points), remeshed.face_vertex_counts, remeshed.face_vertex_indices, name="ict_remesh")
+    folder = tmp_path_factory.mktemp("adapt_ict")
+    marks = _landmark_file(folder / "landmarks.json", {name: _in_file_frame(specific.points[source.landmarks[name]]) for name in LANDMARK_NAMES})
+    model = adapt(head, source, marks)
+    asset = write_face_asset(model, folder / "face.usdc")
+    return specific, source, remeshed, model, asset
+
+
+def test_ict_remesh_matches_the_same_topology_result(ict_adapted) -> None:
+    specific, source, remeshed, model, _ = ict_adapted
+    assert remeshed.face_vertex_counts.size < 0.3 * 22288  # a different, coarser topology
+    recipes = recipes_for_channels(specific.target_names)
+    shapes = {"jawOpen": {"jawOpen": 1.0}, "eyeBlink": {"eyeBlink_L": 1.0, "eyeBlink_R": 1.0}}
+    shapes.update({name: recipes[name] for name in FD16_VISEMES})
+    mouth = specific.points[[source.landmarks[f"multiPie{number:02d}"] for number in range(48, 68)]]
+    errors = compare(model, specific, remeshed.points, remeshed, shapes, mouth)
+    pooled = errors["all"]
+    assert pooled.lips_rms <= 0.5 and pooled.lips_p95 <= 1.5, pooled
+    assert pooled.face_rms <= 0.5, pooled
+    assert errors["jawOpen"].lips_p95 <= 2.5 and errors["jawOpen"].face_rms <= 0.8, errors["jawOpen"]
+    assert errors["MBP"].lips_rms <= 0.5, errors["MBP"]
+
+
+def test_ict_adapted_asset_closes_lips_and_lids(ict_adapted) -> None:
+    specific, _, remeshed, model, asset = ict_adapted
+    stage = assert_stage_valid(asset)
+    assert model.target_names == specific.target_names  # all 53 ARKit shapes
+    evaluator = FaceEvaluator.from_stage(open_stage(asset))
+    probe = FaceProbe.from_stage(stage)
+    recipes = recipes_for_channels(evaluator.channels)
+    rest = evaluator.evaluate(_weights(evaluator, {}))
+    closed = evaluator.evaluate(_weights(evaluator, recipes["MBP"]))
+    opened = evaluator.evaluate(_weights(evaluator, {"jawOpen": 1.0}))
+    # The lips meet (on ICT-FaceKit the MBP recipe presses the lower lip past the upper one,
+    # on the original topology too): the gap is at most 0.5 mm and within 0.5 mm of eq. 7.3's.
+    same_topology = specific.lip_gap(specific.points + _dense(specific, recipes["MBP"]))
+    gap = float(probe.lip_gap(closed)[0])
+    assert gap <= 0.05 and abs(gap - same_topology) <= 0.05, (gap, same_topology)
+    assert float(probe.lip_gap(opened)[0]) > 1.0  # the mouth opens over a centimetre
+    blink = evaluator.evaluate(_weights(evaluator, {"eyeBlink_L": 1.0, "eyeBlink_R": 1.0}))
+    for side in ("Left", "Right"):
+        def lid_gap(points: dict[str, np.ndarray]) -> float:
+            return float(np.linalg.norm(probe.point(points, f"upperLid{side}") - probe.point(points, f"lowerLid{side}")))
+
+        assert lid_gap(rest) > 0.5  # open at rest (cm)
+        assert lid_gap(blink) < 0.1  # closed: within a millimetre
+
+
+def test_ict_adapted_keeps_inner_parts_and_sizes(ict_adapted) -> None:
+    specific, _, remeshed, model, _ = ict_adapted
+    names = {part.name for part in model.parts}
+    assert {"Skin", "MouthSocket", "Teeth", "GumsTongue", "Sclera", "EyeSockets"} <= names
+    assert model.part("Skin").vertices.size == remeshed.points.shape[0]
+    # The head keeps its size: the file was in metres, the asset is in centimetres.
+    assert model.size() == pytest.approx(specific.size(), rel=0.02)
+    # The teeth sit behind the lips as on the same-topology head (within 2 mm).
+    teeth = model.points[model.region("upperTeeth")]
+    assert teeth.shape[0] == specific.region("upperTeeth").size
+
+    def behind_lips(face) -> float:  # noqa: ANN001
+        return float(np.linalg.norm(face.points[face.region("upperTeeth")].mean(axis=0) - face.points[face.landmark("upperLipCentre")]))
+
+    assert behind_lips(model) == pytest.approx(behind_lips(specific), abs=0.2)
+
+
+def test_builtin_source_onto_a_remeshed_variant(tmp_path: Path, run_cli) -> None:
+    """The built-in generic's targets onto built-in variant 1's skin (Skin and Lips) remeshed, through the CLI and an OBJ."""
+    source = builtin_source()
+    specific = builtin_face(1)
+    remeshed = remesh_skin(specific, ("Skin", "Lips"), keep=0.3)
+    obj = tmp_path / "head.obj"
+    triangles = remeshed.face_vertex_indices.reshape(-1, 3) + 1
+    lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in remeshed.points * 10.0]  # millimetres
+    lines += [f"f {a} {b} {c}" for a, b, c in triangles]
+    obj.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    marks = _landmark_file(tmp_path / "landmarks.json", {name: specific.points[source.landmarks[name]] * 10.0 for name in LANDMARK_NAMES})
+    result = run_cli("face", "adapt", str(obj), "--source", "builtin", "--landmarks", str(marks), "-o", str(tmp_path / "face.usdc"))
+    asset = Path(result.stdout.strip().splitlines()[-1])
+    stage = assert_stage_valid(asset)
+    evaluator = FaceEvaluator.from_stage(open_stage(asset))
+    assert set(evaluator.channels) == set(specific.target_names)
+    probe = FaceProbe.from_stage(stage)
+    gap = probe.lip_gap(evaluator.evaluate(_weights(evaluator, {"MBP": 1.0})))
+    assert abs(float(gap[0])) <= 0.05
+    assert float(probe.lip_gap(evaluator.evaluate(_weights(evaluator, {"AA": 1.0})))[0]) > 0.5
+
+
+def test_landmark_files(tmp_path: Path) -> None:
+    good = tmp_path / "good.json"
+    good.write_text(json.dumps({"noseTip": 12, "chin": [0, -1.5, 2]}), encoding="utf-8")
+    marks = read_landmarks(good)
+    assert marks["noseTip"] == 12 and marks["chin"].tolist() == [0.0, -1.5, 2.0]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"landmarks": {"noseTip": [1, 2]}}), encoding="utf-8")
+    with pytest.raises(InputFileError, match="noseTip"):
+        read_landmarks(bad)
+    (tmp_path / "broken.json").write_text("{", encoding="utf-8")
+    with pytest.raises(InputFileError, match="not JSON"):
+        read_landmarks(tmp_path / "broken.json")
+    head = HeadMesh(np.eye(3), np.array([3]), np.arange(3))
+    with pytest.raises(FaceModelError, match="at least 5"):
+        adapt(head, "builtin", {"noseTip": 0, "chin": 1})
+    with pytest.raises(FaceModelError, match="needs landmarks"):
+        adapt(head, "builtin")
+
+
+def test_auto_landmarks_say_they_are_unavailable(tmp_path: Path, run_cli) -> None:
+    result = run_cli("face", "adapt", "head.obj", "--landmarks", "auto", "-o", str(tmp_path / "f.usdc"), check=False)
+    assert result.returncode != 0
+    assert "not available" in result.stderr + result.stdout
+
+
+def test_mesh_readers_agree(tmp_path: Path) -> None:
+    """glTF (metres), USD (metersPerUnit, Z-up) and OBJ give the same head."""
+    import trimesh
+    from pxr import Usd, UsdGeom
+
+    points = np.array([[0, 0, 0], [10, 0, 0], [0, 12, 0], [0, 0, 9.0]])
+    faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 3, 2]])
+    trimesh.Trimesh(points / 100.0, faces, process=False).export(tmp_path / "head.glb")
+    glb = read_mesh(tmp_path / "head.glb")
+    assert glb.cm_per_unit == 100.0
+    assert np.allclose(glb.points * glb.cm_per_unit, points, atol=1e-5)
+    stage = Usd.Stage.CreateNew(str(tmp_path / "head.usda"))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, 0.001)
+    mesh = UsdGeom.Mesh.Define(stage, "/Head")
+    mesh.CreatePointsAttr([tuple(p) for p in (points * 10.0)[:, [0, 2, 1]] * [1, -1, 1]])
+    mesh.CreateFaceVertexCountsAttr([3] * 4)
+    mesh.CreateFaceVertexIndicesAttr(faces.reshape(-1).tolist())
+    stage.Save()
+    usd = read_mesh(tmp_path / "head.usda")
+    assert usd.cm_per_unit == pytest.approx(0.1)
+    assert np.allclose(usd.points * usd.cm_per_unit, points, atol=1e-5)
+    with pytest.raises(InputFileError, match="unknown mesh format"):
+        read_mesh(tmp_path / "head.fbx")

@@ -1,0 +1,440 @@
+"""Bring your own head: a face model's targets adapted onto a head mesh of any topology.
+
+The thesis's eq. 7.3 needs the specific head to share the generic model's
+topology. :func:`adapt` removes that limit:
+
+1. **Alignment.** Named landmarks on the head (:data:`LANDMARK_NAMES`,
+   read by :func:`read_landmarks`) and the same names on the source give
+   a similarity (Umeyama); the head is turned and moved into the source's
+   frame (Y up, facing +Z, centimetres) and keeps its own size: the
+   source is scaled to it instead.
+2. **Registration.** The source's skin, decimated to about
+   :data:`COARSE_VERTICES` vertices, is registered onto the head surface by
+   optimal-step non-rigid ICP with landmark terms
+   (:func:`usdface.face.registration.nicp`); every source vertex then takes
+   the affine transform blended at its closest point on that coarse skin.
+3. **Transfer.** Each head vertex gets its closest point (triangle and
+   barycentric coordinates) on the registered source skin. A target's
+   offsets there are the source offsets interpolated barycentrically and
+   turned by that triangle's rotation from rest to registered (displacements
+   carried in local frames). The articulation modifier M of eq. 7.3 is
+   applied when the model is written (:func:`write_face_asset`'s
+   ``modifier``), as for every face asset.
+4. **Inner parts.** The source's mouth socket, teeth, tongue, eyes and
+   lashes, and any skin part the head does not cover (the ICT-FaceKit eye
+   sockets), come along, moved by the blended affine transforms, their
+   offsets turned by its rotation.
+
+The head must have an open mouth (a lip slit: the upper and lower lip
+separate surfaces) for the mouth to open; a head whose lips are one
+closed surface gets the transferred offsets all the same, so its lips
+stretch instead of parting.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import FaceModelError, InputFileError
+from .mesh_io import HeadMesh, read_mesh
+from .model import FaceModel, FacePart, FaceTarget, Inbetween, triangulate, vertex_normals
+from .registration import TriangleSurface, nicp, triangle_normals, umeyama
+from .transfer import DEFAULT_TOLERANCE
+
+log = logging.getLogger(__name__)
+
+#: The landmark names a landmarks file may use (the thesis's 11 PhotoFit points; left = the subject's left).
+LANDMARK_NAMES: Mapping[str, str] = MappingProxyType({
+    "eyeOuterCornerRight": "outer corner of the right eye",
+    "eyeInnerCornerRight": "inner corner of the right eye",
+    "eyeInnerCornerLeft": "inner corner of the left eye",
+    "eyeOuterCornerLeft": "outer corner of the left eye",
+    "noseTip": "tip of the nose",
+    "subnasale": "where the nose meets the upper lip, on the midline",
+    "mouthCornerRight": "right corner of the mouth",
+    "mouthCornerLeft": "left corner of the mouth",
+    "upperLipTop": "top of the upper lip's red, on the midline",
+    "lowerLipBottom": "bottom of the lower lip's red, on the midline",
+    "chin": "bottom of the chin, on the midline",
+})
+
+#: The Multi-PIE 68 number of each landmark (ICT-FaceKit's ``idx_to_landmark_verts`` order).
+MULTI_PIE: Mapping[str, int] = MappingProxyType({
+    "eyeOuterCornerRight": 36, "eyeInnerCornerRight": 39, "eyeInnerCornerLeft": 42, "eyeOuterCornerLeft": 45,
+    "noseTip": 30, "subnasale": 33, "mouthCornerRight": 48, "mouthCornerLeft": 54,
+    "upperLipTop": 51, "lowerLipBottom": 57, "chin": 8,
+})
+
+#: Eyelid landmarks the adapted model carries (Multi-PIE numbers), for measuring a blink.
+EYELIDS: Mapping[str, int] = MappingProxyType({"upperLidRight": 37, "lowerLidRight": 41, "upperLidLeft": 44, "lowerLidLeft": 46})
+
+#: The registration's source skin is decimated to about this many vertices.
+COARSE_VERTICES = 3000
+#: A source skin part counts as covered by the head when this share of its vertices lies on the head surface.
+COVERED_SHARE = 0.9
+#: ... and "on the head" means nearer to it than this share of the head size, off its open borders.
+COVERED_DISTANCE = 0.002
+
+
+@dataclass(frozen=True, eq=False)
+class SourceFace:
+    """A face model to adapt from, with its landmark vertices (names of :data:`LANDMARK_NAMES` and others)."""
+
+    model: FaceModel
+    landmarks: Mapping[str, int]
+
+
+def ict_source(directory: str | os.PathLike[str]) -> SourceFace:
+    """The ICT-FaceKit generic model with its 53 ARKit shapes; landmarks from its Multi-PIE 68 vertices."""
+    from .ict import import_ict, load_ict_arrays
+
+    model = import_ict(directory)
+    multi_pie = load_ict_arrays(directory)["multi_pie_68"]
+    landmarks = {name: int(multi_pie[number]) for name, number in {**MULTI_PIE, **EYELIDS}.items()}
+    landmarks.update({f"multiPie{number:02d}": int(vertex) for number, vertex in enumerate(multi_pie)})
+    return SourceFace(model, landmarks)
+
+
+def builtin_source() -> SourceFace:
+    """The generic built-in head (16 visemes, blink, browRaise, smileClosed) with landmarks found on its skin."""
+    from .builtin import builtin_face
+    from .builtin_geometry import head_spec
+
+    model = builtin_face(0)
+    spec = head_spec()
+    skin = np.concatenate([part.vertices for part in model.parts if part.kind == "skin"])
+    points = model.points[skin]
+    front = points[:, 2] > spec.centre[2]
+
+    def nearest(goal: np.ndarray, mask: np.ndarray) -> int:
+        candidates = np.flatnonzero(mask & front)
+        return int(skin[candidates[np.argmin(np.linalg.norm(points[candidates] - goal, axis=1))]])
+
+    def foremost(mask: np.ndarray) -> int:
+        candidates = np.flatnonzero(mask & front)
+        return int(skin[candidates[np.argmax(points[candidates, 2])]])
+
+    midline = np.abs(points[:, 0]) < 0.15
+    mouth_y = spec.mouth_y
+    eye = spec.eye_centre
+    landmarks = {
+        "upperLipTop": foremost(midline & (points[:, 1] > mouth_y + 0.2) & (points[:, 1] < mouth_y + 1.0)),
+        "lowerLipBottom": foremost(midline & (points[:, 1] < mouth_y - 0.2) & (points[:, 1] > mouth_y - 1.0)),
+        "noseTip": foremost(midline & (points[:, 1] > mouth_y + 1.0) & (points[:, 1] < eye[1])),
+        "chin": foremost(midline & (points[:, 1] < mouth_y - 2.5) & (points[:, 1] > mouth_y - 5.0)),
+        "mouthCornerLeft": model.landmark("mouthCornerLeft"),
+        "mouthCornerRight": model.landmark("mouthCornerRight"),
+    }
+    nose = points[np.flatnonzero(skin == landmarks["noseTip"])[0]]
+    lip = points[np.flatnonzero(skin == landmarks["upperLipTop"])[0]]
+    landmarks["subnasale"] = nearest(np.array([0.0, 0.35 * nose[1] + 0.65 * lip[1], lip[2]]), midline & (points[:, 1] > lip[1]) & (points[:, 1] < nose[1]))
+    for side, sign in (("Left", 1.0), ("Right", -1.0)):
+        centre = eye * np.array([sign, 1.0, 1.0])
+        lateral = np.array([sign * spec.eye_half_width, 0.0, 0.0])
+        near = np.linalg.norm(points - centre, axis=1) < spec.eye_radius + 1.5
+        landmarks[f"eyeOuterCorner{side}"] = nearest(centre + lateral, near)
+        landmarks[f"eyeInnerCorner{side}"] = nearest(centre - lateral, near)
+    return SourceFace(model, landmarks)
+
+
+def read_landmarks(path: str | os.PathLike[str]) -> dict[str, int | np.ndarray]:
+    """Landmarks from a JSON file: ``{"landmarks": {name: vertex id | [x, y, z]}}`` (or the inner object alone).
+
+    Names are those of :data:`LANDMARK_NAMES` (``multiPieNN`` names are
+    accepted too when adapting from ICT-FaceKit); a vertex id counts from
+    0 in the head file's vertex order, a position is in the file's units.
+    """
+    path = Path(path)
+    try:
+        table = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputFileError(f"cannot read landmarks file {path}: {exc.strerror}") from exc
+    except ValueError as exc:
+        raise InputFileError(f"{path} is not JSON: {exc}") from exc
+    if isinstance(table, dict) and isinstance(table.get("landmarks"), dict):
+        table = table["landmarks"]
+    if not isinstance(table, dict) or not table:
+        raise InputFileError(f"{path}: expected an object of landmark names")
+    result: dict[str, int | np.ndarray] = {}
+    for name, value in table.items():
+        if isinstance(value, bool):
+            raise InputFileError(f"{path}: landmark {name} must be a vertex id or [x, y, z], got {value!r}")
+        if isinstance(value, int):
+            result[str(name)] = value
+        elif isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            result[str(name)] = np.asarray(value, dtype=np.float64)
+        else:
+            raise InputFileError(f"{path}: landmark {name} must be a vertex id or [x, y, z], got {value!r}")
+    return result
+
+
+def _source(source: str | SourceFace, ict_dir: str | os.PathLike[str] | None) -> SourceFace:
+    if isinstance(source, SourceFace):
+        return source
+    if source == "builtin":
+        return builtin_source()
+    if source == "ict":
+        if ict_dir is None:
+            raise FaceModelError("adapting from ICT-FaceKit needs its FaceXModel folder (ict_dir)")
+        return ict_source(ict_dir)
+    raise FaceModelError(f"source must be 'builtin', 'ict' or a SourceFace, got {source!r}")
+
+
+def _units(head: HeadMesh, cm_per_unit: float | None) -> float:
+    """Centimetres per unit of the head file: given, stated by the file, or guessed from the head's size."""
+    if cm_per_unit is not None:
+        if not np.isfinite(cm_per_unit) or cm_per_unit <= 0:
+            raise FaceModelError(f"units must be a positive number of centimetres per unit, got {cm_per_unit}")
+        return float(cm_per_unit)
+    if head.cm_per_unit is not None:
+        return head.cm_per_unit
+    size = float(np.linalg.norm(np.ptp(head.points, axis=0)))
+    for scale in (1.0, 0.1, 100.0, 2.54):  # cm, mm, m, inches: a head is 15-80 cm across its bounding box
+        if 15.0 <= size * scale <= 80.0:
+            return scale
+    raise FaceModelError(f"cannot tell the head's units from its size ({size:g} units across): give the centimetres per unit")
+
+
+def skin_mesh(model: FaceModel, parts: list[FacePart]) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, triangles over those vertices) of ``parts`` of ``model``."""
+    faces = np.concatenate([model.part_faces(part) for part in parts])
+    mask = np.repeat(np.isin(np.arange(model.face_vertex_counts.size), faces), model.face_vertex_counts)
+    triangles = triangulate(model.face_vertex_counts[np.sort(faces)], model.face_vertex_indices[mask])
+    vertices = np.unique(triangles)
+    return vertices, np.searchsorted(vertices, triangles)
+
+
+def _coarse(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The skin decimated to about :data:`COARSE_VERTICES` vertices (as it is when already small)."""
+    if points.shape[0] <= COARSE_VERTICES:
+        return points, triangles
+    import fast_simplification
+
+    coarse_points, coarse_triangles = fast_simplification.simplify(
+        points.astype(np.float32), triangles.astype(np.int32), target_reduction=1.0 - COARSE_VERTICES / points.shape[0]
+    )
+    return np.asarray(coarse_points, dtype=np.float64), np.asarray(coarse_triangles, dtype=np.int64)
+
+
+def _barycentric_matrix(surface: TriangleSurface, query: np.ndarray) -> sp.csr_matrix:
+    """(q, surface vertices) weights of each query point's closest surface point."""
+    closest = surface.closest(query)
+    rows = np.repeat(np.arange(query.shape[0]), 3)
+    columns = surface.triangles[closest.triangle].reshape(-1)
+    return sp.csr_matrix((closest.barycentric.reshape(-1), (rows, columns)), shape=(query.shape[0], surface.points.shape[0]))
+
+
+def _apply(affines: np.ndarray, points: np.ndarray) -> np.ndarray:
+    return np.einsum("ni,nij->nj", np.c_[points, np.ones(points.shape[0])], affines)
+
+
+def _rotations(linear: np.ndarray) -> np.ndarray:
+    """The nearest rotations (polar decomposition) of (n, 3, 3) row-vector linear maps."""
+    u, _, vt = np.linalg.svd(linear)
+    flip = np.linalg.det(u @ vt) < 0
+    u[flip, :, -1] *= -1
+    return u @ vt
+
+
+def _frames(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(t, 3, 3) orthonormal frames of triangles, rows: first edge, normal, their cross product."""
+    edge = points[triangles[:, 1]] - points[triangles[:, 0]]
+    edge /= np.maximum(np.linalg.norm(edge, axis=1, keepdims=True), 1e-12)
+    normal = triangle_normals(points, triangles)
+    return np.stack([edge, normal, np.cross(edge, normal)], axis=1)
+
+
+def adapt(
+    mesh: str | os.PathLike[str] | HeadMesh,
+    source: str | SourceFace = "builtin",
+    landmarks: Mapping[str, int | np.ndarray] | str | os.PathLike[str] | None = None,
+    ict_dir: str | os.PathLike[str] | None = None,
+    units: float | None = None,
+    name: str | None = None,
+) -> FaceModel:
+    """The source's targets adapted onto ``mesh`` (a head of any topology; see the module docstring).
+
+    ``mesh``: a file (:func:`usdface.face.mesh_io.read_mesh`) or a
+    :class:`HeadMesh`. ``source``: ``"builtin"``, ``"ict"`` (with
+    ``ict_dir``, the FaceXModel folder) or a :class:`SourceFace`.
+    ``landmarks``: a JSON file or mapping (:func:`read_landmarks`); at least
+    5 names the source has too. ``units``: centimetres per unit of the
+    head file when the file does not say (default: guessed from its size).
+    """
+    head = mesh if isinstance(mesh, HeadMesh) else read_mesh(mesh)
+    face = _source(source, ict_dir)
+    if landmarks is None:
+        raise FaceModelError(f"adapting a head needs landmarks: a JSON file naming some of {', '.join(LANDMARK_NAMES)}")
+    if not isinstance(landmarks, Mapping):
+        landmarks = read_landmarks(landmarks)
+    model = face.model
+    common = [key for key in landmarks if key in face.landmarks]
+    if len(common) < 5:
+        raise FaceModelError(
+            f"only {len(common)} of the given landmarks ({', '.join(landmarks) or 'none'}) are known; "
+            f"give at least 5 of {', '.join(LANDMARK_NAMES)}"
+        )
+    cm = _units(head, units)
+    goal = np.stack([_landmark_point(head, key, landmarks[key]) for key in common]) * cm
+    scale, rotation, translation = umeyama(goal, model.points[[face.landmarks[key] for key in common]])
+    target_points = (head.points * cm) @ rotation.T + translation / scale
+    goal = goal @ rotation.T + translation / scale
+    source_points = model.points / scale
+    target_triangles = triangulate(head.face_vertex_counts, head.face_vertex_indices)
+    surface = TriangleSurface(target_points, target_triangles)
+
+    skin_parts = [part for part in model.parts if part.kind == "skin"]
+    skin, skin_triangles = skin_mesh(model, skin_parts)
+    rest = source_points[skin]
+    coarse_points, coarse_triangles = _coarse(rest, skin_triangles)
+    coarse = TriangleSurface(coarse_points, coarse_triangles)
+    landmark_weights = _barycentric_matrix(coarse, source_points[[face.landmarks[key] for key in common]])
+    registration = nicp(coarse_points, coarse_triangles, surface, landmark_weights, goal)
+    to_coarse = _barycentric_matrix(coarse, rest)
+    affines = (to_coarse @ registration.affines.reshape(-1, 12)).reshape(-1, 4, 3)
+    registered = _apply(affines, rest)
+    landing = surface.closest(registered)
+    on_head = ~landing.on_border & (landing.distance < COVERED_DISTANCE * float(np.linalg.norm(np.ptp(rest, axis=0))))
+    log.info("adapt: registered %d source skin vertices, %.0f%% on the head", skin.size, 100.0 * on_head.mean())
+
+    # Parts the head replaces (covered skin) and parts carried along.
+    position = np.full(model.vertex_count, -1, dtype=np.int64)
+    position[skin] = np.arange(skin.size)
+    covered = [part for part in skin_parts if on_head[position[part.vertices]].mean() >= COVERED_SHARE]
+    log.info("adapt: share on the head %s", {part.name: round(float(on_head[position[part.vertices]].mean()), 3) for part in skin_parts})
+    if not covered:
+        raise FaceModelError("the head surface covers none of the source's skin: check the landmarks")
+    kept = [part for part in model.parts if part not in covered]
+    kept_vertices = np.concatenate([part.vertices for part in kept]) if kept else np.zeros(0, dtype=np.int64)
+    kept_affines = (_barycentric_matrix(coarse, source_points[kept_vertices]) @ registration.affines.reshape(-1, 12)).reshape(-1, 4, 3)
+    kept_points = _apply(kept_affines, source_points[kept_vertices])
+    kept_rotations = _rotations(kept_affines[:, :3, :])
+
+    # Where each head vertex lies on the registered source skin.
+    head_normals = vertex_normals(target_points, target_triangles)
+    registered_surface = TriangleSurface(registered, skin_triangles)
+    closest = registered_surface.closest(target_points, head_normals, 0.5)
+    frame_rotations = np.einsum("tji,tjk->tik", _frames(rest, skin_triangles), _frames(registered, skin_triangles))
+    corner_rows = skin_triangles[closest.triangle]
+    head_rotations = frame_rotations[closest.triangle]
+
+    count = target_points.shape[0]
+    new_index = np.full(model.vertex_count, -1, dtype=np.int64)
+    new_index[kept_vertices] = count + np.arange(kept_vertices.size)
+
+    def carry(offsets: np.ndarray) -> np.ndarray:
+        """Dense model offsets (source units) -> dense adapted offsets."""
+        offsets = offsets / scale
+        on_skin = np.einsum("qc,qcx->qx", closest.barycentric, offsets[skin][corner_rows])
+        head_offsets = np.einsum("qx,qxy->qy", on_skin, head_rotations)
+        inner = np.einsum("qx,qxy->qy", offsets[kept_vertices], kept_rotations)
+        return np.concatenate([head_offsets, inner])
+
+    targets = tuple(_carry_target(target, model.vertex_count, carry) for target in model.targets)
+    points = np.concatenate([target_points, kept_points])
+    counts = np.concatenate([head.face_vertex_counts, *(model.face_vertex_counts[model.part_faces(part)] for part in kept)])
+    indices = [head.face_vertex_indices]
+    for part in kept:
+        faces = model.part_faces(part)
+        mask = np.repeat(np.isin(np.arange(model.face_vertex_counts.size), faces), model.face_vertex_counts)
+        indices.append(new_index[model.face_vertex_indices[mask]])
+    parts = (FacePart("Skin", "skin", np.arange(count), covered[0].look),
+             *(FacePart(part.name, part.kind, new_index[part.vertices], part.look) for part in kept))
+    labels = _labels(model, face, covered, position, rest, skin_triangles, corner_rows, closest.barycentric, new_index)
+    metadata = {
+        **dict(model.metadata),
+        "source": f"{model.name} adapted onto {head.name}",
+        "adaptedFrom": model.name,
+        "adaptScale": f"{1.0 / scale:.6g}",
+        "adaptCmPerUnit": f"{cm:g}",
+    }
+    return FaceModel(
+        name or f"{head.name}_adapted",
+        points,
+        counts,
+        np.concatenate(indices),
+        parts=parts,
+        targets=targets,
+        landmarks=labels[0],
+        regions=labels[1],
+        metadata=metadata,
+    )
+
+
+def _landmark_point(head: HeadMesh, name: str, value: int | np.ndarray) -> np.ndarray:
+    if isinstance(value, (int, np.integer)):
+        if not 0 <= int(value) < head.points.shape[0]:
+            raise FaceModelError(f"landmark {name} = vertex {value} is outside the head's {head.points.shape[0]} vertices")
+        return head.points[int(value)]
+    point = np.asarray(value, dtype=np.float64)
+    if point.shape != (3,) or not np.isfinite(point).all():
+        raise FaceModelError(f"landmark {name} must be a vertex id or a finite [x, y, z]")
+    return point
+
+
+def _carry_target(target: FaceTarget, count: int, carry) -> FaceTarget:  # noqa: ANN001
+    def dense(offsets: np.ndarray) -> np.ndarray:
+        full = np.zeros((count, 3))
+        full[target.indices] = offsets
+        return carry(full)
+
+    moved = dense(target.offsets)
+    inbetweens = [(item.weight, dense(item.offsets)) for item in target.inbetweens]
+    keep = np.abs(moved).max(axis=1) > DEFAULT_TOLERANCE
+    for _, offsets in inbetweens:
+        keep |= np.abs(offsets).max(axis=1) > DEFAULT_TOLERANCE
+    indices = np.flatnonzero(keep)
+    return FaceTarget(target.name, indices, moved[indices], tuple(Inbetween(w, offsets[indices]) for w, offsets in inbetweens))
+
+
+def _labels(
+    model: FaceModel,
+    face: SourceFace,
+    covered: list[FacePart],
+    position: np.ndarray,
+    rest: np.ndarray,
+    skin_triangles: np.ndarray,
+    corners: np.ndarray,
+    barycentric: np.ndarray,
+    new_index: np.ndarray,
+) -> tuple[dict[str, int], dict[str, np.ndarray]]:
+    """Landmarks and regions of the adapted model.
+
+    A landmark on a replaced part goes to the head vertex whose
+    correspondence lies nearest to it along the source surface (geodesic
+    distance, so the upper lip's landmark stays on the upper lip even where
+    the lips nearly touch).
+    """
+    from scipy.sparse.csgraph import dijkstra
+
+    from .registration import edges_of
+
+    replaced = np.zeros(model.vertex_count, dtype=bool)
+    for part in covered:
+        replaced[part.vertices] = True
+    edges = edges_of(skin_triangles)
+    lengths = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
+    graph = sp.csr_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(rest.shape[0], rest.shape[0]))
+    names = {**dict(model.landmarks), **{key: value for key, value in face.landmarks.items() if key in LANDMARK_NAMES or key in EYELIDS}}
+    on_skin = [key for key, vertex in names.items() if replaced[vertex]]
+    landmarks = {key: int(new_index[vertex]) for key, vertex in names.items() if not replaced[vertex]}
+    if on_skin:
+        distance = dijkstra(graph, directed=False, indices=position[[names[key] for key in on_skin]])
+        distance[~np.isfinite(distance)] = 1e9
+        for key, field in zip(on_skin, distance):
+            landmarks[key] = int(np.argmin(np.einsum("qc,qc->q", barycentric, field[corners])))
+    regions = {}
+    for key, vertices in model.regions.items():
+        inside = vertices[~replaced[vertices]]
+        if inside.size:
+            regions[key] = new_index[inside]
+    return landmarks, regions
