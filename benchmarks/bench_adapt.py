@@ -20,7 +20,7 @@ ICT_DIR = Path(__file__).resolve().parent.parent.parent / "shared" / "assets" / 
 IDENTITY = 3
 
 
-def _resampled(model, points_wanted: int) -> HeadMesh:  # noqa: ANN001
+def _resampled(model, points_wanted: int) -> HeadMesh:
     """The skin subdivided (loop-free midpoint split) until it has more points than wanted, then decimated to about that many."""
     import fast_simplification
     import trimesh

@@ -9,12 +9,24 @@ import numpy as np
 import pytest
 
 from usdface.errors import FaceModelError, InputFileError
-from usdface.face import FaceEvaluator, FaceProbe, builtin_face, import_ict, write_face_asset
-from usdface.face.adapt import LANDMARK_NAMES, adapt, builtin_source, ict_source, read_landmarks
+from usdface.face import (
+    FaceEvaluator,
+    FaceProbe,
+    builtin_face,
+    import_ict,
+    write_face_asset,
+)
+from usdface.face.adapt import (
+    LANDMARK_NAMES,
+    adapt,
+    builtin_source,
+    ict_source,
+    read_landmarks,
+)
 from usdface.face.adapt_quality import compare, remesh_skin
 from usdface.face.mesh_io import HeadMesh, read_mesh
-from usdface.face.recipes import recipes_for_channels
 from usdface.face.names import FD16_VISEMES
+from usdface.face.recipes import recipes_for_channels
 from usdface.testing import assert_stage_valid
 from usdface.usd.layers import open_stage
 
@@ -34,7 +46,7 @@ def _landmark_file(path: Path, positions: dict[str, np.ndarray]) -> Path:
     return path
 
 
-def _dense(model, weights: dict[str, float]) -> np.ndarray:  # noqa: ANN001
+def _dense(model, weights: dict[str, float]) -> np.ndarray:
     offsets = np.zeros((model.vertex_count, 3))
     for name, weight in weights.items():
         target = model.target(name)
@@ -79,7 +91,7 @@ def test_ict_remesh_matches_the_same_topology_result(ict_adapted) -> None:
 
 
 def test_ict_adapted_asset_closes_lips_and_lids(ict_adapted) -> None:
-    specific, _, remeshed, model, asset = ict_adapted
+    specific, _, _, model, asset = ict_adapted
     stage = assert_stage_valid(asset)
     assert model.target_names == specific.target_names  # all 53 ARKit shapes
     evaluator = FaceEvaluator.from_stage(open_stage(asset))
@@ -95,12 +107,12 @@ def test_ict_adapted_asset_closes_lips_and_lids(ict_adapted) -> None:
     assert gap <= 0.05 and abs(gap - same_topology) <= 0.05, (gap, same_topology)
     assert float(probe.lip_gap(opened)[0]) > 1.0  # the mouth opens over a centimetre
     blink = evaluator.evaluate(_weights(evaluator, {"eyeBlink_L": 1.0, "eyeBlink_R": 1.0}))
-    for side in ("Left", "Right"):
-        def lid_gap(points: dict[str, np.ndarray]) -> float:
-            return float(np.linalg.norm(probe.point(points, f"upperLid{side}") - probe.point(points, f"lowerLid{side}")))
+    def lid_gap(points: dict[str, np.ndarray], side: str) -> float:
+        return float(np.linalg.norm(probe.point(points, f"upperLid{side}") - probe.point(points, f"lowerLid{side}")))
 
-        assert lid_gap(rest) > 0.5  # open at rest (cm)
-        assert lid_gap(blink) < 0.1  # closed: within a millimetre
+    for side in ("Left", "Right"):
+        assert lid_gap(rest, side) > 0.5  # open at rest (cm)
+        assert lid_gap(blink, side) < 0.1  # closed: within a millimetre
 
 
 def test_ict_adapted_keeps_inner_parts_and_sizes(ict_adapted) -> None:
@@ -114,7 +126,7 @@ def test_ict_adapted_keeps_inner_parts_and_sizes(ict_adapted) -> None:
     teeth = model.points[model.region("upperTeeth")]
     assert teeth.shape[0] == specific.region("upperTeeth").size
 
-    def behind_lips(face) -> float:  # noqa: ANN001
+    def behind_lips(face) -> float:
         return float(np.linalg.norm(face.points[face.region("upperTeeth")].mean(axis=0) - face.points[face.landmark("upperLipCentre")]))
 
     assert behind_lips(model) == pytest.approx(behind_lips(specific), abs=0.2)

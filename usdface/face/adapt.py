@@ -46,7 +46,14 @@ import scipy.sparse as sp
 
 from ..errors import FaceModelError, InputFileError
 from .mesh_io import HeadMesh, read_mesh
-from .model import FaceModel, FacePart, FaceTarget, Inbetween, triangulate, vertex_normals
+from .model import (
+    FaceModel,
+    FacePart,
+    FaceTarget,
+    Inbetween,
+    triangulate,
+    vertex_normals,
+)
 from .registration import TriangleSurface, nicp, triangle_normals, umeyama
 from .transfer import DEFAULT_TOLERANCE
 
@@ -381,7 +388,7 @@ def _landmark_point(head: HeadMesh, name: str, value: int | np.ndarray) -> np.nd
     return point
 
 
-def _carry_target(target: FaceTarget, count: int, carry) -> FaceTarget:  # noqa: ANN001
+def _carry_target(target: FaceTarget, count: int, carry) -> FaceTarget:
     def dense(offsets: np.ndarray) -> np.ndarray:
         full = np.zeros((count, 3))
         full[target.indices] = offsets

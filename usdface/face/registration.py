@@ -26,6 +26,7 @@ from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from ..errors import FaceModelError
+from .model import vertex_normals
 
 log = logging.getLogger(__name__)
 
@@ -257,7 +258,7 @@ def nicp(
     # A faint pull toward the starting transforms keeps pieces without correspondences solvable.
     anchor_gram = REGULARITY * sp.identity(4 * n, format="csc")
     anchor_rhs = REGULARITY * affines
-    normals = _vertex_normals(local, triangles)
+    normals = vertex_normals(local, triangles)
     matched = np.zeros(n, dtype=bool)
     closest = None
     first = float(stiffness[0])
@@ -265,7 +266,7 @@ def nicp(
         beta = landmark_weight * np.sqrt(alpha / first)
         for _ in range(iterations):
             deformed = data @ affines
-            normals = _vertex_normals(deformed, triangles)
+            normals = vertex_normals(deformed, triangles)
             closest = surface.closest(deformed, normals, min_cosine)
             matched = (~closest.on_border) & (closest.distance < max_distance) & (np.einsum("ij,ij->i", closest.normals, normals) >= min_cosine)
             weights = matched.astype(np.float64)
@@ -279,7 +280,7 @@ def nicp(
                 break
         log.debug("nicp α=%g: %d of %d matched", alpha, int(matched.sum()), n)
     deformed = data @ affines
-    final = surface.closest(deformed, _vertex_normals(deformed, triangles), min_cosine)
+    final = surface.closest(deformed, vertex_normals(deformed, triangles), min_cosine)
     matched = (~final.on_border) & (final.distance < max_distance)
     # Back to the caller's units: p' = centre + size * ([local, 1] @ X), with local = (p - centre) / size.
     blocks = affines.reshape(n, 4, 3).copy()
@@ -287,12 +288,3 @@ def nicp(
     translation = blocks[:, 3, :] * size + centre - np.einsum("j,njk->nk", centre, linear)
     result = np.concatenate([linear, translation[:, None, :]], axis=1)
     return Registration(deformed * size + centre, result, matched, final.distance * size)
-
-
-def _vertex_normals(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    face = np.cross(points[triangles[:, 1]] - points[triangles[:, 0]], points[triangles[:, 2]] - points[triangles[:, 0]])
-    normals = np.zeros_like(points)
-    for k in range(3):
-        np.add.at(normals, triangles[:, k], face)
-    length = np.linalg.norm(normals, axis=1, keepdims=True)
-    return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
