@@ -21,8 +21,8 @@ topology. :func:`adapt` removes that limit:
    applied when the model is written (:func:`write_face_asset`'s
    ``modifier``), as for every face asset.
 4. **Inner parts.** The source's mouth socket, teeth, tongue, eyes and
-   lashes, and any skin part the head does not cover (the ICT-FaceKit eye
-   sockets), come along, moved by the blended affine transforms, their
+   lashes, and the skin parts a head does not replace (the ICT-FaceKit eye
+   sockets: :attr:`SourceFace.surface_parts`), come along, moved by the blended affine transforms, their
    offsets turned by its rotation.
 
 The head must have an open mouth (a lip slit: the upper and lower lip
@@ -86,18 +86,26 @@ EYELIDS: Mapping[str, int] = MappingProxyType({"upperLidRight": 37, "lowerLidRig
 
 #: The registration's source skin is decimated to about this many vertices.
 COARSE_VERTICES = 3000
-#: A source skin part counts as covered by the head when this share of its vertices lies on the head surface.
-COVERED_SHARE = 0.9
-#: ... and "on the head" means nearer to it than this share of the head size, off its open borders.
-COVERED_DISTANCE = 0.002
+#: Registered source skin counts as on the head when nearer to it than this share of the head size, off its open borders.
+ON_HEAD_DISTANCE = 0.02
+#: Below this share of the source skin on the head, the registration has failed.
+MIN_ON_HEAD = 0.3
 
 
 @dataclass(frozen=True, eq=False)
 class SourceFace:
-    """A face model to adapt from, with its landmark vertices (names of :data:`LANDMARK_NAMES` and others)."""
+    """A face model to adapt from, its landmark vertices (names of :data:`LANDMARK_NAMES` and others)
+    and the parts a head's surface replaces (default: every part of kind ``skin``)."""
 
     model: FaceModel
     landmarks: Mapping[str, int]
+    surface_parts: tuple[str, ...] = ()
+
+    def replaced_parts(self) -> list[FacePart]:
+        """The parts the head replaces."""
+        if self.surface_parts:
+            return [self.model.part(name) for name in self.surface_parts]
+        return [part for part in self.model.parts if part.kind == "skin"]
 
 
 def ict_source(directory: str | os.PathLike[str]) -> SourceFace:
@@ -108,7 +116,8 @@ def ict_source(directory: str | os.PathLike[str]) -> SourceFace:
     multi_pie = load_ict_arrays(directory)["multi_pie_68"]
     landmarks = {name: int(multi_pie[number]) for name, number in {**MULTI_PIE, **EYELIDS}.items()}
     landmarks.update({f"multiPie{number:02d}": int(vertex) for number, vertex in enumerate(multi_pie)})
-    return SourceFace(model, landmarks)
+    # The eye sockets stay: a head's eye holes need them.
+    return SourceFace(model, landmarks, ("Skin",))
 
 
 def builtin_source() -> SourceFace:
@@ -299,8 +308,8 @@ def adapt(
     target_triangles = triangulate(head.face_vertex_counts, head.face_vertex_indices)
     surface = TriangleSurface(target_points, target_triangles)
 
-    skin_parts = [part for part in model.parts if part.kind == "skin"]
-    skin, skin_triangles = skin_mesh(model, skin_parts)
+    covered = face.replaced_parts()
+    skin, skin_triangles = skin_mesh(model, covered)
     rest = source_points[skin]
     coarse_points, coarse_triangles = _coarse(rest, skin_triangles)
     coarse = TriangleSurface(coarse_points, coarse_triangles)
@@ -309,17 +318,16 @@ def adapt(
     to_coarse = _barycentric_matrix(coarse, rest)
     affines = (to_coarse @ registration.affines.reshape(-1, 12)).reshape(-1, 4, 3)
     registered = _apply(affines, rest)
-    landing = surface.closest(registered)
-    on_head = ~landing.on_border & (landing.distance < COVERED_DISTANCE * float(np.linalg.norm(np.ptp(rest, axis=0))))
+    normals = vertex_normals(registered, skin_triangles)
+    landing = surface.closest(registered, normals, 0.5)
+    on_head = (~landing.on_border & (landing.distance < ON_HEAD_DISTANCE * float(np.linalg.norm(np.ptp(rest, axis=0))))
+               & (np.einsum("ij,ij->i", landing.normals, normals) >= 0.5))
     log.info("adapt: registered %d source skin vertices, %.0f%% on the head", skin.size, 100.0 * on_head.mean())
+    if on_head.mean() < MIN_ON_HEAD:
+        raise FaceModelError(f"only {100.0 * on_head.mean():.0f}% of the source's skin lies on the head after registration: check the landmarks")
 
-    # Parts the head replaces (covered skin) and parts carried along.
     position = np.full(model.vertex_count, -1, dtype=np.int64)
     position[skin] = np.arange(skin.size)
-    covered = [part for part in skin_parts if on_head[position[part.vertices]].mean() >= COVERED_SHARE]
-    log.info("adapt: share on the head %s", {part.name: round(float(on_head[position[part.vertices]].mean()), 3) for part in skin_parts})
-    if not covered:
-        raise FaceModelError("the head surface covers none of the source's skin: check the landmarks")
     kept = [part for part in model.parts if part not in covered]
     kept_vertices = np.concatenate([part.vertices for part in kept]) if kept else np.zeros(0, dtype=np.int64)
     kept_affines = (_barycentric_matrix(coarse, source_points[kept_vertices]) @ registration.affines.reshape(-1, 12)).reshape(-1, 4, 3)

@@ -204,7 +204,7 @@ class Registration:
 #: Weight of the pull toward the starting (identity) transforms.
 REGULARITY = 1e-6
 #: Default stiffness schedule (head size normalised to 1): from nearly rigid to supple.
-STIFFNESS: tuple[float, ...] = (50.0, 20.0, 8.0, 4.0, 2.0, 1.0, 0.5)
+STIFFNESS: tuple[float, ...] = (200.0, 100.0, 50.0, 20.0, 10.0, 5.0, 2.0)
 
 
 def nicp(
