@@ -40,9 +40,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..errors import FaceModelError, InputFileError
 from .mesh_io import HeadMesh, read_mesh
@@ -54,8 +54,14 @@ from .model import (
     triangulate,
     vertex_normals,
 )
-from .registration import TriangleSurface, nicp, triangle_normals, umeyama
 from .transfer import DEFAULT_TOLERANCE
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
+    from .registration import TriangleSurface
+
+# SciPy (through .registration) is imported where it is used, so ``import usdface.face`` stays quick.
 
 log = logging.getLogger(__name__)
 
@@ -243,6 +249,8 @@ def _coarse(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.n
 
 def _barycentric_matrix(surface: TriangleSurface, query: np.ndarray) -> sp.csr_matrix:
     """(q, surface vertices) weights of each query point's closest surface point."""
+    import scipy.sparse as sp
+
     closest = surface.closest(query)
     rows = np.repeat(np.arange(query.shape[0]), 3)
     columns = surface.triangles[closest.triangle].reshape(-1)
@@ -263,6 +271,8 @@ def _rotations(linear: np.ndarray) -> np.ndarray:
 
 def _frames(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """(t, 3, 3) orthonormal frames of triangles, rows: first edge, normal, their cross product."""
+    from .registration import triangle_normals
+
     edge = points[triangles[:, 1]] - points[triangles[:, 0]]
     edge /= np.maximum(np.linalg.norm(edge, axis=1, keepdims=True), 1e-12)
     normal = triangle_normals(points, triangles)
@@ -286,6 +296,8 @@ def adapt(
     5 names the source has too. ``units``: centimetres per unit of the
     head file when the file does not say (default: guessed from its size).
     """
+    from .registration import TriangleSurface, nicp, umeyama
+
     head = mesh if isinstance(mesh, HeadMesh) else read_mesh(mesh)
     face = _source(source, ict_dir)
     if landmarks is None:
@@ -429,6 +441,7 @@ def _labels(
     distance, so the upper lip's landmark stays on the upper lip even where
     the lips nearly touch).
     """
+    import scipy.sparse as sp
     from scipy.sparse.csgraph import dijkstra
 
     from .registration import edges_of
