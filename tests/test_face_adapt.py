@@ -86,7 +86,7 @@ def test_ict_remesh_matches_the_same_topology_result(ict_adapted) -> None:
     pooled = errors["all"]
     assert pooled.lips_rms <= 0.5 and pooled.lips_p95 <= 1.5, pooled
     assert pooled.face_rms <= 0.5, pooled
-    assert errors["jawOpen"].lips_p95 <= 1.6 and errors["jawOpen"].face_rms <= 0.5, errors["jawOpen"]
+    assert errors["jawOpen"].lips_p95 <= 1.5 and errors["jawOpen"].face_rms <= 0.5, errors["jawOpen"]
     assert errors["MBP"].lips_rms <= 0.5, errors["MBP"]
 
 

@@ -16,8 +16,11 @@ topology. :func:`adapt` removes that limit:
 3. **Transfer.** Each head vertex gets its closest point (triangle and
    barycentric coordinates) on the registered source skin. A target's
    offsets there are the source offsets interpolated barycentrically and
-   turned by that triangle's rotation from rest to registered (displacements
-   carried in local frames). The articulation modifier M of eq. 7.3 is
+   turned by the local rotation of the registration there (displacements
+   carried in local frames): the rotation nearest (polar decomposition) to
+   the linear part of the affine transforms blended at that point. The
+   stiffness keeps that field smooth, so it follows how the head is turned
+   and bent locally without the noise of single triangles. The articulation modifier M of eq. 7.3 is
    applied when the model is written (:func:`write_face_asset`'s
    ``modifier``), as for every face asset.
 4. **Inner parts.** The source's mouth socket, teeth, tongue, eyes and
@@ -269,16 +272,6 @@ def _rotations(linear: np.ndarray) -> np.ndarray:
     return u @ vt
 
 
-def _frames(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """(t, 3, 3) orthonormal frames of triangles, rows: first edge, normal, their cross product."""
-    from .registration import triangle_normals
-
-    edge = points[triangles[:, 1]] - points[triangles[:, 0]]
-    edge /= np.maximum(np.linalg.norm(edge, axis=1, keepdims=True), 1e-12)
-    normal = triangle_normals(points, triangles)
-    return np.stack([edge, normal, np.cross(edge, normal)], axis=1)
-
-
 def adapt(
     mesh: str | os.PathLike[str] | HeadMesh,
     source: str | SourceFace = "builtin",
@@ -350,9 +343,8 @@ def adapt(
     head_normals = vertex_normals(target_points, target_triangles)
     registered_surface = TriangleSurface(registered, skin_triangles)
     closest = registered_surface.closest(target_points, head_normals, 0.5)
-    frame_rotations = np.einsum("tji,tjk->tik", _frames(rest, skin_triangles), _frames(registered, skin_triangles))
     corner_rows = skin_triangles[closest.triangle]
-    head_rotations = frame_rotations[closest.triangle]
+    head_rotations = _rotations(np.einsum("qc,qcij->qij", closest.barycentric, affines[corner_rows][:, :, :3, :]))
 
     count = target_points.shape[0]
     new_index = np.full(model.vertex_count, -1, dtype=np.int64)
