@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 
 from usdface.errors import FaceModelError, InputFileError
 from usdface.face import (
@@ -63,12 +64,13 @@ def _weights(evaluator: FaceEvaluator, weights: dict[str, float]) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def ict_adapted(ict_dir: Path, tmp_path_factory: pytest.TempPathFactory):
-    """ICT identity 3's skin remeshed to a quarter of its triangles, in metres and turned; the generic's shapes adapted onto it."""
+    """ICT identity 3's skin remeshed to a quarter of its triangles, as a GLB turned and moved; the generic's shapes adapted onto it."""
     specific = import_ict(ict_dir, identity=IDENTITY)
     source = ict_source(ict_dir)
     remeshed = remesh_skin(specific, ("Skin",), keep=0.25)
-    head = HeadMesh(_in_file_frame(remeshed.points), remeshed.face_vertex_counts, remeshed.face_vertex_indices, name="ict_remesh")
     folder = tmp_path_factory.mktemp("adapt_ict")
+    head = folder / "ict_remesh.glb"  # glTF is in metres
+    trimesh.Trimesh(_in_file_frame(remeshed.points), remeshed.face_vertex_indices.reshape(-1, 3), process=False).export(head)
     marks = _landmark_file(folder / "landmarks.json", {name: _in_file_frame(specific.points[source.landmarks[name]]) for name in LANDMARK_NAMES})
     model = adapt(head, source, marks)
     asset = write_face_asset(model, folder / "face.usdc")
@@ -180,8 +182,7 @@ def test_auto_landmarks_say_they_are_unavailable(tmp_path: Path, run_cli) -> Non
 
 
 def test_mesh_readers_agree(tmp_path: Path) -> None:
-    """glTF (metres), USD (metersPerUnit, Z-up) and OBJ give the same head."""
-    import trimesh
+    """glTF (metres) and USD (metersPerUnit, Z-up) give the same head."""
     from pxr import Usd, UsdGeom
 
     points = np.array([[0, 0, 0], [10, 0, 0], [0, 12, 0], [0, 0, 9.0]])
