@@ -144,7 +144,12 @@ def test_builtin_source_onto_a_remeshed_variant(tmp_path: Path, run_cli) -> None
     lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in remeshed.points * 10.0]  # millimetres
     lines += [f"f {a} {b} {c}" for a, b, c in triangles]
     obj.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    marks = _landmark_file(tmp_path / "landmarks.json", {name: specific.points[source.landmarks[name]] * 10.0 for name in LANDMARK_NAMES})
+    # Some landmarks as positions (millimetres, the file's units), the rest as the head's nearest vertex ids.
+    positions = {name: specific.points[source.landmarks[name]] * 10.0 for name in LANDMARK_NAMES}
+    nearest = {name: int(np.argmin(np.linalg.norm(remeshed.points * 10.0 - point, axis=1))) for name, point in positions.items()}
+    table = {name: (nearest[name] if number % 2 else [float(v) for v in positions[name]]) for number, name in enumerate(LANDMARK_NAMES)}
+    marks = tmp_path / "landmarks.json"
+    marks.write_text(json.dumps(table), encoding="utf-8")
     result = run_cli("face", "adapt", str(obj), "--source", "builtin", "--landmarks", str(marks), "-o", str(tmp_path / "face.usdc"))
     asset = Path(result.stdout.strip().splitlines()[-1])
     stage = assert_stage_valid(asset)
