@@ -79,17 +79,15 @@ def adapt(
     head: Path = typer.Argument(..., help="The head mesh: OBJ, glTF/GLB, USD, PLY or STL, any topology, scale and orientation."),
     output: Path = typer.Option(..., "--output", "-o", help="Face asset to write (.usda, .usdc or .usd)."),
     source: str = typer.Option("builtin", "--source", help="Whose targets to adapt: builtin (16 visemes, blink, brows, smile) or ict (53 ARKit shapes)."),
-    landmarks: str = typer.Option(..., "--landmarks", help="JSON file of named landmarks on the head (see docs/ADAPT.md); 'auto' is not available."),
+    landmarks: str = typer.Option(..., "--landmarks", help="JSON file of named landmarks on the head (see docs/ADAPT.md), or 'auto': found by a face detector on renders of the head."),
     ict_dir: Path | None = typer.Option(None, "--ict-dir", help="The ICT-FaceKit FaceXModel folder (with --source ict)."),
     units: float | None = typer.Option(None, "--units", help="Centimetres per unit of the head file, when the file does not say (default: guessed from its size)."),
     modifier: float = typer.Option(1.0, "--modifier", help="Articulation modifier M of eq. 7.3 (scales every target)."),
 ) -> None:
     """Adapt the source face's targets onto a head of any topology and write it as a face asset."""
-    from ..errors import OptionError
     from ..face import write_face_asset
+    from ..face.adapt import AUTO
     from ..face.adapt import adapt as adapt_head
 
-    if landmarks == "auto":
-        raise OptionError("--landmarks auto (a landmark detector) is not available; give a landmarks JSON file (docs/ADAPT.md)")
-    model = adapt_head(head, source, Path(landmarks), ict_dir=ict_dir, units=units)
+    model = adapt_head(head, source, AUTO if landmarks == AUTO else Path(landmarks), ict_dir=ict_dir, units=units)
     typer.echo(str(write_face_asset(model, output, modifier=modifier)))

@@ -93,6 +93,8 @@ MULTI_PIE: Mapping[str, int] = MappingProxyType({
 #: Eyelid landmarks the adapted model carries (Multi-PIE numbers), for measuring a blink.
 EYELIDS: Mapping[str, int] = MappingProxyType({"upperLidRight": 37, "lowerLidRight": 41, "upperLidLeft": 44, "lowerLidLeft": 46})
 
+#: The ``landmarks`` value that has them found on renders of the head (:mod:`usdface.face.detect`).
+AUTO = "auto"
 #: The registration's source skin is decimated to about this many vertices.
 COARSE_VERTICES = 3000
 #: Registered source skin counts as on the head when nearer to it than this share of the head size, off its open borders.
@@ -285,8 +287,9 @@ def adapt(
     ``mesh``: a file (:func:`usdface.face.mesh_io.read_mesh`) or a
     :class:`HeadMesh`. ``source``: ``"builtin"``, ``"ict"`` (with
     ``ict_dir``, the FaceXModel folder) or a :class:`SourceFace`.
-    ``landmarks``: a JSON file or mapping (:func:`read_landmarks`); at least
-    5 names the source has too. ``units``: centimetres per unit of the
+    ``landmarks``: a JSON file or mapping (:func:`read_landmarks`), at least
+    5 names the source has too, or ``"auto"``: found by a detector on
+    renders of the head (:func:`usdface.face.detect.auto_landmarks`). ``units``: centimetres per unit of the
     head file when the file does not say (default: guessed from its size).
     """
     from .registration import TriangleSurface, nicp, umeyama
@@ -295,7 +298,11 @@ def adapt(
     face = _source(source, ict_dir)
     if landmarks is None:
         raise FaceModelError(f"adapting a head needs landmarks: a JSON file naming some of {', '.join(LANDMARK_NAMES)}")
-    if not isinstance(landmarks, Mapping):
+    if isinstance(landmarks, str) and landmarks == AUTO:
+        from .detect import auto_landmarks
+
+        landmarks = auto_landmarks(head.points, triangulate(head.face_vertex_counts, head.face_vertex_indices))
+    elif not isinstance(landmarks, Mapping):
         landmarks = read_landmarks(landmarks)
     model = face.model
     common = [key for key in landmarks if key in face.landmarks]
