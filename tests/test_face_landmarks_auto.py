@@ -51,6 +51,7 @@ def test_auto_landmarks_lie_near_the_true_ones(ict_dir: Path, ict_head) -> None:
     assert max(errors.values()) < 15.0, errors
 
 
+@pytest.mark.slow
 def test_adapt_with_auto_landmarks_cli(ict_dir: Path, ict_head, tmp_path: Path, run_cli) -> None:
     """The CLI adapts the head with detected landmarks about as well as with the true ones (pooled lips RMS 0.22 mm)."""
     from usdface.face.adapt import adapt
