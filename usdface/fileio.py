@@ -20,6 +20,8 @@ from typing import IO
 
 from .errors import OutputError
 
+# Longest path component most file systems accept, in bytes.
+NAME_MAX = 255
 _TEMPORARY = re.compile(r"^\.(?P<stem>.*)\.(?P<pid>\d+)\.[^.]+\.tmp(?P<suffix>\.[^.]*)?$")
 
 
@@ -91,6 +93,20 @@ def atomic_write_bytes(target: str | os.PathLike[str], data: bytes) -> Path:
     with atomic_open(target, "wb") as handle:
         handle.write(data)
     return Path(target)
+
+
+def check_output_path(path: str | os.PathLike[str], *, folder: bool) -> Path:
+    """Refuse an output path with a component over 255 bytes, or of the wrong kind (file vs folder)."""
+    path = Path(path)
+    for part in path.parts:
+        size = len(part.encode("utf-8", "surrogateescape"))
+        if size > NAME_MAX:
+            raise OutputError(f"output path component {part[:40]}... is {size} bytes; file names are limited to {NAME_MAX} bytes")
+    if folder and path.exists() and not path.is_dir():
+        raise OutputError(f"{path} is a file; give a folder to write into")
+    if not folder and path.is_dir():
+        raise OutputError(f"{path} is a folder; give a file name to write (for example {path / 'out.wav'})")
+    return path
 
 
 def remove_stale_temporaries(folder: str | os.PathLike[str]) -> list[Path]:

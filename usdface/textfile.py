@@ -11,10 +11,9 @@ import codecs
 import os
 from pathlib import Path
 
-from .errors import InputFileError, InputLimitError, OutputError
+from .errors import InputFileError, InputLimitError
+from .fileio import NAME_MAX
 
-# Longest path component most file systems accept, in bytes.
-NAME_MAX = 255
 # Longest text that is tried as a file name before it is taken as the text itself.
 PATH_MAX = 4096
 
@@ -88,16 +87,3 @@ def text_or_file(value: str, max_bytes: int | None = None) -> str:
     """The text of the file ``value`` names, or ``value`` itself when it names no file."""
     path = existing_file(value)
     return read_text_file(path, max_bytes) if path is not None else value
-
-
-def check_output_path(path: str | os.PathLike[str], *, folder: bool) -> Path:
-    """Refuse an output path with a component over 255 bytes, or of the wrong kind (file vs folder)."""
-    path = Path(path)
-    for part in path.parts:
-        if len(part.encode("utf-8", "surrogateescape")) > NAME_MAX:
-            raise OutputError(f"output path component {part[:40]}... is {len(part.encode())} bytes; file names are limited to {NAME_MAX} bytes")
-    if folder and path.exists() and not path.is_dir():
-        raise OutputError(f"{path} is a file; give a folder to write into")
-    if not folder and path.is_dir():
-        raise OutputError(f"{path} is a folder; give a file name to write (for example {path / 'out.wav'})")
-    return path

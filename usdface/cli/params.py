@@ -12,7 +12,8 @@ from pathlib import Path
 import typer
 
 from ..errors import UsdFaceError
-from ..textfile import check_output_path, text_or_file
+from ..fileio import check_output_path
+from ..textfile import text_or_file
 
 # A transcript file larger than this is refused (about 20 hours of speech).
 MAX_TRANSCRIPT_BYTES = 2_000_000

@@ -26,8 +26,7 @@ from pxr import Sdf, Tf, Usd, UsdGeom, UsdMedia, UsdSkel
 
 from .. import __version__
 from ..errors import OutputError, StageError
-from ..fileio import atomic_write_text, remove_stale_temporaries
-from ..textfile import check_output_path
+from ..fileio import atomic_write_text, check_output_path, remove_stale_temporaries
 from .layers import check_sublayers, open_stage, save_layer
 
 SHOT_PRIM = Sdf.Path("/Shot")
