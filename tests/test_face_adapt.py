@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from pathlib import Path
 
@@ -180,10 +181,14 @@ def test_landmark_files(tmp_path: Path) -> None:
         adapt(head, "builtin")
 
 
-def test_auto_landmarks_say_they_are_unavailable(tmp_path: Path, run_cli) -> None:
-    result = run_cli("face", "adapt", "head.obj", "--landmarks", "auto", "-o", str(tmp_path / "f.usdc"), check=False)
-    assert result.returncode != 0
-    assert "not available" in result.stderr + result.stdout
+def test_auto_landmarks_without_the_detector_say_what_to_install(tmp_path: Path, run_cli) -> None:
+    if importlib.util.find_spec("dlib") is not None:
+        pytest.skip("dlib is installed: tests/test_face_landmarks_auto.py covers --landmarks auto")
+    head = tmp_path / "head.obj"
+    trimesh.creation.icosphere(subdivisions=3, radius=10.0).export(head)
+    result = run_cli("face", "adapt", str(head), "--landmarks", "auto", "-o", str(tmp_path / "f.usdc"), check=False)
+    assert result.returncode == 69, result.stderr
+    assert "dlib-bin and face-recognition-models" in result.stderr and "Traceback" not in result.stderr
 
 
 def test_mesh_readers_agree(tmp_path: Path) -> None:
