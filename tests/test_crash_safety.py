@@ -181,7 +181,7 @@ def test_kill_minus_nine_during_studio_edits_keeps_every_acknowledged_edit(edite
 @pytest.mark.slow
 def test_ctrl_c_leaves_no_partial_or_temporary_files(tmp_path):
     folder = tmp_path / "shot"
-    text = "The map was on the table by the window, and nobody had folded it. " * 300
+    text = "The map was on the table by the window, and nobody had folded it. " * 900  # ~60,000 characters: still speaking at 2.5 s
     process = subprocess.Popen([*usdface_command(), "speak", text, "-o", str(folder)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.5)
     process.send_signal(signal.SIGINT)
