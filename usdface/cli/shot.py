@@ -185,15 +185,7 @@ def edit_insert(
     intensity: float = typer.Option(1.0, "--intensity"),
 ) -> None:
     """Insert a new marker showing VISEME."""
-    from ..usd.edits import unique_name
-    from ..visemes.markers import VisemeMarker
-
-    def change(editor: ShotEditor) -> str:
-        marker_name = name or unique_name(editor.stage, f"ins_{viseme}")
-        editor.insert(VisemeMarker(name=marker_name, viseme=viseme, start=start, duration=duration, phonemes=(), word="", word_index=-1, intensity=intensity, reduction="inserted", reason="inserted by hand"))
-        return marker_name
-
-    typer.echo(_apply_edit(shot, change))
+    typer.echo(_apply_edit(shot, lambda editor: editor.insert_viseme(viseme, start, duration, intensity=intensity, name=name)))
 
 
 @edit_app.command("expression")
@@ -204,12 +196,4 @@ def edit_expression(
     name: str | None = typer.Option(None, "--name"),
 ) -> None:
     """Add an EXPRESSION key (e.g. smileClosed, browRaise, blink)."""
-    from ..expressions import ExpressionKey
-    from ..usd.edits import unique_name
-
-    def change(editor: ShotEditor) -> str:
-        key_name = name or unique_name(editor.stage, f"key_{expression}")
-        editor.add_expression(ExpressionKey(name=key_name, expression=expression, start=start, duration=duration, weight=weight, ramp=ramp, origin="manual"))
-        return key_name
-
-    typer.echo(_apply_edit(shot, change))
+    typer.echo(_apply_edit(shot, lambda editor: editor.add_expression_key(expression, start, duration, weight=weight, ramp=ramp, name=name)))

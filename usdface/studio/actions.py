@@ -22,9 +22,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from ..errors import EditError
-from ..expressions import ExpressionKey
-from ..usd.edits import ShotEditor, unique_name
-from ..visemes.markers import VisemeMarker
+from ..usd.edits import DEFAULT_RAMP_S, ShotEditor
 
 
 def _text(action: Mapping[str, Any], field: str) -> str:
@@ -79,25 +77,16 @@ def _intensity(editor: ShotEditor, action: Mapping[str, Any]) -> str:
 
 
 def _insert(editor: ShotEditor, action: Mapping[str, Any]) -> str:
-    viseme = _text(action, "viseme")
-    name = unique_name(editor.stage, f"ins_{viseme}")
-    editor.insert(VisemeMarker(
-        name=name, viseme=viseme, start=_number(action, "start"), duration=_number(action, "duration"),
-        phonemes=(), word="", word_index=-1, intensity=_number(action, "intensity", 1.0),
-        reduction="inserted", reason="inserted by hand",
-    ))
+    name = editor.insert_viseme(_text(action, "viseme"), _number(action, "start"), _number(action, "duration"),
+                                intensity=_number(action, "intensity", 1.0))
     if action.get("trim"):
         editor.retime(name, trim=True)
     return f"insert {name}"
 
 
 def _expression(editor: ShotEditor, action: Mapping[str, Any]) -> str:
-    expression = _text(action, "expression")
-    name = unique_name(editor.stage, f"key_{expression}")
-    editor.add_expression(ExpressionKey(
-        name=name, expression=expression, start=_number(action, "start"), duration=_number(action, "duration"),
-        weight=_number(action, "weight", 1.0), ramp=_number(action, "ramp", 0.15), origin="manual",
-    ))
+    name = editor.add_expression_key(_text(action, "expression"), _number(action, "start"), _number(action, "duration"),
+                                     weight=_number(action, "weight", 1.0), ramp=_number(action, "ramp", DEFAULT_RAMP_S))
     return f"add {name}"
 
 

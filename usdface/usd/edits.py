@@ -46,6 +46,8 @@ from .track_prims import ComposedTrack, read_track, write_expression_key, write_
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 # How long a save waits for another writer of the same shot before giving up.
 LOCK_TIMEOUT_S = 30.0
+# The rise and fall of a hand-added expression key, in seconds.
+DEFAULT_RAMP_S = 0.15
 
 
 def edits_version(shot: str | os.PathLike[str] | ShotPaths) -> str:
@@ -93,6 +95,7 @@ class ShotEditor:
         self.layer.Reload(force=self.layer.dirty)
         self.stage.SetEditTarget(Usd.EditTarget(self.layer))
         self._content: bytes | None = None
+        self._duration: float | None = None  # read once: no edit changes the line's length
 
     # -- queries -----------------------------------------------------------
     def track(self) -> ComposedTrack:
@@ -102,7 +105,9 @@ class ShotEditor:
     @property
     def duration(self) -> float:
         """The length of the line in seconds: every marker and key stays within 0..duration."""
-        return self.track().info.duration
+        if self._duration is None:
+            self._duration = self.track().info.duration
+        return self._duration
 
     def _check_time(self, what: str, value: float, *, positive: bool = False) -> float:
         value = float(value)
@@ -193,6 +198,21 @@ class ShotEditor:
             raise EditError(f"intensity must be within 0..1; got {marker.intensity}")
         write_marker(self.layer, replace(marker, reduction="inserted", reason=marker.reason or "inserted by hand"))
 
+    def insert_viseme(self, viseme: str, start: float, duration: float, intensity: float = 1.0, name: str | None = None) -> str:
+        """Insert a marker showing ``viseme``; returns its name (the first free ``ins_<viseme>`` unless given)."""
+        marker_name = name or unique_name(self.stage, f"ins_{viseme}")
+        self.insert(VisemeMarker(name=marker_name, viseme=viseme, start=start, duration=duration, phonemes=(), word="",
+                                 word_index=-1, intensity=intensity, reduction="inserted", reason="inserted by hand"))
+        return marker_name
+
+    def add_expression_key(self, expression: str, start: float, duration: float, weight: float = 1.0,
+                           ramp: float = DEFAULT_RAMP_S, name: str | None = None) -> str:
+        """Add a key of ``expression``; returns its name (the first free ``key_<expression>`` unless given)."""
+        key_name = name or unique_name(self.stage, f"key_{expression}")
+        self.add_expression(ExpressionKey(name=key_name, expression=expression, start=start, duration=duration,
+                                          weight=weight, ramp=ramp, origin="manual"))
+        return key_name
+
     def add_expression(self, key: ExpressionKey) -> None:
         """Add a hand-set expression key (a smile, a brow raise, ...)."""
         if not _IDENTIFIER.match(key.name):
@@ -250,11 +270,13 @@ class ShotEditor:
             reason = usd_error_summary(exc) if isinstance(exc, Tf.ErrorException) else str(exc)
             raise StageError(f"the content given for {self.paths.edits} is not a usda layer: {reason}") from exc
         self._content = content
+        self._duration = None
 
     def discard(self) -> None:
         """Drop the unsaved edits: the layer goes back to what is on disk."""
         self.layer.Reload(force=True)
         self._content = None
+        self._duration = None
 
     # -- saving ------------------------------------------------------------
     def save(self, rebake: bool = True) -> BakeResult | None:
