@@ -96,7 +96,9 @@ def test_a_retime_is_saved_as_an_override_and_rebaked(shot, client):
 def test_refused_edits_leave_edits_usda_byte_identical(shot, client):
     state = client.get("api/state").json()
     marker = movable(state)
-    later = [m for m in state["markers"] if m["active"] and m["start"] > marker["start"] + 0.2][0]
+    # a marker that is baked (not dropped), so landing on its start is an overlap
+    later = [m for m in state["markers"] if m["active"] and m["reduction"] != "dropped" and m["duration"] > 0
+             and m["start"] > marker["start"] + 0.2][0]
     before = (shot / "edits.usda").read_bytes()
     cases = [
         ({"type": "retime", "marker": marker["name"], "start": later["start"]}, "overlap"),
