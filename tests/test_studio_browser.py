@@ -111,7 +111,7 @@ def test_the_page_shows_the_timeline_and_the_face(page):
     assert page.locator("#row-expressions .block").count() == len(shown["expressions"])
     assert "morph targets" in page.inner_text("#face-status")
     # click-to-seek on the ruler, arrows step one frame, space plays and pauses
-    ruler = page.locator("#ruler").bounding_box()
+    ruler = {"x": page.locator("#scroller").bounding_box()["x"], "y": page.locator("#ruler").bounding_box()["y"]}
     pps = page.evaluate("window.usdfaceStudio.pixelsPerSecond")
     page.mouse.click(ruler["x"] + pps * 1.0, ruler["y"] + 10)
     assert page.evaluate("window.usdfaceStudio.time") == pytest.approx(1.0, abs=2 / pps)
@@ -140,9 +140,11 @@ def test_the_page_shows_the_timeline_and_the_face(page):
 
 
 def test_dragging_on_the_ruler_scrubs_the_face(page):
-    ruler = page.locator("#ruler").bounding_box()
-    pps = page.evaluate("window.usdfaceStudio.pixelsPerSecond")
+    # the ruler canvas is moved to the visible part on the next scroll event, so x is taken from the
+    # scroller, whose box does not move, and y from the ruler
     page.locator("#scroller").evaluate("(el) => { el.scrollLeft = 0; }")
+    ruler = {"x": page.locator("#scroller").bounding_box()["x"], "y": page.locator("#ruler").bounding_box()["y"]}
+    pps = page.evaluate("window.usdfaceStudio.pixelsPerSecond")
     y = ruler["y"] + 10
     page.mouse.move(ruler["x"] + pps * 0.4, y)
     page.mouse.down()
