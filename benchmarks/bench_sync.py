@@ -1,4 +1,4 @@
-"""`usdface sync` (audio + transcript -> shot) vs Rhubarb Lip Sync's pocketSphinx recogniser with a dialog file, on 5 s / 40 s / 10 min clips.
+"""`usdface sync` (audio + transcript -> shot) vs Rhubarb Lip Sync's pocketSphinx recogniser with a dialog file, on 5 s / 60 s / 10 min clips.
 
 The clips are English lines spoken by the project's own TTS
 (``usdface.speech.synthesize``, espeak-ng) at a few speaking rates, joined
@@ -6,14 +6,12 @@ with short pauses and padded with silence to the exact length; they are
 cached under ``benchmarks/.cache/sync/`` (keyed by what makes them) with
 their transcripts.
 
-Both sides run as child processes on the same clip in the same run:
+Both sides run as whole processes on the same clip in the same run, one
+after the other, and the median run of each is kept:
 
-- ours: a fresh Python process that imports ``usdface`` and calls
-  ``usdface.sync(audio, out_dir, transcript=...)``; when this interpreter
-  cannot import ``usdface``, the ``usdface sync`` command of the project's
-  ``.venv/bin`` instead. ``ours_s`` is the call itself (model loading
-  included), ``ours_process_s`` the whole process (interpreter start and
-  imports included).
+- ours: the ``usdface sync CLIP --transcript TEXT --out SHOT`` command of
+  this interpreter's environment (else of the project's ``.venv``), start-up
+  and imports included.
 - Rhubarb: ``rhubarb -r pocketSphinx --dialogFile transcript.txt clip.wav``.
   The binary is the one named by the ``RHUBARB`` environment variable, else
   ``rhubarb`` on ``PATH``; without either, only our numbers are reported.
@@ -33,9 +31,7 @@ set, both from ``os.wait4``.
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import itertools
-import json
 import os
 import shutil
 import subprocess
@@ -76,17 +72,7 @@ LINES = (
 )
 
 # (case name, audio seconds, timed repeats: the best is kept)
-CLIPS = (("5 s", 5.0, 3), ("40 s", 40.0, 2), ("10 min", 600.0, 1))
-
-_DRIVER = """\
-import json, sys, time
-import usdface
-transcript = open(sys.argv[3], encoding="utf-8").read()
-start = time.perf_counter()
-usdface.sync(sys.argv[1], sys.argv[2], transcript=transcript)
-print(json.dumps({"sync_s": time.perf_counter() - start}))
-"""
-
+CLIPS = (("5 s", 5.0, 5), ("60 s", 60.0, 3), ("10 min", 600.0, 1))
 
 @dataclass(frozen=True)
 class Clip:
@@ -113,18 +99,17 @@ def run(quick: bool) -> list[Row]:
     rows = []
     for name, seconds, repeat in CLIPS[:1] if quick else CLIPS:
         clip = make_clip(seconds)
-        call_s, ours = min((_run_ours(clip) for _ in range(repeat)), key=lambda run: run[1].wall_s)
+        ours = _median_run([_run_ours(clip) for _ in range(repeat)])
         metrics = {
             "audio_s": clip.seconds,
-            "ours_s": call_s,
-            "ours_process_s": ours.wall_s,
+            "ours_s": ours.wall_s,
             "ours_x_realtime": clip.seconds / ours.wall_s,
             "ours_cpu_s": ours.cpu_s,
             "ours_peak_MiB": ours.peak_mib,
         }
         ratios = {}
         if rhubarb is not None:
-            theirs = min((_run_rhubarb(rhubarb, clip) for _ in range(repeat)), key=lambda r: r.wall_s)
+            theirs = _median_run([_run_rhubarb(rhubarb, clip) for _ in range(repeat)])
             metrics |= {
                 "rhubarb_s": theirs.wall_s,
                 "rhubarb_x_realtime": clip.seconds / theirs.wall_s,
@@ -132,8 +117,13 @@ def run(quick: bool) -> list[Row]:
                 "rhubarb_peak_MiB": theirs.peak_mib,
             }
             ratios["rhubarb/ours"] = theirs.wall_s / ours.wall_s
-        rows.append(Row("sync", f"{name} clip (espeak-ng speech, with transcript), best of {repeat}", metrics, ratios, note))
+        rows.append(Row("sync", f"{name} clip (espeak-ng speech, with transcript), median of {repeat}", metrics, ratios, note))
     return rows
+
+
+def _median_run(runs: list[ChildRun]) -> ChildRun:
+    """The run with the median wall time (the lower middle one for an even count)."""
+    return sorted(runs, key=lambda run: run.wall_s)[(len(runs) - 1) // 2]
 
 
 def make_clip(seconds: float) -> Clip:
@@ -182,20 +172,20 @@ def _synthesise_clip(seconds: float, wav: Path, transcript: Path) -> None:
     atomic_write_text(transcript, " ".join(said) + "\n")
 
 
-def _run_ours(clip: Clip) -> tuple[float, ChildRun]:
-    """(seconds of the ``usdface.sync`` call, the whole child process)."""
+def _run_ours(clip: Clip) -> ChildRun:
+    """``usdface sync CLIP --transcript TEXT --out SHOT`` as a whole process."""
     with tempfile.TemporaryDirectory() as out:
         shot = Path(out) / "shot"
-        if importlib.util.find_spec("usdface") is not None:
-            child = _run_child([sys.executable, "-c", _DRIVER, str(clip.wav), str(shot), str(clip.transcript)])
-            call_s = json.loads(child.stdout.strip().splitlines()[-1])["sync_s"]
-        else:
-            cli = [str(REPO / ".venv" / "bin" / "usdface"), "sync", str(clip.wav), "--out", str(shot)]
-            child = _run_child([*cli, "--transcript", str(clip.transcript)])
-            call_s = child.wall_s
+        child = _run_child([str(usdface_command()), "sync", str(clip.wav), "--out", str(shot), "--transcript", str(clip.transcript)])
         if not (shot / "shot.usda").is_file():
             raise RuntimeError(f"usdface sync wrote no shot.usda for {clip.wav}")
-    return call_s, child
+    return child
+
+
+def usdface_command() -> Path:
+    """The ``usdface`` console script of this interpreter's environment, else of the project's ``.venv``."""
+    beside = Path(sys.executable).with_name("usdface")
+    return beside if beside.is_file() else REPO / ".venv" / "bin" / "usdface"
 
 
 def _run_rhubarb(rhubarb: Path, clip: Clip) -> ChildRun:
@@ -236,7 +226,7 @@ def _find_rhubarb() -> Path | None:
 def _rhubarb_note(rhubarb: Path | None) -> str:
     if rhubarb is None:
         return "goal: rhubarb/ours >= 10; Rhubarb not found (set RHUBARB or put rhubarb on PATH), ours only"
-    version = subprocess.run([str(rhubarb), "--version"], capture_output=True, text=True, timeout=60).stdout.strip()
+    version = subprocess.run([str(rhubarb), "--version"], check=True, capture_output=True, text=True, timeout=60).stdout.strip()
     params = rhubarb.resolve().parent / "res" / "sphinx" / "acoustic-model" / "feat.params"
     name = version.replace("Rhubarb Lip Sync version", "Rhubarb")
     if params.is_file() and "-model ptm" in params.read_text():
