@@ -1,0 +1,473 @@
+"""A head from photographs (a PhotoFit analogue): the ICT-FaceKit identity model fitted to detected landmarks.
+
+:func:`fit_photo` takes a front photograph (and optionally a profile) and
+returns a :class:`FitResult`: the fitted head as a face model with the 53
+ARKit expression shapes carried over by eq. 7.3, the estimated camera of
+each photograph, the landmark residuals and the time taken.
+
+- **Identity model.** ICT-FaceKit's ten identity heads are its first ten
+  PCA modes about the generic neutral (the differences
+  identity_k − neutral are orthogonal): head(c) = neutral + Σ c_k
+  (identity_k − neutral), the neutral being the model's mean head.
+  The coefficients have a unit Gaussian prior (identity k is c_k = 1).
+- **Landmark model.** dlib's 68 points are not fixed vertices: the
+  detector sees an eye corner or the mouth's outline where the rendered
+  face shows it, and that place slides over the mesh as the head changes.
+  So the landmarks are embedded the way the detector sees them
+  (:func:`landmark_model`): the mean head and a head along each identity
+  mode are rendered from the front with the review look, the detector is
+  run on each, and each landmark's camera ray is cast onto that head. The
+  landmarks' 3D positions are then linear in c: L(c) = L_0 + Σ c_k J_k.
+  Only the inner points (brows, eyes, nose, mouth: iBUG 17-67) are used;
+  the jaw contour (0-16) is a silhouette that slides with pose as well.
+  The embedding is cached in the user cache folder.
+- **Camera and fit.** A pinhole camera (rotation, translation, focal
+  length; principal point at the image centre) and c are solved jointly by
+  regularised non-linear least squares (:func:`scipy.optimize.least_squares`,
+  soft-L1 loss on the landmark residuals, Tikhonov on c, a weak prior on
+  the field of view), from a scaled-orthographic start.
+- **Profile.** A side photograph adds its silhouette: the foreground
+  (pixels unlike the background read from the image border) gives the
+  face's outline from brow to chin, matched to the outline of the
+  current head seen by a second camera (closest-point correspondences,
+  re-found each round).
+
+The head's absolute size cannot be seen in a photograph (a head twice the
+size twice as far away looks the same); it comes from the identity model,
+whose first mode couples size to shape.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigurationError, FaceModelError, InputFileError
+from .model import FaceModel, triangulate
+
+log = logging.getLogger(__name__)
+
+#: The models :func:`fit_photo` can fit.
+MODELS = ("ict",)
+#: iBUG 68 numbers of the inner landmarks (brows, nose, eyes, mouth) used on a front photograph.
+INNER = tuple(range(17, 68))
+#: iBUG 68 numbers of the jaw contour.
+JAW = tuple(range(0, 17))
+#: ICT-FaceKit vertex ranges: the full face area and the skin (face, head and neck) of the neutral OBJ.
+FACE_VERTICES = 9409
+SKIN_VERTICES = 11248
+#: Landmark residual scale: pixels per unit of the image's height (a 512-pixel photo: about 1.5 px).
+LANDMARK_SIGMA = 0.003
+#: Prior weight on the identity coefficients (their prior standard deviation is 1).
+PRIOR_WEIGHT = 1.0
+#: Field of view (vertical degrees) the fit starts from when none is given, and the spread of its prior (log).
+FOV_GUESS = 30.0
+FOV_LOG_SPREAD = 0.5
+#: Amplitude of the identity-mode heads rendered to embed the landmarks.
+CALIBRATION_AMPLITUDE = 2.0
+#: Renders for the embedding: size (pixels) and samples per pixel.
+CALIBRATION_SIZE = 512
+CALIBRATION_SPP = 8
+#: Gaussian blur (pixels per 512 of image height) before detection: render noise or sensor noise
+#: moves dlib's points by about 2.7 px RMS on a 512-pixel image at 8 samples per pixel, 0.8 px once blurred.
+DETECT_BLUR = 1.0
+CACHE_VERSION = "2"
+
+
+@dataclass(frozen=True)
+class PhotoCamera:
+    """A pinhole camera: x_cam = R·X + t (x right, y down, z forward), pixel = f·x_cam.xy / z + centre."""
+
+    rotation: np.ndarray
+    translation: np.ndarray
+    focal: float
+    width: int
+    height: int
+
+    @property
+    def fov(self) -> float:
+        """The vertical field of view in degrees."""
+        return float(np.degrees(2.0 * np.arctan(self.height / 2.0 / self.focal)))
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """(k, 2) pixel positions (x right, y down) of (k, 3) model points."""
+        return project(points, self.rotation, self.translation, self.focal, (self.width, self.height))
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """What :func:`fit_photo` found: the head, its identity coefficients, the cameras, the residuals."""
+
+    model: FaceModel
+    coefficients: np.ndarray
+    cameras: tuple[PhotoCamera, ...]
+    residuals_px: dict[str, float]
+    seconds: float
+    points: np.ndarray = field(repr=False)  # the fitted neutral's OBJ-order points (26,719 × 3, cm)
+
+
+@dataclass(frozen=True)
+class IdentityModel:
+    """The ICT-FaceKit identity space: neutral (n, 3) + Σ c_k modes[k] (K, n, 3), in OBJ vertex order (cm)."""
+
+    directory: Path
+    neutral: np.ndarray
+    modes: np.ndarray
+    triangles: np.ndarray  # skin triangles (OBJ vertex indices)
+
+    def head(self, coefficients: np.ndarray) -> np.ndarray:
+        coefficients = np.asarray(coefficients, dtype=np.float64)
+        return self.neutral + np.tensordot(coefficients, self.modes[: coefficients.size], axes=1)
+
+    @property
+    def size(self) -> int:
+        return int(self.modes.shape[0])
+
+
+def identity_model(ict_dir: str | os.PathLike[str]) -> IdentityModel:
+    """The identity model of an ICT-FaceKit FaceXModel folder."""
+    from .ict import load_ict_arrays
+
+    arrays = load_ict_arrays(ict_dir)
+    if arrays["identities"].shape[0] == 0:
+        raise InputFileError(f"{ict_dir} has no identityKKK.obj heads: the identity model needs them")
+    counts, indices = arrays["counts"], arrays["indices"]
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    skin_faces = np.flatnonzero(np.array([indices[s : s + c].max() < SKIN_VERTICES for s, c in zip(starts, counts)]))
+    mask = np.repeat(np.isin(np.arange(counts.size), skin_faces), counts)
+    triangles = triangulate(counts[skin_faces], indices[mask])
+    neutral = arrays["points"].astype(np.float64)
+    return IdentityModel(Path(ict_dir), neutral, arrays["identities"] - neutral, triangles)
+
+
+def find_ict_dir(ict_dir: str | os.PathLike[str] | None) -> Path:
+    """The FaceXModel folder: given, or ``$USDFACE_ICT_DIR``; a clear error when neither is there."""
+    chosen = ict_dir if ict_dir is not None else os.environ.get("USDFACE_ICT_DIR")
+    if not chosen:
+        raise ConfigurationError("fitting the ICT-FaceKit model needs its FaceXModel folder: give --ict-dir (or set USDFACE_ICT_DIR)")
+    path = Path(chosen)
+    if not (path / "generic_neutral_mesh.obj").is_file():
+        raise InputFileError(f"no ICT-FaceKit FaceXModel folder at {path} (generic_neutral_mesh.obj is missing)")
+    return path
+
+
+# ---------------------------------------------------------------- images
+
+
+def read_photo(path: str | os.PathLike[str]) -> np.ndarray:
+    """An image file as (h, w, 3) 8-bit RGB; :class:`InputFileError` when it is missing, unreadable or not an image."""
+    import OpenImageIO as oiio
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputFileError(f"no photograph at {path}")
+    try:
+        with path.open("rb"):
+            pass
+    except OSError as exc:
+        raise InputFileError(f"cannot read photograph {path}: {exc.strerror}") from exc
+    image = oiio.ImageInput.open(str(path))
+    if image is None:
+        raise InputFileError(f"{path} is not an image OpenImageIO can read: {oiio.geterror() or 'unknown format'}")
+    try:
+        pixels = image.read_image(oiio.UINT8)
+        message = image.geterror()
+    finally:
+        image.close()
+    if pixels is None or getattr(pixels, "size", 0) == 0:
+        raise InputFileError(f"cannot decode photograph {path}: {message or 'no pixels'}")
+    pixels = np.asarray(pixels, dtype=np.uint8)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    if pixels.shape[2] == 1:
+        pixels = np.repeat(pixels, 3, axis=2)
+    return np.ascontiguousarray(pixels[:, :, :3])
+
+
+def _as_image(photo: str | os.PathLike[str] | np.ndarray) -> np.ndarray:
+    if isinstance(photo, np.ndarray):
+        image = np.asarray(photo)
+        if image.ndim != 3 or image.shape[2] < 3 or image.shape[0] < 16 or image.shape[1] < 16:
+            raise InputFileError(f"a photograph must be an (h, w, 3) RGB array, got shape {image.shape}")
+        return np.ascontiguousarray(image[:, :, :3].astype(np.uint8))
+    return read_photo(photo)
+
+
+# ---------------------------------------------------------------- camera maths
+
+
+def rodrigues(vector: np.ndarray) -> np.ndarray:
+    """The rotation matrix of an axis-angle vector.
+
+    >>> np.round(rodrigues(np.array([0.0, 0.0, np.pi / 2])) @ [1.0, 0.0, 0.0], 6).tolist()
+    [0.0, 1.0, 0.0]
+    """
+    angle = float(np.linalg.norm(vector))
+    if angle < 1e-12:
+        return np.eye(3)
+    axis = np.asarray(vector) / angle
+    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * cross + (1.0 - np.cos(angle)) * cross @ cross
+
+
+def axis_angle(rotation: np.ndarray) -> np.ndarray:
+    """The axis-angle vector of a rotation matrix (inverse of :func:`rodrigues` for angles below π)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(rotation).as_rotvec()
+
+
+def project(points: np.ndarray, rotation: np.ndarray, translation: np.ndarray, focal: float, size: tuple[int, int]) -> np.ndarray:
+    camera = points @ rotation.T + translation
+    depth = np.maximum(camera[:, 2:3], 1e-6)
+    return focal * camera[:, :2] / depth + np.array([size[0] / 2.0, size[1] / 2.0])
+
+
+#: Model frame (Y up, facing +Z) to camera frame (x right, y down, looking along +z) for a camera in front of the face.
+FRONT = np.diag([1.0, -1.0, -1.0])
+
+
+def _orthographic_start(model_points: np.ndarray, pixels: np.ndarray, focal: float, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """A rotation and translation from a scaled-orthographic fit (then put at the distance that scale implies)."""
+    centre_model = model_points.mean(axis=0)
+    centre_image = pixels.mean(axis=0)
+    a = model_points - centre_model
+    b = pixels - centre_image
+    affine, *_ = np.linalg.lstsq(a, b, rcond=None)  # (3, 2): b ≈ a @ affine
+    rows = affine.T  # (2, 3)
+    scale = float(np.sqrt(np.linalg.norm(rows[0]) * np.linalg.norm(rows[1])))
+    r1 = rows[0] / np.linalg.norm(rows[0])
+    r2 = rows[1] - (rows[1] @ r1) * r1
+    r2 /= np.linalg.norm(r2)
+    rotation = np.stack([r1, r2, np.cross(r1, r2)])
+    if np.linalg.det(rotation) < 0:
+        rotation[2] *= -1
+    depth = focal / scale
+    offset = (centre_image - np.array([size[0] / 2.0, size[1] / 2.0])) * depth / focal
+    translation = np.array([offset[0], offset[1], depth]) - rotation @ centre_model
+    return rotation, translation
+
+
+# ---------------------------------------------------------------- rendering the model
+
+
+class HeadRenderer:
+    """Renders ICT-FaceKit heads (every part, the review look) with the ``front`` camera framed on the mean head.
+
+    ``render(points, turn)`` takes the neutral's OBJ-order points and a
+    rotation of the head about its centre; the camera stays put. The
+    camera's focal length in pixels is :attr:`focal`.
+    """
+
+    def __init__(self, ict_dir: str | os.PathLike[str], size: int = CALIBRATION_SIZE, spp: int = CALIBRATION_SPP) -> None:
+        from usdface.render.scene import PartMesh
+
+        from .detect import HeadCamera
+        from .ict import import_ict, load_ict_arrays, part_split
+
+        arrays = load_ict_arrays(ict_dir)
+        generic = import_ict(ict_dir)
+        self.split = part_split(arrays["counts"], arrays["indices"], arrays["points"].shape[0], arrays["points"])
+        self.meshes: list[tuple[str, np.ndarray]] = []
+        meshes = []
+        for part in generic.parts:
+            if part.look.opacity <= 0.0:
+                continue
+            faces = generic.part_faces(part)
+            mask = np.repeat(np.isin(np.arange(generic.face_vertex_counts.size), faces), generic.face_vertex_counts)
+            triangles = triangulate(generic.face_vertex_counts[np.sort(faces)], generic.face_vertex_indices[mask])
+            vertices = np.unique(triangles)
+            name = f"/{part.name}"
+            meshes.append(PartMesh(name, part.kind, np.searchsorted(vertices, triangles).astype(np.uint32),
+                                   generic.points[vertices].astype(np.float32), tuple(part.look.diffuse), part.look.opacity))
+            self.meshes.append((name, vertices))
+        skin = arrays["points"][:SKIN_VERTICES]
+        self.centre = (skin.min(axis=0) + skin.max(axis=0)) / 2.0
+        self.camera = HeadCamera(meshes, size=size, spp=spp, frame=skin)
+        self.size = size
+        from usdface.render.camera import PRESET_FOV
+
+        self.focal = size / 2.0 / np.tan(np.radians(PRESET_FOV) / 2.0)
+
+    def pose(self, points: np.ndarray, turn: np.ndarray) -> np.ndarray:
+        return (points - self.centre) @ np.asarray(turn).T + self.centre
+
+    def render(self, points: np.ndarray, turn: np.ndarray | None = None, seed: int = 0) -> np.ndarray:
+        """An 8-bit RGB render of the head at ``points`` (OBJ order), turned by ``turn`` about its centre."""
+        posed = points if turn is None else self.pose(points, turn)
+        expanded = self.split.expand(posed)
+        self.camera.set_points({name: expanded[vertices] for name, vertices in self.meshes})
+        return self.camera.image(seed)
+
+    def lift(self, pixels: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Surface points (and a hit mask) where camera rays through ``pixels`` meet the head last rendered at ``points``.
+
+        A ray that slips into the mouth or an eye socket takes the skin point on the hole's rim (:func:`detect.through_holes`).
+        """
+        from .detect import HOLE_DEPTH, HOLE_WIDTH, through_holes
+
+        hits, valid = self.camera.lift(pixels)
+        skin = points[:SKIN_VERTICES]
+        radius = float(np.linalg.norm(skin - self.centre, axis=1).max())
+        return through_holes(skin, *self.camera.rays(pixels), hits, valid, HOLE_WIDTH * radius, HOLE_DEPTH * radius)
+
+
+# ---------------------------------------------------------------- the landmark model
+
+
+@dataclass(frozen=True)
+class LandmarkModel:
+    """The 68 landmarks' 3D positions as the detector sees them: base (68, 3) + Σ c_k jacobian[k]; ``valid`` (68,)."""
+
+    base: np.ndarray
+    jacobian: np.ndarray
+    valid: np.ndarray
+
+    def points(self, coefficients: np.ndarray) -> np.ndarray:
+        coefficients = np.asarray(coefficients, dtype=np.float64)
+        return self.base + np.tensordot(coefficients, self.jacobian[: coefficients.size], axes=1)
+
+
+def smoothed(image: np.ndarray) -> np.ndarray:
+    """The image blurred by :data:`DETECT_BLUR` pixels per 512 of its height (steadies the shape predictor)."""
+    from scipy.ndimage import gaussian_filter
+
+    sigma = DETECT_BLUR * image.shape[0] / 512.0
+    return np.clip(np.rint(gaussian_filter(image.astype(np.float32), (sigma, sigma, 0.0))), 0, 255).astype(np.uint8)
+
+
+def _detect_or_fail(image: np.ndarray, what: str) -> np.ndarray:
+    from .detect import detect_68
+
+    image = smoothed(image)
+    found = detect_68(image)
+    if found is None:
+        found = detect_68(image, upsample=2)
+    if found is None:
+        raise FaceModelError(f"no face found in {what}")
+    return found.points
+
+
+def landmark_model(identity: IdentityModel, use_cache: bool = True) -> LandmarkModel:
+    """The landmarks embedded on the identity model as the detector sees them (see the module docstring); cached."""
+    from .cache import files_key, load_entry, store_entry
+
+    directory = identity.directory
+    sources = [directory / "generic_neutral_mesh.obj", *sorted(directory.glob("identity[0-9][0-9][0-9].obj"))]
+    key = files_key("photofit-landmarks", sources, f"{CACHE_VERSION}-{CALIBRATION_SIZE}-{CALIBRATION_SPP}-{CALIBRATION_AMPLITUDE}")
+    if use_cache:
+        cached = load_entry(key)
+        if cached is not None:
+            return LandmarkModel(cached["base"], cached["jacobian"], cached["valid"].astype(bool))
+    started = time.perf_counter()
+    renderer = HeadRenderer(directory)
+
+    def embed(points: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+        image = renderer.render(points)
+        pixels = _detect_or_fail(image, f"the render of {what}")
+        return renderer.lift(pixels, points)
+
+    base, valid = embed(identity.neutral, "the mean head")
+    jacobian = np.zeros((identity.size, 68, 3))
+    for k in range(identity.size):
+        coefficients = np.zeros(identity.size)
+        coefficients[k] = CALIBRATION_AMPLITUDE
+        ahead, ok_ahead = embed(identity.head(coefficients), f"identity mode {k}")
+        behind, ok_behind = embed(identity.head(-coefficients), f"identity mode {k}")
+        valid &= ok_ahead & ok_behind
+        jacobian[k] = (ahead - behind) / (2.0 * CALIBRATION_AMPLITUDE)
+    log.info("photofit: embedded the landmarks on %d renders in %.1f s", 1 + 2 * identity.size, time.perf_counter() - started)
+    result = LandmarkModel(base, jacobian, valid)
+    if use_cache:
+        store_entry(key, {"base": base, "jacobian": jacobian, "valid": valid})
+    return result
+
+
+# ---------------------------------------------------------------- fitting
+
+
+def _default_focal(height: int, fov: float | None) -> float:
+    return height / 2.0 / np.tan(np.radians(fov if fov is not None else FOV_GUESS) / 2.0)
+
+
+def fit_photo(
+    front: str | os.PathLike[str] | np.ndarray,
+    profile: str | os.PathLike[str] | np.ndarray | None = None,
+    model: str = "ict",
+    ict_dir: str | os.PathLike[str] | None = None,
+    fov: float | None = None,
+    prior_weight: float = PRIOR_WEIGHT,
+    modes: int | None = None,
+    visemes: str = "arkit",
+) -> FitResult:
+    """Fit the ICT-FaceKit identity model to a front photograph (and a profile); see the module docstring.
+
+    ``front``/``profile``: image files or (h, w, 3) RGB arrays. ``fov``:
+    the camera's vertical field of view in degrees when known (default:
+    estimated). ``prior_weight`` scales the Tikhonov term on the
+    coefficients; ``modes`` limits how many identity modes are fitted.
+    ``visemes`` as for :func:`usdface.face.import_ict`.
+    """
+    from scipy.optimize import least_squares
+
+    from .detect import _dlib_models
+    from .ict import import_ict
+
+    started = time.perf_counter()
+    if model not in MODELS:
+        raise FaceModelError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
+    front_image = _as_image(front)
+    profile_image = _as_image(profile) if profile is not None else None
+    directory = find_ict_dir(ict_dir)
+    _dlib_models()  # a clear error now when the detector is not installed
+    identity = identity_model(directory)
+    count = identity.size if modes is None else max(0, min(int(modes), identity.size))
+    marks = landmark_model(identity)
+    pixels = _detect_or_fail(front_image, "the front photograph")
+    use = np.array([k for k in INNER if marks.valid[k]])
+    observed = pixels[use]
+    height, width = front_image.shape[:2]
+    scale = LANDMARK_SIGMA * height
+    focal0 = _default_focal(height, fov)
+    rotation0, translation0 = _orthographic_start(marks.base[use], observed, focal0, (width, height))
+    fit_focal = fov is None
+
+    def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+        focal = focal0 * float(np.exp(x[6])) if fit_focal else focal0
+        return rodrigues(x[:3]), x[3:6], focal, x[7 : 7 + count]
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        rotation, translation, focal, coefficients = unpack(x)
+        # The focal length and the distance move together (the face's size in the image stays).
+        translation = translation * np.array([1.0, 1.0, focal / focal0])
+        points = marks.points(coefficients)[use]
+        error = (project(points, rotation, translation, focal, (width, height)) - observed) / scale
+        parts = [error.reshape(-1), np.sqrt(prior_weight) * coefficients]
+        if fit_focal:
+            parts.append(np.array([x[6] / FOV_LOG_SPREAD]))
+        return np.concatenate(parts)
+
+    x0 = np.concatenate([axis_angle(rotation0), translation0, [0.0], np.zeros(count)])
+    solution = least_squares(residuals, x0, loss="soft_l1", f_scale=2.0, x_scale="jac", max_nfev=200 * x0.size)
+    rotation, translation, focal, coefficients = unpack(solution.x)
+    translation = translation * np.array([1.0, 1.0, focal / focal0])
+    front_camera = PhotoCamera(rotation, translation, focal, width, height)
+    points_2d = front_camera.project(marks.points(coefficients)[use])
+    residual = float(np.sqrt(((points_2d - observed) ** 2).sum(axis=1).mean()))
+    cameras = [front_camera]
+    residuals_px = {"front": residual}
+    if profile_image is not None:
+        raise FaceModelError("profile photographs are not supported yet")
+    full = np.zeros(identity.size)
+    full[:count] = coefficients
+    head = identity.head(full)
+    face = import_ict(directory, pca=full.tolist(), visemes=visemes)
+    face = face.with_changes(name="photofit", metadata={**face.metadata, "photofit": "fitted to photographs", "photofitFovDegrees": f"{front_camera.fov:.3g}"})
+    return FitResult(face, full, tuple(cameras), residuals_px, time.perf_counter() - started, head)
