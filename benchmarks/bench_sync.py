@@ -35,15 +35,13 @@ import itertools
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .harness import HERE, Row
+from .harness import HERE, ChildRun, Row, median_run, run_child, usdface_command
 
 CACHE = HERE / ".cache" / "sync"
 REPO = HERE.parent
@@ -83,23 +81,13 @@ class Clip:
     seconds: float
 
 
-@dataclass(frozen=True)
-class ChildRun:
-    """One timed child process: wall and CPU seconds, peak resident MiB and its stdout."""
-
-    wall_s: float
-    cpu_s: float
-    peak_mib: float
-    stdout: str
-
-
 def run(quick: bool) -> list[Row]:
     rhubarb = _find_rhubarb()
     note = _rhubarb_note(rhubarb)
     rows = []
     for name, seconds, repeat in CLIPS[:1] if quick else CLIPS:
         clip = make_clip(seconds)
-        ours = _median_run([_run_ours(clip) for _ in range(repeat)])
+        ours = median_run([_run_ours(clip) for _ in range(repeat)])
         metrics = {
             "audio_s": clip.seconds,
             "ours_s": ours.wall_s,
@@ -109,7 +97,7 @@ def run(quick: bool) -> list[Row]:
         }
         ratios = {}
         if rhubarb is not None:
-            theirs = _median_run([_run_rhubarb(rhubarb, clip) for _ in range(repeat)])
+            theirs = median_run([_run_rhubarb(rhubarb, clip) for _ in range(repeat)])
             metrics |= {
                 "rhubarb_s": theirs.wall_s,
                 "rhubarb_x_realtime": clip.seconds / theirs.wall_s,
@@ -119,11 +107,6 @@ def run(quick: bool) -> list[Row]:
             ratios["rhubarb/ours"] = theirs.wall_s / ours.wall_s
         rows.append(Row("sync", f"{name} clip (espeak-ng speech, with transcript), median of {repeat}", metrics, ratios, note))
     return rows
-
-
-def _median_run(runs: list[ChildRun]) -> ChildRun:
-    """The run with the median wall time (the lower middle one for an even count)."""
-    return sorted(runs, key=lambda run: run.wall_s)[(len(runs) - 1) // 2]
 
 
 def make_clip(seconds: float) -> Clip:
@@ -176,46 +159,20 @@ def _run_ours(clip: Clip) -> ChildRun:
     """``usdface sync CLIP --transcript TEXT --out SHOT`` as a whole process."""
     with tempfile.TemporaryDirectory() as out:
         shot = Path(out) / "shot"
-        child = _run_child([str(usdface_command()), "sync", str(clip.wav), "--out", str(shot), "--transcript", str(clip.transcript)])
+        child = run_child([str(usdface_command()), "sync", str(clip.wav), "--out", str(shot), "--transcript", str(clip.transcript)])
         if not (shot / "shot.usda").is_file():
             raise RuntimeError(f"usdface sync wrote no shot.usda for {clip.wav}")
     return child
-
-
-def usdface_command() -> Path:
-    """The ``usdface`` console script of this interpreter's environment, else of the project's ``.venv``."""
-    beside = Path(sys.executable).with_name("usdface")
-    return beside if beside.is_file() else REPO / ".venv" / "bin" / "usdface"
 
 
 def _run_rhubarb(rhubarb: Path, clip: Clip) -> ChildRun:
     with tempfile.TemporaryDirectory() as out:
         cues = Path(out) / "cues.tsv"
         command = [str(rhubarb), "-q", "-r", "pocketSphinx", "--dialogFile", str(clip.transcript), "-o", str(cues), str(clip.wav)]
-        child = _run_child(command)
+        child = run_child(command)
         if not cues.is_file() or not cues.read_text().strip():
             raise RuntimeError(f"rhubarb wrote no mouth cues for {clip.wav}")
     return child
-
-
-def _run_child(command: list[str]) -> ChildRun:
-    """Run ``command`` to completion; its wall and CPU time and its own peak memory."""
-    with tempfile.TemporaryFile("w+") as stdout, tempfile.TemporaryFile("w+") as stderr:
-        start = time.perf_counter()
-        process = subprocess.Popen(command, stdout=stdout, stderr=stderr, stdin=subprocess.DEVNULL)
-        try:
-            _, status, usage = os.wait4(process.pid, 0)
-        except BaseException:
-            process.kill()
-            process.wait()
-            raise
-        wall = time.perf_counter() - start
-        process.returncode = os.waitstatus_to_exitcode(status)
-        stdout.seek(0)
-        stderr.seek(0)
-        if process.returncode != 0:
-            raise RuntimeError(f"{Path(command[0]).name} exited with {process.returncode}: {stderr.read()[-2000:]}")
-        return ChildRun(wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0, stdout.read())
 
 
 def _find_rhubarb() -> Path | None:

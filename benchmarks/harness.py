@@ -14,6 +14,9 @@ import os
 import platform
 import resource
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -133,3 +136,44 @@ def write_outputs(document: dict) -> None:
         head, rest = text.split(TABLE_BEGIN, 1)
         _, tail = rest.split(TABLE_END, 1)
         atomic_write_text(README_FILE, f"{head}{TABLE_BEGIN}\n{table}\n{TABLE_END}{tail}")
+
+
+@dataclass(frozen=True)
+class ChildRun:
+    """One timed child process: wall and CPU seconds, peak resident MiB and its stdout."""
+
+    wall_s: float
+    cpu_s: float
+    peak_mib: float
+    stdout: str
+
+
+def run_child(command: list[str]) -> ChildRun:
+    """Run ``command`` to completion; its wall and CPU time and its own peak memory."""
+    with tempfile.TemporaryFile("w+") as stdout, tempfile.TemporaryFile("w+") as stderr:
+        start = time.perf_counter()
+        process = subprocess.Popen(command, stdout=stdout, stderr=stderr, stdin=subprocess.DEVNULL)
+        try:
+            _, status, usage = os.wait4(process.pid, 0)
+        except BaseException:
+            process.kill()
+            process.wait()
+            raise
+        wall = time.perf_counter() - start
+        process.returncode = os.waitstatus_to_exitcode(status)
+        stdout.seek(0)
+        stderr.seek(0)
+        if process.returncode != 0:
+            raise RuntimeError(f"{Path(command[0]).name} exited with {process.returncode}: {stderr.read()[-2000:]}")
+        return ChildRun(wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0, stdout.read())
+
+
+def median_run(runs: list[ChildRun]) -> ChildRun:
+    """The run with the median wall time (the lower middle one for an even count)."""
+    return sorted(runs, key=lambda run: run.wall_s)[(len(runs) - 1) // 2]
+
+
+def usdface_command() -> Path:
+    """The ``usdface`` console script of this interpreter's environment, else of the project's ``.venv``."""
+    beside = Path(sys.executable).with_name("usdface")
+    return beside if beside.is_file() else HERE.parent / ".venv" / "bin" / "usdface"
