@@ -86,12 +86,12 @@ def parse_face(face: str | os.PathLike[str]) -> int | Path:
 
 
 def face_asset(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
-    """The face asset the shot references: the built-in one is (re)written into the shot."""
+    """The face asset the shot references: the built-in one is put into the shot (linked from the cache)."""
     parsed = parse_face(face)
     if isinstance(parsed, int):
-        from .face import builtin_face, write_face_asset
+        from .face.builtin_asset import place_builtin_face
 
-        return write_face_asset(builtin_face(parsed), paths.builtin_face)
+        return place_builtin_face(parsed, paths.builtin_face)
     return parsed
 
 

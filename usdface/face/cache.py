@@ -1,24 +1,29 @@
-"""The user cache folder for derived face data (never the repository or a shared folder).
+"""The user cache folder for derived data (never the repository or a shared folder).
 
 ``$USDFACE_CACHE_DIR``, else ``$XDG_CACHE_HOME/usdface``, else
 ``~/.cache/usdface``. Entries are npz files named by a key derived from
 their inputs (file names, sizes, modification times), written atomically,
-so a stale or half-written entry is never read.
+so a stale or half-written entry is never read. File entries (any format,
+:func:`store_file`) carry a stamp of their size and modification time, so
+one changed in place after it was stored is not used again.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import json
 import logging
 import os
+import shutil
 import zipfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import OutputError
-from ..fileio import atomic_path
+from ..fileio import atomic_path, atomic_write_text
 
 log = logging.getLogger(__name__)
 
@@ -72,3 +77,63 @@ def store_entry(key: str, arrays: dict[str, np.ndarray]) -> Path | None:
         log.warning("cannot write cache entry %s: %s", path, exc)
         return None
     return path
+
+
+def _stamp_path(path: Path) -> Path:
+    return path.with_name(f"{path.name}.stamp")
+
+
+def _stamp(path: Path) -> dict[str, int]:
+    status = path.stat()
+    return {"size": status.st_size, "mtime_ns": status.st_mtime_ns}
+
+
+def file_entry(key: str, suffix: str) -> Path | None:
+    """The cache file stored under ``key`` by :func:`store_file`, or None when absent or changed since."""
+    path = cache_dir() / f"{key}{suffix}"
+    try:
+        recorded = json.loads(_stamp_path(path).read_text(encoding="utf-8"))
+        if recorded == _stamp(path):
+            return path
+    except (OSError, ValueError):
+        return None
+    log.info("ignoring cache entry %s: it changed after it was stored", path)
+    return None
+
+
+def store_file(key: str, suffix: str, write: Callable[[Path], object]) -> Path | None:
+    """Store the file ``write(temporary path)`` makes under ``key`` atomically; None when the folder is not writable.
+
+    Two processes storing the same key at once both leave a complete file;
+    the stamp of the one renamed last may lose to the other's, which only
+    makes the next reader store the entry again.
+    """
+    path = cache_dir() / f"{key}{suffix}"
+    try:
+        with atomic_path(path) as temporary:
+            write(temporary)
+            stamp = _stamp(temporary)
+        atomic_write_text(_stamp_path(path), json.dumps(stamp) + "\n")
+    except (OSError, OutputError) as exc:  # a cache that cannot be written never fails the caller
+        log.warning("cannot write cache entry %s: %s", path, exc)
+        return None
+    return path
+
+
+def place_file(source: Path, target: str | os.PathLike[str]) -> Path:
+    """Put ``source`` at ``target`` as a hard link (a copy where linking fails), atomically.
+
+    ``target`` is replaced by a rename, so whatever it linked to before is
+    left as it was; it is left alone when it already is ``source``.
+    """
+    target = Path(target)
+    with contextlib.suppress(OSError):
+        if os.path.samefile(source, target):
+            return target
+    with atomic_path(target) as temporary:
+        temporary.unlink()
+        try:
+            os.link(source, temporary)
+        except OSError:
+            shutil.copyfile(source, temporary)
+    return target

@@ -1,0 +1,91 @@
+"""The built-in face asset, authored once per installation and shared by hard links.
+
+Each built-in variant's face asset (:func:`~usdface.face.builtin.builtin_face`
+written by :func:`~usdface.face.authoring.write_face_asset`) is kept in the
+user cache folder under a key that changes with everything its bytes depend
+on: the code and data the head is generated and authored from, and the
+numpy and USD versions. :func:`place_builtin_face` puts it into a shot as a
+hard link (a copy across file systems), so a shot stays self-contained while
+its face costs neither time nor disk. Every usdface writer replaces files by
+renaming a new one over them, so writing one shot never changes another's
+face or the cache; a cache entry that was changed in place anyway is noticed
+by its stamp and authored again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+from importlib import resources
+from pathlib import Path
+
+from .cache import file_entry, place_file, store_file
+
+log = logging.getLogger(__name__)
+
+#: The modules (in this package) the built-in face asset's bytes depend on.
+_SOURCES = (
+    "builtin.py", "builtin_asset.py", "builtin_geometry.py", "builtin_targets.py",
+    "model.py", "names.py", "transfer.py", "authoring.py",
+)
+_DATA_FILES = ("builtin_head.toml", "builtin_targets.toml", "builtin_variants.toml")
+SUFFIX = ".usdc"
+
+
+def asset_key(variant: int) -> str:
+    """The cache key of a variant's face asset (changes with its code, data, numpy and USD)."""
+    import numpy
+    from pxr import Usd
+
+    digest = hashlib.sha1(f"{variant}\0{numpy.__version__}\0{Usd.GetVersion()}".encode())
+    here = Path(__file__).parent
+    for name in _SOURCES:
+        digest.update((here / name).read_bytes())
+    data = resources.files("usdface.face") / "data"
+    for name in _DATA_FILES:
+        digest.update((data / name).read_bytes())
+    return f"face-builtin-{variant}-{digest.hexdigest()[:20]}"
+
+
+def builtin_face_asset(variant: int) -> Path | None:
+    """The cached face asset of built-in ``variant``, authored first when missing or changed.
+
+    None when the cache folder cannot be written.
+    """
+    key = asset_key(variant)
+    cached = file_entry(key, SUFFIX)
+    if cached is not None:
+        return cached
+    from .authoring import write_face_asset
+    from .builtin import builtin_face
+
+    model = builtin_face(variant)
+    log.info("authoring the built-in face %d into the cache", variant)
+    return store_file(key, SUFFIX, lambda temporary: write_face_asset(model, temporary))
+
+
+def place_builtin_face(variant: int, target: str | os.PathLike[str]) -> Path:
+    """Put built-in ``variant``'s face asset at ``target`` (linked from the cache); returns ``target``.
+
+    Where the cache cannot be written the asset is authored at ``target``
+    directly. Either way ``target`` appears atomically.
+    """
+    cached = builtin_face_asset(variant)
+    if cached is None:
+        from .authoring import write_face_asset
+        from .builtin import builtin_face
+
+        return write_face_asset(builtin_face(variant), target)
+    target = place_file(cached, target)
+    _reload_if_open(target)
+    return target
+
+
+def _reload_if_open(path: Path) -> None:
+    """A layer this process already opened at ``path`` serves the file now there."""
+    from pxr import Sdf
+
+    opened = Sdf.Layer.Find(str(path.resolve()))
+    if opened is not None:
+        opened.Reload(force=True)
