@@ -79,6 +79,15 @@ CALIBRATION_SPP = 8
 #: moves dlib's points by about 2.7 px RMS on a 512-pixel image at 8 samples per pixel, 0.8 px once blurred.
 DETECT_BLUR = 1.0
 CACHE_VERSION = "2"
+#: A pixel belongs to the subject when a channel differs from the background by more than this (8-bit).
+FOREGROUND_THRESHOLD = 12
+#: Outline correspondences: one per band of this share of the image height, re-found this many times.
+SILHOUETTE_STEP = 0.006
+SILHOUETTE_ROUNDS = 4
+#: The subject's own contrast against the background is read this many pixels inside its outline.
+EDGE_INSET = 3
+#: Weight of an outline residual against a landmark's.
+SILHOUETTE_WEIGHT = 1.0
 
 
 @dataclass(frozen=True)
@@ -390,11 +399,129 @@ def landmark_model(identity: IdentityModel, use_cache: bool = True) -> LandmarkM
     return result
 
 
+# ---------------------------------------------------------------- silhouettes
+
+
+def _difference(image: np.ndarray) -> np.ndarray:
+    """Per pixel, the largest channel difference from the background (the median of the image's border)."""
+    pixels = image.astype(np.float32)
+    border = np.concatenate([pixels[0], pixels[-1], pixels[:, 0], pixels[:, -1]])
+    return np.abs(pixels - np.median(border, axis=0)).max(axis=2)
+
+
+def foreground(image: np.ndarray) -> np.ndarray:
+    """The subject's mask: pixels unlike the background (the median of the image's border), largest blob, holes filled."""
+    from scipy import ndimage
+
+    difference = _difference(smoothed(image))
+    mask = difference > FOREGROUND_THRESHOLD
+    labels, found = ndimage.label(mask)
+    if found == 0:
+        return mask
+    sizes = ndimage.sum(mask, labels, index=np.arange(1, found + 1))
+    return ndimage.binary_fill_holes(labels == 1 + int(np.argmax(sizes)))
+
+
+@dataclass(frozen=True)
+class Outline:
+    """Per image row, where the subject starts and ends (continuous x, sub-pixel; NaN on empty rows)."""
+
+    left: np.ndarray
+    right: np.ndarray
+
+    @classmethod
+    def of(cls, image: np.ndarray) -> Outline:
+        """The outline of the image's subject (:func:`foreground`), its edges placed by the edge pixels' coverage."""
+        mask = foreground(image)
+        difference = _difference(image)
+        rows = mask.any(axis=1)
+        width = mask.shape[1]
+        first = np.argmax(mask, axis=1)
+        last = width - 1 - np.argmax(mask[:, ::-1], axis=1)
+        index = np.arange(mask.shape[0])
+
+        def coverage(edge: np.ndarray, inward: int) -> np.ndarray:
+            # The edge pixel mixes subject and background: its share of the subject's contrast, read a few pixels in.
+            inside = np.clip(edge + inward * EDGE_INSET, 0, width - 1)
+            contrast = np.maximum(difference[index, inside], 1.0)
+            outside = np.clip(edge - inward, 0, width - 1)
+            share = np.clip((difference[index, edge] + difference[index, outside]) / contrast, 0.0, 2.0)
+            return share
+
+        left = np.where(rows, first + 1.0 - coverage(first, 1), np.nan)
+        right = np.where(rows, last + coverage(last, -1), np.nan)
+        return cls(left.astype(np.float64), right.astype(np.float64))
+
+    def at(self, side: str, y: np.ndarray) -> np.ndarray:
+        """The outline's x on ``side`` ("left" or "right") at continuous rows ``y`` (linear between row centres)."""
+        values = self.left if side == "left" else self.right
+        index = np.clip(np.asarray(y) - 0.5, 0.0, values.size - 1.0)
+        low = np.floor(index).astype(np.int64)
+        high = np.minimum(low + 1, values.size - 1)
+        weight = index - low
+        return (1.0 - weight) * values[low] + weight * values[high]
+
+    @property
+    def rows(self) -> tuple[int, int]:
+        filled = np.flatnonzero(np.isfinite(self.left))
+        return int(filled[0]), int(filled[-1]) + 1
+
+
+def skin_edges(triangles: np.ndarray) -> np.ndarray:
+    """The unique (a, b) edges of triangles."""
+    edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
+    return np.unique(edges, axis=0)
+
+
+def outline_crossings(projected: np.ndarray, edges: np.ndarray, side: str, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the projected mesh's outline crosses each of ``rows``: the edge furthest to ``side`` that crosses it.
+
+    Returns (rows kept, (k, 2) edges, (k,) weights w), the crossing being
+    (1 − w)·a + w·b of the edge's projected ends.
+    """
+    ya = projected[edges[:, 0], 1]
+    yb = projected[edges[:, 1], 1]
+    low = np.minimum(ya, yb)
+    high = np.maximum(ya, yb)
+    kept, chosen, weights = [], [], []
+    for row in rows:
+        crossing = np.flatnonzero((low <= row) & (high > row))
+        if crossing.size == 0:
+            continue
+        w = (row - ya[crossing]) / (yb[crossing] - ya[crossing])
+        x = (1.0 - w) * projected[edges[crossing, 0], 0] + w * projected[edges[crossing, 1], 0]
+        best = int(np.argmax(x) if side == "right" else np.argmin(x))
+        kept.append(row)
+        chosen.append(edges[crossing[best]])
+        weights.append(w[best])
+    if not kept:
+        return np.zeros(0), np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+    return np.asarray(kept), np.asarray(chosen, dtype=np.int64), np.asarray(weights)
+
+
 # ---------------------------------------------------------------- fitting
 
 
 def _default_focal(height: int, fov: float | None) -> float:
     return height / 2.0 / np.tan(np.radians(fov if fov is not None else FOV_GUESS) / 2.0)
+
+
+def _turn_y(degrees: float) -> np.ndarray:
+    angle = np.radians(degrees)
+    return np.array([[np.cos(angle), 0.0, np.sin(angle)], [0.0, 1.0, 0.0], [-np.sin(angle), 0.0, np.cos(angle)]])
+
+
+@dataclass
+class _View:
+    """One photograph in the fit: its size, outline, detected landmarks (front only) and the silhouette terms."""
+
+    width: int
+    height: int
+    outline: Outline | None
+    landmarks: np.ndarray | None  # (k, 2) observed, for INNER landmarks in ``use``
+    sides: tuple[str, ...]  # outline sides matched: ("left", "right") front, the facing side for a profile
+    row_marks: tuple[tuple[int, ...], tuple[int, ...]]  # landmark numbers bounding the matched rows (top, bottom)
+    chosen: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def fit_photo(
@@ -405,20 +532,20 @@ def fit_photo(
     fov: float | None = None,
     prior_weight: float = PRIOR_WEIGHT,
     modes: int | None = None,
+    silhouette: bool = True,
     visemes: str = "arkit",
 ) -> FitResult:
     """Fit the ICT-FaceKit identity model to a front photograph (and a profile); see the module docstring.
 
-    ``front``/``profile``: image files or (h, w, 3) RGB arrays. ``fov``:
-    the camera's vertical field of view in degrees when known (default:
-    estimated). ``prior_weight`` scales the Tikhonov term on the
-    coefficients; ``modes`` limits how many identity modes are fitted.
-    ``visemes`` as for :func:`usdface.face.import_ict`.
+    ``front``/``profile``: image files or (h, w, 3) RGB arrays; the two
+    are taken with the same camera (focal length). ``fov``: its vertical
+    field of view in degrees when known (default: estimated).
+    ``prior_weight`` scales the Tikhonov term on the coefficients;
+    ``modes`` limits how many identity modes are fitted; ``silhouette``:
+    use the front photograph's outline (cheeks and jaw) too. ``visemes`` as
+    for :func:`usdface.face.import_ict`.
     """
-    from scipy.optimize import least_squares
-
     from .detect import _dlib_models
-    from .ict import import_ict
 
     started = time.perf_counter()
     if model not in MODELS:
@@ -430,44 +557,204 @@ def fit_photo(
     identity = identity_model(directory)
     count = identity.size if modes is None else max(0, min(int(modes), identity.size))
     marks = landmark_model(identity)
-    pixels = _detect_or_fail(front_image, "the front photograph")
+    # dlib gives pixel indices; pixel centres are at half-integers.
+    pixels = _detect_or_fail(front_image, "the front photograph") + 0.5
     use = np.array([k for k in INNER if marks.valid[k]])
-    observed = pixels[use]
     height, width = front_image.shape[:2]
-    scale = LANDMARK_SIGMA * height
-    focal0 = _default_focal(height, fov)
-    rotation0, translation0 = _orthographic_start(marks.base[use], observed, focal0, (width, height))
-    fit_focal = fov is None
-
-    def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
-        focal = focal0 * float(np.exp(x[6])) if fit_focal else focal0
-        return rodrigues(x[:3]), x[3:6], focal, x[7 : 7 + count]
-
-    def residuals(x: np.ndarray) -> np.ndarray:
-        rotation, translation, focal, coefficients = unpack(x)
-        # The focal length and the distance move together (the face's size in the image stays).
-        translation = translation * np.array([1.0, 1.0, focal / focal0])
-        points = marks.points(coefficients)[use]
-        error = (project(points, rotation, translation, focal, (width, height)) - observed) / scale
-        parts = [error.reshape(-1), np.sqrt(prior_weight) * coefficients]
-        if fit_focal:
-            parts.append(np.array([x[6] / FOV_LOG_SPREAD]))
-        return np.concatenate(parts)
-
-    x0 = np.concatenate([axis_angle(rotation0), translation0, [0.0], np.zeros(count)])
-    solution = least_squares(residuals, x0, loss="soft_l1", f_scale=2.0, x_scale="jac", max_nfev=200 * x0.size)
-    rotation, translation, focal, coefficients = unpack(solution.x)
-    translation = translation * np.array([1.0, 1.0, focal / focal0])
-    front_camera = PhotoCamera(rotation, translation, focal, width, height)
-    points_2d = front_camera.project(marks.points(coefficients)[use])
-    residual = float(np.sqrt(((points_2d - observed) ** 2).sum(axis=1).mean()))
-    cameras = [front_camera]
-    residuals_px = {"front": residual}
+    views = [_View(width, height, Outline.of(front_image) if silhouette else None, pixels[use],
+                   ("left", "right"), ((30,), (8,)))]
     if profile_image is not None:
-        raise FaceModelError("profile photographs are not supported yet")
+        views.append(_View(profile_image.shape[1], profile_image.shape[0], Outline.of(profile_image), None,
+                           (), ((19, 20, 21, 22, 23, 24), (8,))))
+    fitter = _Fitter(identity, marks, use, views, count, fov, prior_weight)
+    solution = fitter.solve()
+    coefficients = fitter.coefficients(solution)
+    cameras = tuple(fitter.cameras(solution))
+    residuals_px = fitter.report(solution)
     full = np.zeros(identity.size)
     full[:count] = coefficients
     head = identity.head(full)
+    from .ict import import_ict
+
     face = import_ict(directory, pca=full.tolist(), visemes=visemes)
-    face = face.with_changes(name="photofit", metadata={**face.metadata, "photofit": "fitted to photographs", "photofitFovDegrees": f"{front_camera.fov:.3g}"})
-    return FitResult(face, full, tuple(cameras), residuals_px, time.perf_counter() - started, head)
+    face = face.with_changes(name="photofit", metadata={**face.metadata, "photofit": "fitted to photographs",
+                                                        "photofitFovDegrees": f"{cameras[0].fov:.3g}"})
+    return FitResult(face, full, cameras, residuals_px, time.perf_counter() - started, head)
+
+
+class _Fitter:
+    """The joint least-squares problem: per view a camera (rotation, translation), one focal length, c."""
+
+    def __init__(self, identity: IdentityModel, marks: LandmarkModel, use: np.ndarray, views: list[_View], count: int,
+                 fov: float | None, prior_weight: float) -> None:
+        self.identity = identity
+        self.marks = marks
+        self.use = use
+        self.views = views
+        self.count = count
+        self.fit_focal = fov is None
+        self.prior_weight = prior_weight
+        front = views[0]
+        self.focal0 = _default_focal(front.height, fov)
+        self.scale = LANDMARK_SIGMA * front.height
+        skin = identity.neutral[:SKIN_VERTICES]
+        self.skin_modes = identity.modes[:count, :SKIN_VERTICES]
+        self.skin_neutral = skin
+        self.edges = skin_edges(identity.triangles)
+
+    # parameters: per view rotation (3) + translation (3), then log focal (1), then c
+    def unpack(self, x: np.ndarray) -> tuple[list[tuple[np.ndarray, np.ndarray]], float, np.ndarray]:
+        poses = []
+        for number in range(len(self.views)):
+            block = x[6 * number : 6 * number + 6]
+            poses.append((rodrigues(block[:3]), block[3:6]))
+        offset = 6 * len(self.views)
+        focal = self.focal0 * float(np.exp(x[offset])) if self.fit_focal else self.focal0
+        # The focal length and the distance move together (the face's size in the image stays).
+        poses = [(rotation, translation * np.array([1.0, 1.0, focal / self.focal0])) for rotation, translation in poses]
+        return poses, focal, x[offset + 1 : offset + 1 + self.count]
+
+    def coefficients(self, x: np.ndarray) -> np.ndarray:
+        return self.unpack(x)[2]
+
+    def cameras(self, x: np.ndarray) -> list[PhotoCamera]:
+        poses, focal, _ = self.unpack(x)
+        return [PhotoCamera(rotation, translation, focal, view.width, view.height) for (rotation, translation), view in zip(poses, self.views)]
+
+    def skin(self, coefficients: np.ndarray, vertices: np.ndarray | None = None) -> np.ndarray:
+        if vertices is None:
+            return self.skin_neutral + np.tensordot(coefficients, self.skin_modes, axes=1)
+        return self.skin_neutral[vertices] + np.tensordot(coefficients, self.skin_modes[:, vertices], axes=1)
+
+    def _crossings(self, chosen: tuple[np.ndarray, np.ndarray], coefficients: np.ndarray, rotation: np.ndarray,
+                   translation: np.ndarray, focal: float, size: tuple[int, int]) -> np.ndarray:
+        edges, weights = chosen
+        ends = project(self.skin(coefficients, edges.reshape(-1)), rotation, translation, focal, size).reshape(-1, 2, 2)
+        return (1.0 - weights)[:, None] * ends[:, 0] + weights[:, None] * ends[:, 1]
+
+    def choose(self, x: np.ndarray) -> None:
+        """Pick, per view and side, the skin vertices on the outline of the current head (per band of rows)."""
+        poses, focal, coefficients = self.unpack(x)
+        skin = self.skin(coefficients)
+        all_marks = self.marks.points(coefficients)
+        for (rotation, translation), view in zip(poses, self.views):
+            view.chosen = {}
+            if view.outline is None:
+                continue
+            size = (view.width, view.height)
+            projected = project(skin, rotation, translation, focal, size)
+            top = float(np.mean(project(all_marks[list(view.row_marks[0])], rotation, translation, focal, size)[:, 1]))
+            bottom = float(np.mean(project(all_marks[list(view.row_marks[1])], rotation, translation, focal, size)[:, 1]))
+            rows = np.arange(top, bottom, SILHOUETTE_STEP * view.height)
+            for side in view.sides:
+                kept, edges, weights = outline_crossings(projected, self.edges, side, rows)
+                good = np.isfinite(view.outline.at(side, kept))
+                view.chosen[side] = (edges[good], weights[good])
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        poses, focal, coefficients = self.unpack(x)
+        parts = []
+        for (rotation, translation), view in zip(poses, self.views):
+            size = (view.width, view.height)
+            if view.landmarks is not None:
+                points = self.marks.points(coefficients)[self.use]
+                parts.append(((project(points, rotation, translation, focal, size) - view.landmarks) / self.scale).reshape(-1))
+            for side, chosen in (view.chosen.items() if view.outline is not None else ()):
+                projected = self._crossings(chosen, coefficients, rotation, translation, focal, size)
+                observed = view.outline.at(side, projected[:, 1])
+                parts.append(SILHOUETTE_WEIGHT * np.nan_to_num(projected[:, 0] - observed) / self.scale)
+        parts.append(np.sqrt(self.prior_weight) * coefficients)
+        if self.fit_focal:
+            parts.append(np.array([x[6 * len(self.views)] / FOV_LOG_SPREAD]))
+        return np.concatenate(parts)
+
+    def _least_squares(self, x: np.ndarray, free: np.ndarray | None = None) -> np.ndarray:
+        from scipy.optimize import least_squares
+
+        if free is None:
+            return least_squares(self.residuals, x, loss="soft_l1", f_scale=2.0, x_scale="jac", max_nfev=50 * x.size).x
+
+        def partial(y: np.ndarray) -> np.ndarray:
+            full = x.copy()
+            full[free] = y
+            return self.residuals(full)
+
+        result = x.copy()
+        result[free] = least_squares(partial, x[free], loss="soft_l1", f_scale=2.0, x_scale="jac", max_nfev=50 * free.size).x
+        return result
+
+    def solve(self) -> np.ndarray:
+        front = self.views[0]
+        size = (front.width, front.height)
+        rotation, translation = _orthographic_start(self.marks.base[self.use], front.landmarks, self.focal0, size)
+        poses = [np.concatenate([axis_angle(rotation), translation])]
+        for view in self.views[1:]:
+            poses.append(np.zeros(6))  # set by _start_profile
+        x = np.concatenate([*poses, [0.0], np.zeros(self.count)])
+        # The front camera and the head from the landmarks alone, then with the outline.
+        front_outline, front.outline = front.outline, None
+        front_only = self.views
+        self.views = [front]
+        x[: 6] = x[:6]
+        sub = np.concatenate([np.arange(6), np.arange(6 * len(front_only), x.size)])
+        short = self._least_squares(x[sub])
+        x[sub] = short
+        self.views = front_only
+        front.outline = front_outline
+        for number, view in enumerate(self.views[1:], start=1):
+            x = self._start_profile(x, number)
+        for _ in range(SILHOUETTE_ROUNDS if any(view.outline is not None for view in self.views) else 0):
+            self.choose(x)
+            x = self._least_squares(x)
+        return x
+
+    def _start_profile(self, x: np.ndarray, number: int) -> np.ndarray:
+        """The profile camera: the front camera turned 90° either way, scaled and moved onto the outline; the better side kept."""
+        view = self.views[number]
+        poses, focal, coefficients = self.unpack(x)
+        front_rotation, front_translation = poses[0]
+        skin = self.skin(coefficients)
+        top, bottom = view.outline.rows
+        best = None
+        for turn in (90.0, -90.0):
+            rotation = front_rotation @ _turn_y(turn)
+            centre = skin.mean(axis=0)
+            extent = np.ptp((skin - centre) @ rotation.T, axis=0)
+            depth = focal * extent[1] / max(bottom - top, 1)
+            mask_centre_y = (top + bottom) / 2.0
+            rows = np.arange(top, bottom)
+            middle_x = np.nanmean((view.outline.left[rows] + view.outline.right[rows]) / 2.0)
+            target = np.array([(middle_x - view.width / 2.0) * depth / focal, (mask_centre_y - view.height / 2.0) * depth / focal, depth])
+            translation = target - rotation @ centre
+            trial = x.copy()
+            trial[6 * number : 6 * number + 3] = axis_angle(rotation)
+            trial[6 * number + 3 : 6 * number + 6] = translation * np.array([1.0, 1.0, self.focal0 / focal])
+            view.sides = ("right",) if turn > 0 else ("left",)
+            free = np.arange(6 * number, 6 * number + 6)
+            for _ in range(2):
+                self.choose(trial)
+                trial = self._least_squares(trial, free)
+            cost = float(np.sum(self.residuals(trial) ** 2))
+            if best is None or cost < best[0]:
+                best = (cost, trial, view.sides)
+        view.sides = best[2]
+        return best[1]
+
+    def report(self, x: np.ndarray) -> dict[str, float]:
+        """RMS residuals in pixels: the front landmarks and each view's outline."""
+        self.choose(x)
+        poses, focal, coefficients = self.unpack(x)
+        report = {}
+        for number, ((rotation, translation), view) in enumerate(zip(poses, self.views)):
+            name = "front" if number == 0 else "profile"
+            size = (view.width, view.height)
+            if view.landmarks is not None:
+                error = project(self.marks.points(coefficients)[self.use], rotation, translation, focal, size) - view.landmarks
+                report[f"{name}_landmarks"] = float(np.sqrt((error**2).sum(axis=1).mean()))
+            gaps = []
+            for side, chosen in view.chosen.items():
+                projected = self._crossings(chosen, coefficients, rotation, translation, focal, size)
+                gaps.append(projected[:, 0] - view.outline.at(side, projected[:, 1]))
+            if gaps:
+                report[f"{name}_outline"] = float(np.sqrt(np.nanmean(np.concatenate(gaps) ** 2)))
+        return report
