@@ -126,9 +126,17 @@ def align_audio(audio: Audio, transcript: str, workers: int | None = None) -> Ph
     sphinx.ensure_pronunciations(words)
     chunks = speech_chunks(audio, silent=silent)
     workers = (os.cpu_count() or 1) if workers is None else workers
-    with sphinx.decoder_pool(min(workers, len(chunks)), words) as pool:
+    with sphinx.decoder_pool(min(workers, _tasks(chunks, silent)), words) as pool:
         pieces = _decode_pieces(audio, chunks, words, silent, pool)
         return _track(audio, pieces, words, spoken, pool)
+
+
+def _tasks(chunks: Sequence[Chunk], silent: np.ndarray) -> int:
+    """How many decoding tasks the pieces make: an alignment each, and a recognition per sample window.
+
+    Even one piece makes two, so its recognition runs beside its alignment.
+    """
+    return len(chunks) + sum(len(w) for w in sample_windows(chunks, silent))
 
 
 def transcript_match_sums(audio: Audio, transcript: str, workers: int = 1) -> tuple[float, float, int] | None:
@@ -194,7 +202,7 @@ def _align_task(pcm: bytes, words: tuple[str, ...], cmn: str) -> tuple[tuple[sph
 
 
 def _recognise_task(pcm: bytes) -> tuple[sphinx.Phone, ...]:
-    return tuple(sphinx.recognize_phones(pcm, fresh=True))
+    return tuple(sphinx.recognize_phones(pcm))
 
 
 def sample_windows(chunks: Sequence[Chunk], silent: np.ndarray) -> list[list[_Window]]:

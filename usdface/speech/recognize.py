@@ -64,8 +64,10 @@ def recognize_audio(audio: Audio) -> PhonemeTrack:
     if not has_speech(audio, silent):
         return silent_track(audio, "recognition")
     segments: list[PhonemeSegment] = []
+    cmn = None  # each piece starts from the mean the last one left
     for chunk in speech_chunks(audio, silent=silent):
-        segments.extend(recognition_segments(sphinx.recognize_phones(chunk.pcm16(audio)), chunk.offset))
+        segments.extend(recognition_segments(sphinx.recognize_phones(chunk.pcm16(audio), cmn), chunk.offset))
+        cmn = sphinx.cepstral_mean()
     return PhonemeTrack(finish(segments, audio), audio.duration, "recognition", engine_name("allphone"), "", audio.path)
 
 

@@ -3,15 +3,19 @@
 The acoustic model, dictionary and phone language model ship inside the
 pocketsphinx wheel. Alignment uses ``bestpath=False`` with very wide beams
 (``beam=1e-100, wbeam=1e-80, pbeam=1e-100``); the defaults fail on some
-clips. Decoders are expensive to build, so each thread keeps its own pair.
-Times here are in 10 ms frames of the piece of audio decoded.
+clips. Each thread keeps one decoder (the acoustic model and dictionary load
+once): its grammar and alignment searches and an allphone search for phone
+recognition, made with its own options. Times here are in 10 ms frames of
+the piece of audio decoded.
 
-A decoder's cepstral mean carries over from one utterance to the next, so a
-result depends on what the decoder decoded before. Every decoding function
-takes ``cmn``, a mean as :func:`cepstral_mean` returns it, to start from
-instead: decoding the same audio from the same mean gives the same result in
-any process (decoders are primed at build, so their first utterance is not
-special), which lets pieces of long audio be decoded in parallel.
+A decoder's cepstral mean and its front end's noise estimate carry over from
+one utterance to the next, so a result would depend on what the decoder
+decoded before. Every first pass over a piece therefore starts from ``cmn``,
+a mean as :func:`cepstral_mean` returns it (default: the model's initial
+one), with a fresh noise estimate; the state-alignment pass that follows it
+continues from where it left. Decoding the same audio from the same mean so
+gives the same result in any process and in any order, which lets pieces of
+long audio be decoded in parallel.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import logging
 import multiprocessing
 import re
 import threading
+import warnings
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
@@ -78,75 +83,86 @@ def _is_filler(word: str) -> bool:
 
 
 class _Decoders(threading.local):
-    alignment: pocketsphinx.Decoder | None = None
-    allphone: pocketsphinx.Decoder | None = None
+    decoder: pocketsphinx.Decoder | None = None
     initial_mean: str = ""
+    allphone_ready: bool = False
 
 
 _decoders = _Decoders()
 
-
-# 300 ms of fixed pseudo-random noise at -20 dBFS: a first utterance with energy in every frame
-_PRIMING_PCM = (np.random.default_rng(0).standard_normal(4800) * 3277.0).astype("<i2").tobytes()
-
-
-def _primed(decoder: pocketsphinx.Decoder) -> pocketsphinx.Decoder:
-    """``decoder`` after one throw-away utterance, its cepstral mean back at the model's initial one."""
-    initial = decoder.get_cmn(False)
-    _decode(decoder, _PRIMING_PCM)
-    decoder.set_cmn(initial)
-    return decoder
+_ALLPHONE_SEARCH = "allphone"
+_PREFIX_SEARCH = "prefix"
 
 
-def _alignment_decoder() -> pocketsphinx.Decoder:
-    if _decoders.alignment is None:
+def _decoder() -> pocketsphinx.Decoder:
+    """This thread's decoder: one acoustic model and dictionary for alignment and recognition."""
+    if _decoders.decoder is None:
         decoder = pocketsphinx.Decoder(lm=None, loglevel="FATAL", **ALIGNMENT_OPTIONS)
-        decoder.set_align_text("a")  # a search to prime it with
-        _decoders.alignment = _primed(decoder)
-        _decoders.initial_mean = _decoders.alignment.get_cmn(False)
-    return _decoders.alignment
+        _decoders.initial_mean = decoder.get_cmn(False)
+        _decoders.decoder = decoder
+        _decoders.allphone_ready = False
+    return _decoders.decoder
 
 
-def _new_allphone_decoder() -> pocketsphinx.Decoder:
-    return pocketsphinx.Decoder(
-        allphone=pocketsphinx.get_model_path("en-us/en-us-phone.lm.bin"), lm=None, loglevel="FATAL", **ALLPHONE_OPTIONS
-    )
+def _allphone(decoder: pocketsphinx.Decoder) -> None:
+    """Activate the decoder's phone-loop search (added on first use with :data:`ALLPHONE_OPTIONS`).
 
-
-def _allphone_decoder() -> pocketsphinx.Decoder:
-    if _decoders.allphone is None:
-        _decoders.allphone = _new_allphone_decoder()
-    return _decoders.allphone
+    A search reads its beams and weights from the configuration when it is
+    made, so the recognition options are set only while it is made.
+    """
+    if not _decoders.allphone_ready:
+        config = decoder.config
+        kept = {name: config[name] for name in ALLPHONE_OPTIONS}
+        for name, value in ALLPHONE_OPTIONS.items():
+            config[name] = value
+        try:
+            decoder.add_allphone_file(_ALLPHONE_SEARCH, pocketsphinx.get_model_path("en-us/en-us-phone.lm.bin"))
+        finally:
+            for name, value in kept.items():
+                config[name] = value
+        _decoders.allphone_ready = True
+    decoder.activate_search(_ALLPHONE_SEARCH)
 
 
 def initial_cepstral_mean() -> str:
     """The acoustic model's initial cepstral mean (where a fresh decoder starts)."""
-    _alignment_decoder()
+    _decoder()
     return _decoders.initial_mean
 
 
 def cepstral_mean() -> str:
-    """The alignment decoder's cepstral mean after its last utterance (a ``cmn`` to start from)."""
-    return _alignment_decoder().get_cmn(False)
+    """The decoder's cepstral mean after its last utterance (a ``cmn`` to start from)."""
+    return _decoder().get_cmn(False)
+
+
+def _reset_noise(decoder: pocketsphinx.Decoder) -> None:
+    # The front end's noise estimate otherwise carries over from the last
+    # utterance; start_stream() resets it (deprecated for streaming use only).
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        decoder.start_stream()
 
 
 def _decode(decoder: pocketsphinx.Decoder, pcm: bytes, cmn: str | None = None) -> None:
+    """One utterance; with ``cmn``, from that cepstral mean and a fresh noise estimate (a first pass)."""
     if cmn is not None:
         decoder.set_cmn(cmn)
+        _reset_noise(decoder)
     decoder.start_utt()
     decoder.process_raw(pcm, full_utt=True)
     decoder.end_utt()
 
 
-def recognize_phones(pcm: bytes, fresh: bool = False) -> list[Phone]:
+def recognize_phones(pcm: bytes, cmn: str | None = None) -> list[Phone]:
     """Phones of 16 kHz 16-bit mono PCM by allphone recognition (no transcript).
 
-    ``fresh`` decodes with a new decoder, so the result does not depend on
-    what this process decoded before (allphone search keeps more than the
-    cepstral mean from one utterance to the next).
+    Starts from cepstral mean ``cmn`` (default: the model's initial one) and
+    a fresh noise estimate, so the result depends on nothing decoded before
+    (it is what a new decoder gives).
     """
-    decoder = _new_allphone_decoder() if fresh else _allphone_decoder()
-    _decode(decoder, pcm)
+    decoder = _decoder()
+    _allphone(decoder)
+    _decode(decoder, pcm, initial_cepstral_mean() if cmn is None else cmn)
     logmath = decoder.get_logmath()
     phones = []
     for segment in decoder.seg():
@@ -167,7 +183,7 @@ def frame_scores(phones: Sequence[Phone], frames: int) -> np.ndarray:
 
 def ensure_pronunciations(words: Sequence[str]) -> None:
     """Add every word the dictionary lacks, with its G2P pronunciation."""
-    decoder = _alignment_decoder()
+    decoder = _decoder()
     for word in dict.fromkeys(words):
         if decoder.lookup_word(word) is None:
             phones = " ".join(p for p, _ in g2p.pronounce(word))
@@ -180,12 +196,13 @@ def count_prefix_words(pcm: bytes, words: Sequence[str], cmn: str | None = None)
 
     Decodes with a grammar that accepts any prefix of ``words`` (a chain with
     an exit after every word), so a piece cut from long audio takes just the
-    words it contains. Starts from cepstral mean ``cmn``.
+    words it contains. Starts from cepstral mean ``cmn`` (default: the
+    model's initial one).
     """
     if not words:
         return 0
-    decoder = _alignment_decoder()
-    grammar = pocketsphinx.FsgModel("prefix", decoder.get_logmath(), 1.0, len(words) + 2)
+    decoder = _decoder()
+    grammar = pocketsphinx.FsgModel(_PREFIX_SEARCH, decoder.get_logmath(), 1.0, len(words) + 2)
     final = len(words) + 1
     grammar.set_start_state(0)
     grammar.set_final_state(final)
@@ -193,9 +210,9 @@ def count_prefix_words(pcm: bytes, words: Sequence[str], cmn: str | None = None)
     for index, word in enumerate(words):
         grammar.trans_add(index, index + 1, 0, grammar.word_add(word))
         grammar.null_trans_add(index + 1, final, 0)
-    decoder.add_fsg("prefix", grammar)
-    decoder.activate_search("prefix")
-    _decode(decoder, pcm, cmn)
+    decoder.add_fsg(_PREFIX_SEARCH, grammar)
+    decoder.activate_search(_PREFIX_SEARCH)
+    _decode(decoder, pcm, initial_cepstral_mean() if cmn is None else cmn)
     hypothesis = decoder.hyp()
     if hypothesis is None:
         return 0
@@ -205,19 +222,25 @@ def count_prefix_words(pcm: bytes, words: Sequence[str], cmn: str | None = None)
 def align_phones(pcm: bytes, words: Sequence[str], cmn: str | None = None) -> list[Phone]:
     """Phone-level forced alignment of ``words`` to the audio, starting from cepstral mean ``cmn``.
 
-    Raises :class:`SpeechEngineError` when pocketsphinx finds no alignment.
+    ``cmn`` defaults to the model's initial mean. Raises
+    :class:`SpeechEngineError` when pocketsphinx finds no alignment.
     """
-    decoder = _alignment_decoder()
+    decoder = _decoder()
     try:
         decoder.set_align_text(" ".join(words))
-        _decode(decoder, pcm, cmn)
+        _decode(decoder, pcm, initial_cepstral_mean() if cmn is None else cmn)
         if decoder.hyp() is None:
             raise SpeechEngineError("pocketsphinx found no alignment")
-        decoder.set_alignment()
-        _decode(decoder, pcm)
-        alignment = decoder.get_alignment()
+        return _state_alignment(decoder, pcm, words)
     except RuntimeError as exc:
         raise SpeechEngineError(f"pocketsphinx alignment failed: {exc}") from exc
+
+
+def _state_alignment(decoder: pocketsphinx.Decoder, pcm: bytes, words: Sequence[str]) -> list[Phone]:
+    """Phones of the words in the decoder's last hypothesis, by the state-alignment pass over the same audio."""
+    decoder.set_alignment()
+    _decode(decoder, pcm)  # continues from the first pass's mean and noise estimate
+    alignment = decoder.get_alignment()
     if alignment is None:
         raise SpeechEngineError("pocketsphinx produced no phone alignment")
     phones: list[Phone] = []
