@@ -64,7 +64,7 @@ JAW = tuple(range(0, 17))
 FACE_VERTICES = 9409
 SKIN_VERTICES = 11248
 #: Landmark residual scale: pixels per unit of the image's height (a 512-pixel photo: about 1.5 px).
-LANDMARK_SIGMA = 0.003
+LANDMARK_SIGMA = 0.005
 #: Prior weight on the identity coefficients (their prior standard deviation is 1).
 PRIOR_WEIGHT = 1.0
 #: Field of view (vertical degrees) the fit starts from when none is given, and the spread of its prior (log).
@@ -87,7 +87,7 @@ SILHOUETTE_ROUNDS = 4
 #: The subject's own contrast against the background is read this many pixels inside its outline.
 EDGE_INSET = 3
 #: Weight of an outline residual against a landmark's.
-SILHOUETTE_WEIGHT = 1.0
+SILHOUETTE_WEIGHT = 5.0
 
 
 @dataclass(frozen=True)
@@ -565,7 +565,7 @@ def fit_photo(
                    ("left", "right"), ((30,), (8,)))]
     if profile_image is not None:
         views.append(_View(profile_image.shape[1], profile_image.shape[0], Outline.of(profile_image), None,
-                           (), ((19, 20, 21, 22, 23, 24), (8,))))
+                           ("left", "right"), ((), (8,))))
     fitter = _Fitter(identity, marks, use, views, count, fov, prior_weight)
     solution = fitter.solve()
     coefficients = fitter.coefficients(solution)
@@ -643,8 +643,12 @@ class _Fitter:
                 continue
             size = (view.width, view.height)
             projected = project(skin, rotation, translation, focal, size)
-            top = float(np.mean(project(all_marks[list(view.row_marks[0])], rotation, translation, focal, size)[:, 1]))
+            if view.row_marks[0]:
+                top = float(np.mean(project(all_marks[list(view.row_marks[0])], rotation, translation, focal, size)[:, 1]))
+            else:  # from the top of the head
+                top = view.outline.rows[0] + SILHOUETTE_STEP * view.height
             bottom = float(np.mean(project(all_marks[list(view.row_marks[1])], rotation, translation, focal, size)[:, 1]))
+            top, bottom = max(top, 0.0), min(bottom, float(view.height))
             rows = np.arange(top, bottom, SILHOUETTE_STEP * view.height)
             for side in view.sides:
                 kept, edges, weights = outline_crossings(projected, self.edges, side, rows)
@@ -729,15 +733,13 @@ class _Fitter:
             trial = x.copy()
             trial[6 * number : 6 * number + 3] = axis_angle(rotation)
             trial[6 * number + 3 : 6 * number + 6] = translation * np.array([1.0, 1.0, self.focal0 / focal])
-            view.sides = ("right",) if turn > 0 else ("left",)
             free = np.arange(6 * number, 6 * number + 6)
             for _ in range(2):
                 self.choose(trial)
                 trial = self._least_squares(trial, free)
             cost = float(np.sum(self.residuals(trial) ** 2))
             if best is None or cost < best[0]:
-                best = (cost, trial, view.sides)
-        view.sides = best[2]
+                best = (cost, trial)
         return best[1]
 
     def report(self, x: np.ndarray) -> dict[str, float]:
