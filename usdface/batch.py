@@ -20,8 +20,8 @@ that had not finished. A failing row is reported and the others go on.
 Rows run in worker processes (:class:`~concurrent.futures.ProcessPoolExecutor`)
 whose initializer loads the speech decoder once, so it stays warm between
 rows; a Dask scheduler address runs them on a cluster instead (each worker
-warms itself on its first row). The built-in face is written once into
-``<out>/faces/`` and shared by the shots that use it. Each finished row is
+warms itself on its first row). The built-in face is put once into
+``<out>/faces/`` (linked from the user cache) and shared by the shots that use it. Each finished row is
 reported to a callback (the CLI's progress bar and ``--jsonl`` lines), and
 ``<out>/batch_summary.csv`` lists every row's outcome.
 """
@@ -235,17 +235,14 @@ def run_row(row: BatchRow, shared_face: str | None = None) -> RowResult:
 
 
 def _shared_builtin_face(out: Path, rows: Sequence[BatchRow]) -> str | None:
-    """Write the built-in face once for every row that uses it; its path."""
+    """Put the built-in face (linked from the cache, so it is current) where every row that uses it finds it; its path."""
     from .pipeline import BUILTIN
 
     if not any(dict(r.options).get("face", BUILTIN) == BUILTIN for r in rows):
         return None
-    from .face import builtin_face, write_face_asset
+    from .face.builtin_asset import place_builtin_face
 
-    path = out / FACES / "builtin.usdc"
-    if not path.is_file():
-        write_face_asset(builtin_face(0), path)
-    return str(path.resolve())
+    return str(place_builtin_face(0, out / FACES / "builtin.usdc").resolve())
 
 
 def run_batch(

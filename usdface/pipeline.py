@@ -9,21 +9,22 @@ still exists (and reports the others as orphans).
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
+import tomllib
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import InputFileError, OptionError
-from .expressions import generate_blinks, generate_brow_raises
-from .interpolation import interpolators
 from .progress import stage
 from .textfile import existing_file
-from .track import PhonemeTrack
-from .usd.bake import bake
-from .usd.shot import SUPPORTED_FPS, ShotPaths, inspect_face_asset, prepare_folder, write_shot_layers
-from .usd.track_prims import TrackInfo, write_track_layer
-from .visemes import markers_from_phonemes, resolve_reduction, viseme_sets
+
+if TYPE_CHECKING:
+    from .track import PhonemeTrack
+    from .usd.shot import ShotPaths
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +46,10 @@ class ShotOptions:
     level_articulation: bool = True
 
     def __post_init__(self) -> None:
+        from .interpolation import interpolators
+        from .usd.shot import SUPPORTED_FPS
+        from .visemes import viseme_sets
+
         if self.fps not in SUPPORTED_FPS:
             raise OptionError(f"fps must be one of {', '.join(map(str, SUPPORTED_FPS))}; got {self.fps}")
         if self.reduction not in (1, 2, 3, 4):
@@ -72,9 +77,7 @@ def parse_face(face: str | os.PathLike[str]) -> int | Path:
     """
     name = str(face)
     if name == BUILTIN or name.startswith(f"{BUILTIN}:"):
-        from .face.builtin import builtin_variants
-
-        count = len(builtin_variants())
+        count = builtin_variant_count()
         variant = name.partition(":")[2] if ":" in name else "0"
         if not (variant.isascii() and variant.isdigit()) or int(variant) >= count:
             raise OptionError(f"face {name!r}: the built-in variant must be one of {', '.join(map(str, range(count)))}")
@@ -83,6 +86,17 @@ def parse_face(face: str | os.PathLike[str]) -> int | Path:
     if existing_file(name) is None:
         raise InputFileError(f"face asset {name[:200]} does not exist (use 'builtin', 'builtin:N' or a .usd/.usda/.usdc file)")
     return path
+
+
+@functools.cache
+def builtin_variant_count() -> int:
+    """How many built-in face variants there are (:func:`usdface.face.builtin_variants`).
+
+    Read from the variant table itself, so checking a ``--face`` value while
+    the command line is parsed does not import the face package.
+    """
+    table = resources.files("usdface") / "face" / "data" / "builtin_variants.toml"
+    return len(tomllib.loads(table.read_text(encoding="utf-8"))["variants"])
 
 
 def face_asset(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
@@ -96,7 +110,13 @@ def face_asset(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
 
 
 def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audio: Path) -> Path:
-    """Author the shot in ``paths`` (see :func:`prepare_folder`) from a phoneme track and its audio."""
+    """Author the shot in ``paths`` (see :func:`~usdface.usd.shot.prepare_folder`) from a phoneme track and its audio."""
+    from .expressions import generate_blinks, generate_brow_raises
+    from .usd.bake import bake
+    from .usd.shot import inspect_face_asset, write_shot_layers
+    from .usd.track_prims import TrackInfo, write_track_layer
+    from .visemes import markers_from_phonemes, resolve_reduction
+
     face = inspect_face_asset(face_asset(paths, options.face))
     viseme_set = resolve_reduction(options.visemes or "fd16", options.reduction).viseme_set
     markers = markers_from_phonemes(track, viseme_set=viseme_set, reduction=options.reduction)
@@ -134,6 +154,7 @@ def speak(
 ) -> Path:
     """Synthesise ``text`` and author its shot in ``out_dir``; returns ``shot.usda``."""
     from .speech import synthesize
+    from .usd.shot import prepare_folder
 
     options = options or ShotOptions()
     paths = prepare_folder(out_dir)
@@ -150,6 +171,7 @@ def sync(
 ) -> Path:
     """Time recorded dialogue (aligned to ``transcript`` if given) and author its shot."""
     from .speech import phonemes_for_audio
+    from .usd.shot import prepare_folder
 
     options = options or ShotOptions()
     audio = Path(audio)

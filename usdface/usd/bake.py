@@ -203,8 +203,9 @@ def bake(shot: str | os.PathLike[str]) -> BakeResult:
     """Re-bake ``anim.usdc`` of a shot from its composed track."""
     paths = ShotPaths.of(shot)
     stage = open_shot(paths.shot)
-    for orphan in read_track(stage, generated_layer=str(paths.track.resolve())).orphans:
+    composed = read_track(stage, generated_layer=str(paths.track.resolve()))
+    for orphan in composed.orphans:
         log.warning("orphaned edit %s in %s: its marker is no longer generated (kept)", orphan.path, ", ".join(orphan.layers))
-    result = bake_stage(stage, paths)
+    result = bake_stage(stage, paths, composed)
     write_bake(result)
     return result
