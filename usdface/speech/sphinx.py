@@ -20,9 +20,12 @@ long audio be decoded in parallel.
 
 from __future__ import annotations
 
+import functools
 import logging
 import multiprocessing
+import os
 import re
+import tempfile
 import threading
 import warnings
 from collections.abc import Iterator, Sequence
@@ -94,14 +97,65 @@ _ALLPHONE_SEARCH = "allphone"
 _PREFIX_SEARCH = "prefix"
 
 
-def _decoder() -> pocketsphinx.Decoder:
-    """This thread's decoder: one acoustic model and dictionary for alignment and recognition."""
+def _decoder(words: Sequence[str] = ()) -> pocketsphinx.Decoder:
+    """This thread's decoder: one acoustic model for alignment and recognition.
+
+    Its dictionary holds only the words asked for (``words`` when it is made,
+    then those :func:`ensure_pronunciations` adds): loading the whole
+    pronouncing dictionary would cost most of the decoder's start.
+    """
     if _decoders.decoder is None:
-        decoder = pocketsphinx.Decoder(lm=None, loglevel="FATAL", **ALIGNMENT_OPTIONS)
+        with tempfile.TemporaryDirectory(prefix="usdface-dict-") as folder:
+            path = os.path.join(folder, "words.dict")
+            with open(path, "wb") as handle:
+                handle.write(b"".join(line + b"\n" for word in dict.fromkeys(words) for line in _dictionary_lines(word)))
+            decoder = pocketsphinx.Decoder(lm=None, dict=path, loglevel="FATAL", **ALIGNMENT_OPTIONS)
         _decoders.initial_mean = decoder.get_cmn(False)
         _decoders.decoder = decoder
         _decoders.allphone_ready = False
     return _decoders.decoder
+
+
+@functools.cache
+def _dictionary() -> bytes:
+    with open(pocketsphinx.get_model_path("en-us/cmudict-en-us.dict"), "rb") as handle:
+        return handle.read()
+
+
+def _head(text: bytes, start: int) -> tuple[bytes, int]:
+    """The word (without its ``(n)`` alternate mark) of the dictionary line at ``start``, and where the line ends."""
+    end = text.find(b"\n", start)
+    end = len(text) if end < 0 else end
+    space = text.find(b" ", start, end)
+    head = text[start: end if space < 0 else space]
+    if head.endswith(b")") and b"(" in head:
+        head = head[: head.rindex(b"(")]
+    return head, end
+
+
+def _dictionary_lines(word: str) -> list[bytes]:
+    """The pronouncing dictionary's lines for ``word`` (its alternates too), by binary search.
+
+    The dictionary lists words in sorted order, each word's alternates after it.
+    """
+    text, key = _dictionary(), word.encode("utf-8")
+    lo, hi = 0, len(text)  # lines starting before lo sort before key; lines from hi on do not
+    while lo < hi:
+        middle = text.rfind(b"\n", 0, (lo + hi) // 2) + 1
+        middle = max(middle, lo)
+        head, end = _head(text, middle)
+        if head < key:
+            lo = end + 1
+        else:
+            hi = middle
+    lines = []
+    while lo < len(text):
+        head, end = _head(text, lo)
+        if head != key:
+            break
+        lines.append(text[lo:end].rstrip(b"\r"))
+        lo = end + 1
+    return lines
 
 
 def _allphone(decoder: pocketsphinx.Decoder) -> None:
@@ -182,13 +236,18 @@ def frame_scores(phones: Sequence[Phone], frames: int) -> np.ndarray:
 
 
 def ensure_pronunciations(words: Sequence[str]) -> None:
-    """Add every word the dictionary lacks, with its G2P pronunciation."""
-    decoder = _decoder()
-    for word in dict.fromkeys(words):
-        if decoder.lookup_word(word) is None:
+    """Give the decoder every word: the pronouncing dictionary's pronunciations, else a G2P one."""
+    decoder = _decoder(words)
+    missing = [w for w in dict.fromkeys(words) if decoder.lookup_word(w) is None]
+    for index, word in enumerate(missing):
+        entries = [line.decode("utf-8").split(None, 1) for line in _dictionary_lines(word)]
+        if not entries:
             phones = " ".join(p for p, _ in g2p.pronounce(word))
             log.info("adding %r to the alignment dictionary as %s", word, phones)
-            decoder.add_word(word, phones, True)
+            entries = [[word, phones]]
+        for number, (name, phones) in enumerate(entries):
+            # searches made before now learn of new words only on update; do it once, last
+            decoder.add_word(name, phones, index == len(missing) - 1 and number == len(entries) - 1)
 
 
 def count_prefix_words(pcm: bytes, words: Sequence[str], cmn: str | None = None) -> int:
