@@ -65,8 +65,9 @@ FACE_VERTICES = 9409
 SKIN_VERTICES = 11248
 #: Landmark residual scale: pixels per unit of the image's height (a 512-pixel photo: about 1.5 px).
 LANDMARK_SIGMA = 0.005
-#: Prior weight on the identity coefficients (their prior standard deviation is 1).
+#: Prior weight on the identity coefficients (their prior standard deviation is 1): front only, and with a profile.
 PRIOR_WEIGHT = 1.0
+PRIOR_WEIGHT_PROFILE = 0.3
 #: Field of view (vertical degrees) the fit starts from when none is given, and the spread of its prior (log).
 FOV_GUESS = 30.0
 FOV_LOG_SPREAD = 0.5
@@ -86,6 +87,8 @@ SILHOUETTE_STEP = 0.006
 SILHOUETTE_ROUNDS = 4
 #: The subject's own contrast against the background is read this many pixels inside its outline.
 EDGE_INSET = 3
+#: ``outline`` choices: the landmarks whose rows the front outline is matched from, down to the chin (empty: the top of the head).
+OUTLINES: dict[str, tuple[int, ...]] = {"head": (), "face": (19, 24), "none": ()}
 #: Weight of an outline residual against a landmark's.
 SILHOUETTE_WEIGHT = 5.0
 
@@ -530,9 +533,9 @@ def fit_photo(
     model: str = "ict",
     ict_dir: str | os.PathLike[str] | None = None,
     fov: float | None = None,
-    prior_weight: float = PRIOR_WEIGHT,
+    prior_weight: float | None = None,
     modes: int | None = None,
-    silhouette: bool = True,
+    outline: str = "head",
     visemes: str = "arkit",
 ) -> FitResult:
     """Fit the ICT-FaceKit identity model to a front photograph (and a profile); see the module docstring.
@@ -540,16 +543,25 @@ def fit_photo(
     ``front``/``profile``: image files or (h, w, 3) RGB arrays; the two
     are taken with the same camera (focal length). ``fov``: its vertical
     field of view in degrees when known (default: estimated).
-    ``prior_weight`` scales the Tikhonov term on the coefficients;
-    ``modes`` limits how many identity modes are fitted; ``silhouette``:
-    use the front photograph's outline (cheeks and jaw) too. ``visemes`` as
-    for :func:`usdface.face.import_ict`.
+    ``prior_weight`` scales the Tikhonov term on the coefficients (default:
+    :data:`PRIOR_WEIGHT`, :data:`PRIOR_WEIGHT_PROFILE` with a profile);
+    ``modes`` limits how many identity modes are fitted. ``outline``: how
+    much of the front photograph's outline is matched: ``"head"`` from the
+    top of the head to the chin, ``"face"`` from the brows (for hair that
+    hides the head's shape), ``"none"``. ``visemes`` as for
+    :func:`usdface.face.import_ict`.
     """
     from .detect import _dlib_models
 
     started = time.perf_counter()
     if model not in MODELS:
         raise FaceModelError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
+    if outline not in OUTLINES:
+        raise FaceModelError(f"outline must be one of {', '.join(OUTLINES)}, got {outline!r}")
+    if fov is not None and not 1.0 <= fov <= 150.0:
+        raise FaceModelError(f"the field of view must be 1-150 degrees, got {fov}")
+    if prior_weight is None:
+        prior_weight = PRIOR_WEIGHT if profile is None else PRIOR_WEIGHT_PROFILE
     front_image = _as_image(front)
     profile_image = _as_image(profile) if profile is not None else None
     directory = find_ict_dir(ict_dir)
@@ -561,8 +573,8 @@ def fit_photo(
     pixels = _detect_or_fail(front_image, "the front photograph") + 0.5
     use = np.array([k for k in INNER if marks.valid[k]])
     height, width = front_image.shape[:2]
-    views = [_View(width, height, Outline.of(front_image) if silhouette else None, pixels[use],
-                   ("left", "right"), ((30,), (8,)))]
+    views = [_View(width, height, Outline.of(front_image) if outline != "none" else None, pixels[use],
+                   ("left", "right"), (OUTLINES[outline], (8,)))]
     if profile_image is not None:
         views.append(_View(profile_image.shape[1], profile_image.shape[0], Outline.of(profile_image), None,
                            ("left", "right"), ((), (8,))))
@@ -688,28 +700,23 @@ class _Fitter:
         return result
 
     def solve(self) -> np.ndarray:
+        """Landmarks alone (front camera and c) from a scaled-orthographic start, then each profile's camera, then everything with the outlines."""
         front = self.views[0]
-        size = (front.width, front.height)
-        rotation, translation = _orthographic_start(self.marks.base[self.use], front.landmarks, self.focal0, size)
-        poses = [np.concatenate([axis_angle(rotation), translation])]
-        for view in self.views[1:]:
-            poses.append(np.zeros(6))  # set by _start_profile
-        x = np.concatenate([*poses, [0.0], np.zeros(self.count)])
-        # The front camera and the head from the landmarks alone, then with the outline.
-        front_outline, front.outline = front.outline, None
-        front_only = self.views
-        self.views = [front]
-        x[: 6] = x[:6]
-        sub = np.concatenate([np.arange(6), np.arange(6 * len(front_only), x.size)])
-        short = self._least_squares(x[sub])
-        x[sub] = short
-        self.views = front_only
-        front.outline = front_outline
-        for number, view in enumerate(self.views[1:], start=1):
+        rotation, translation = _orthographic_start(self.marks.base[self.use], front.landmarks, self.focal0, (front.width, front.height))
+        x = np.concatenate([axis_angle(rotation), translation, np.zeros(6 * (len(self.views) - 1)), [0.0], np.zeros(self.count)])
+        views, outline = self.views, front.outline
+        self.views, front.outline = [front], None
+        try:
+            landmarks_only = np.concatenate([np.arange(6), np.arange(6 * len(views), x.size)])
+            x[landmarks_only] = self._least_squares(x[landmarks_only])
+        finally:
+            self.views, front.outline = views, outline
+        for number in range(1, len(self.views)):
             x = self._start_profile(x, number)
-        for _ in range(SILHOUETTE_ROUNDS if any(view.outline is not None for view in self.views) else 0):
-            self.choose(x)
-            x = self._least_squares(x)
+        if any(view.outline is not None for view in self.views):
+            for _ in range(SILHOUETTE_ROUNDS):
+                self.choose(x)
+                x = self._least_squares(x)
         return x
 
     def _start_profile(self, x: np.ndarray, number: int) -> np.ndarray:
@@ -757,6 +764,6 @@ class _Fitter:
             for side, chosen in view.chosen.items():
                 projected = self._crossings(chosen, coefficients, rotation, translation, focal, size)
                 gaps.append(projected[:, 0] - view.outline.at(side, projected[:, 1]))
-            if gaps:
+            if gaps and np.concatenate(gaps).size:
                 report[f"{name}_outline"] = float(np.sqrt(np.nanmean(np.concatenate(gaps) ** 2)))
         return report
