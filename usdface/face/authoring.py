@@ -20,14 +20,18 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
+from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..usd.layers import save_layer
 from .names import LANDMARK_PREFIX, PART_ATTRIBUTE, REGION_PREFIX
 from .model import FaceModel, FacePart, FaceTarget, triangulate, vertex_normals
 from .transfer import scale_targets
+
+if TYPE_CHECKING:  # imported where materials are authored: it loads USD's shader registry
+    from pxr import UsdShade
 
 log = logging.getLogger(__name__)
 
@@ -196,6 +200,8 @@ def card_alpha(points: np.ndarray, triangles: np.ndarray, skin: np.ndarray) -> n
 def _author_mesh(
     stage: Usd.Stage, root_path: Sdf.Path, piece: _MeshPiece, skeleton: UsdSkel.Skeleton, looks_path: Sdf.Path, alpha: np.ndarray | None = None
 ) -> UsdGeom.Mesh:
+    from pxr import UsdShade
+
     part = piece.part
     mesh = UsdGeom.Mesh.Define(stage, root_path.AppendChild(part.name))
     mesh.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(piece.points.astype(np.float32)))
@@ -236,6 +242,8 @@ def _author_mesh(
 
 def _author_material(stage: Usd.Stage, looks_path: Sdf.Path, part: FacePart, card: bool = False) -> UsdShade.Material:
     """The part's UsdPreviewSurface; a card's opacity is read from its ``displayOpacity`` primvar."""
+    from pxr import UsdShade
+
     material = UsdShade.Material.Define(stage, looks_path.AppendChild(f"{part.name}Look"))
     shader = UsdShade.Shader.Define(stage, material.GetPath().AppendChild("Surface"))
     shader.CreateIdAttr("UsdPreviewSurface")

@@ -17,18 +17,21 @@ import tomllib
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import FaceModelError
-from . import builtin_geometry, builtin_targets, model, transfer
-from .builtin_geometry import HeadSpec, head_spec, smoothstep
 from .cache import load_entry, store_entry
 from .model import FaceModel
 from .storage import model_from_arrays, model_to_arrays
 from .transfer import specialise
 
-_SOURCES = (builtin_geometry, builtin_targets, model, transfer)
+if TYPE_CHECKING:
+    from .builtin_geometry import HeadSpec
+
+#: The modules (in this package) the generic head is generated from, besides this one.
+_SOURCES = ("builtin_geometry.py", "builtin_targets.py", "model.py", "transfer.py")
 _DATA_FILES = ("builtin_head.toml", "builtin_targets.toml")
 
 
@@ -47,8 +50,11 @@ def generic_builtin_face(use_cache: bool = True) -> FaceModel:
         cached = load_entry(key)
         if cached is not None:
             return model_from_arrays(cached)
-    geometry = builtin_geometry.head_geometry()
-    face = geometry.model.with_changes(targets=builtin_targets.builtin_targets(geometry))
+    from .builtin_geometry import head_geometry
+    from .builtin_targets import builtin_targets
+
+    geometry = head_geometry()
+    face = geometry.model.with_changes(targets=builtin_targets(geometry))
     if use_cache:
         store_entry(key, model_to_arrays(face))
     return face
@@ -57,8 +63,9 @@ def generic_builtin_face(use_cache: bool = True) -> FaceModel:
 def _cache_key() -> str:
     """Changes whenever the code or data the head is generated from changes."""
     digest = hashlib.sha1()
-    for source in (*(module.__file__ for module in _SOURCES), __file__):
-        digest.update(Path(source).read_bytes())
+    here = Path(__file__)
+    for source in (*(here.with_name(name) for name in _SOURCES), here):
+        digest.update(source.read_bytes())
     for name in _DATA_FILES:
         digest.update((resources.files("usdface.face") / "data" / name).read_bytes())
     return f"builtin-{digest.hexdigest()[:20]}"
@@ -79,7 +86,12 @@ def builtin_face(variant: int = 0, modifier: float = 1.0) -> FaceModel:
     entry = variants[variant]
     if variant == 0 and modifier == 1.0:
         return generic
-    points = generic.points if variant == 0 else warp_head(head_spec(), generic, entry)
+    if variant == 0:
+        points = generic.points
+    else:
+        from .builtin_geometry import head_spec
+
+        points = warp_head(head_spec(), generic, entry)
     name = "usdface_builtin_generic" if variant == 0 else f"usdface_builtin_{entry['name']}"
     face = specialise(generic, points, modifier=modifier, name=name)
     return face.with_changes(metadata={**face.metadata, "variant": str(variant), "variantName": str(entry["name"])})
@@ -87,6 +99,8 @@ def builtin_face(variant: int = 0, modifier: float = 1.0) -> FaceModel:
 
 def warp_head(spec: HeadSpec, generic: FaceModel, entry: Mapping[str, float | str]) -> np.ndarray:
     """The generic neutral reshaped by one variant entry; eyeballs move rigidly with their centres."""
+    from .builtin_geometry import smoothstep
+
     points = generic.points
 
     def setting(key: str, default: float) -> float:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import OutputError
-from ..fileio import atomic_path, atomic_write_text
+from ..fileio import atomic_path, atomic_write_text, remove_stale_temporaries
 
 log = logging.getLogger(__name__)
 
@@ -109,6 +109,7 @@ def store_file(key: str, suffix: str, write: Callable[[Path], object]) -> Path |
     makes the next reader store the entry again.
     """
     path = cache_dir() / f"{key}{suffix}"
+    remove_stale_temporaries(path.parent)  # left by a writer that was killed
     try:
         with atomic_path(path) as temporary:
             write(temporary)
