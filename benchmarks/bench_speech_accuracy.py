@@ -1,12 +1,30 @@
-"""Speech front end accuracy: pocketsphinx alignment boundaries vs flite/espeak ground truth, raw and bias-corrected; allphone phone error rate; transcript-match scores.
+"""Speech front end accuracy: pocketsphinx alignment boundaries vs flite/espeak ground truth, raw and bias-corrected, per held-out voice; allphone phone error rate; transcript-match scores.
 
 Ground truth is the TTS engines' own phone timing. The per-class start
 corrections and the match threshold are fitted on one half of the sentences
 (Harvard lists 1, 3, 5) and reported on the other (lists 2, 4), so the
 "corrected" numbers are held out. The match threshold also sees espeak-ng
 speech: the sentences one by one and joined by short pauses into long clips
-(sampled by the match test as :func:`usdface.speech.align.align_audio` does). Run with ``--write-calibration`` to store
-the fitted values in ``usdface/speech/data/alignment.toml``:
+(sampled by the match test as :func:`usdface.speech.align.align_audio` does).
+
+The leave-one-voice-out rows hold out a voice as well: for each of
+LOVO_VOICES (flite and espeak-ng voices and variants) every calibrated
+parameter (the start correction, the acoustic boundary refinement of
+:mod:`usdface.speech.refine`) is fitted on the other voices' lists 1, 3, 5
+and measured on the held-out voice's lists 2, 4: % of phone starts within
+20 / 50 ms, the same for starts other than stops and affricates (espeak-ng
+starts those at the release, flite at the closure; their fits use flite
+only), and closed recall (frames at 100 fps where the truth's Madsen-4
+viseme is ``closed`` and ours is too, over the truth's closed frames), raw,
+with the calibration file's correction, refitted, and refitted + refined.
+Those takes (audio, truth, raw alignment) are cached under
+``benchmarks/.cache/speech_accuracy/``.
+
+Run with ``--write-calibration`` to store the fitted values in
+``usdface/speech/data/alignment.toml`` (the alignment start correction fitted
+on every leave-one-voice-out voice) and ``refine.toml``, or with
+``--write-refinement`` to store only those two and leave the match test's
+values alone:
 
     .venv/bin/python -m benchmarks.bench_speech_accuracy --write-calibration
 """
@@ -15,23 +33,27 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import hashlib
+import json
 import sys
 import tempfile
 from collections import defaultdict
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
 from usdface import phonemes
-from usdface.speech import synthesize
+from usdface.errors import UsdFaceError
+from usdface.speech import refine, sphinx, synthesize
 from usdface.speech import text as text_module
 from usdface.speech.align import scaled_gap, score_gap, transcript_match_sums
 from usdface.speech.audio import load_audio
 from usdface.speech.calibration import DATA_FILE, StartModel, corrected_times
 from usdface.speech.sphinx import align_phones, ensure_pronunciations, recognize_phones
-from usdface.track import SILENCE, PhonemeTrack
+from usdface.track import SILENCE, PhonemeSegment, PhonemeTrack
+from usdface.visemes import viseme_set
 
 from .harness import Row
 
@@ -352,21 +374,330 @@ def _separation(right: list[Sums], wrong: list[Sums], power: float) -> float:
     return max(wrong_scores) / min(right_scores) if wrong_scores and min(right_scores) < 0 else float("inf")
 
 
+# ---------------------------------------------------------------------------
+# Leave one voice out: every calibrated parameter is fitted on all the voices
+# but one (their lists 1, 3, 5) and measured on the one left out (lists 2, 4).
+
+CACHE = Path(__file__).resolve().parent / ".cache" / "speech_accuracy"
+LOVO_VOICES = (
+    ("flite", "slt"), ("flite", "awb"), ("flite", "rms"), ("flite", "kal16"),
+    ("espeak-ng", "en-us"), ("espeak-ng", "en-gb"), ("espeak-ng", "en-us+m3"), ("espeak-ng", "en-us+f2"),
+    ("espeak-ng", "en-gb-x-rp+m1"), ("espeak-ng", "en-us-nyc+f4"),
+)
+QUICK_VOICES = (("flite", "slt"), ("flite", "awb"), ("espeak-ng", "en-us"))
+# espeak-ng starts a stop or affricate at its release (the closure's silence
+# ends the phone before), flite at its closure, as phonetic labelling does and
+# as the lips need (P B M close at the closure). Starts of these classes are
+# fitted on the engines named here only; every engine is measured.
+STOP_CLASSES = ("plosive", "affricate")
+STOP_TRUTH_ENGINES = ("flite",)
+# The refinement's search: detectors x context x search radius x penalty.
+REFINE_CONTEXTS_S = (0.005, 0.01, 0.02)
+REFINE_SEARCHES_S = (0.01, 0.02, 0.03)
+REFINE_PENALTIES = (0.0, 0.5, 1.0, 2.0, 4.0)
+REFINE_MIN_PAIR = 80  # boundaries a class pair needs for its own model (else its second class's)
+# A model is kept when it gains on every training voice's boundaries at least
+# this much on average (the mean gain per voice, minus REFINE_SPREAD times their spread).
+REFINE_SELECTION = "mean"
+REFINE_SPREAD = 1.0
+CLOSED = viseme_set("madsen4")
+CLOSED_FPS = 100
+
+
+@dataclass(eq=False)
+class Take:
+    """One sentence spoken by one voice: the engine's phone times and the raw forced alignment."""
+
+    engine: str
+    voice: str
+    sentence: str
+    train: bool
+    truth: PhonemeTrack
+    phones: list[sphinx.Phone]
+    wav: Path
+
+    @property
+    def speaker(self) -> str:
+        return f"{self.engine} {self.voice}"
+
+    def samples(self) -> tuple[np.ndarray, int]:
+        audio = load_audio(self.wav)
+        return audio.samples, audio.sample_rate
+
+
+def _take(engine: str, voice: str, sentence: str, train: bool) -> Take | None:
+    """A take from the cache, synthesised and aligned (from the model's initial cepstral mean, as align_audio does) when absent.
+
+    None when pocketsphinx finds no alignment.
+    """
+    key = hashlib.sha1(f"{engine}|{voice}|{sentence}|{sphinx.version()}".encode()).hexdigest()[:16]
+    folder = CACHE / f"{engine}-{voice}"
+    folder.mkdir(parents=True, exist_ok=True)
+    wav, meta = folder / f"{key}.wav", folder / f"{key}.json"
+    if meta.is_file() and wav.is_file():
+        data = json.loads(meta.read_text())
+    else:
+        truth = synthesize(sentence, wav, engine=engine, voice=voice)
+        words = text_module.words(sentence)
+        ensure_pronunciations(words)
+        try:
+            phones = [asdict(p) for p in align_phones(load_audio(wav).pcm16(), words, sphinx.initial_cepstral_mean())]
+        except UsdFaceError:
+            phones = None
+        data = {"truth": truth.to_json(None), "phones": phones}
+        meta.write_text(json.dumps(data))
+    if not data["phones"]:
+        return None
+    return Take(engine, voice, sentence, train, PhonemeTrack.from_json(data["truth"]),
+                [sphinx.Phone(**p) for p in data["phones"]], wav)
+
+
+def _takes(quick: bool) -> tuple[list[Take], int]:
+    """The takes of every voice (train: lists 1, 3, 5; test: 2, 4) and how many failed to align."""
+    voices = QUICK_VOICES if quick else LOVO_VOICES
+    train, test = (TRAIN[:6], TEST[:6]) if quick else (TRAIN, TEST)
+    takes, failed = [], 0
+    for engine, voice in voices:
+        for sentences, is_train in ((train, True), (test, False)):
+            for sentence in sentences:
+                take = _take(engine, voice, sentence, is_train)
+                failed += take is None
+                if take is not None:
+                    takes.append(take)
+    return takes, failed
+
+
+def _matched(take: Take) -> list[tuple[int, float]]:
+    """(phone index, true start) of every aligned phone matched by name to the truth (first phone and zero starts left out)."""
+    true = [(s.phoneme, s.start) for s in take.truth.segments]
+    matcher = difflib.SequenceMatcher(None, [p.phoneme for p in take.phones], [p for p, _ in true], autojunk=False)
+    found = []
+    for block in matcher.get_matching_blocks():
+        for k in range(block.size):
+            index, true_start = block.a + k, true[block.b + k][1]
+            if true_start > 0 and index > 0:
+                found.append((index, true_start))
+    return found
+
+
+def _fitted_pairs(take: Take) -> list[tuple[int, float]]:
+    """The matched starts a fit may use (see STOP_TRUTH_ENGINES)."""
+    if take.engine in STOP_TRUTH_ENGINES:
+        return _matched(take)
+    return [(i, t) for i, t in _matched(take) if phonemes.phoneme_class(take.phones[i].phoneme).value not in STOP_CLASSES]
+
+
+def _segments(take: Take, models: dict | None) -> list[PhonemeSegment]:
+    """The take's phones as segments with the start correction ``models`` (None: the calibration file's; {}: raw)."""
+    times = corrected_times(take.phones, "alignment", models=models)
+    return [PhonemeSegment(p.phoneme, start, end) for p, (start, end) in zip(take.phones, times)]
+
+
+def _closed(segments, times: np.ndarray) -> np.ndarray:
+    """Whether the lips are closed (Madsen-4 ``closed``) at each of ``times``."""
+    starts = np.array([s.start for s in segments])
+    index = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(segments) - 1)
+    closed = np.array([CLOSED.phoneme_to_viseme.get(s.phoneme) == CLOSED.closed for s in segments])
+    ends = np.array([s.end for s in segments])
+    return closed[index] & (times < ends[index])
+
+
+def _summary(takes: list[Take], segments: dict[int, list[PhonemeSegment]]) -> dict[str, float]:
+    """Within 20 / 50 ms (all matched starts, and those not of stops), closed recall at 100 fps, boundaries."""
+    errors, classes, truth_closed, hits = [], [], 0, 0
+    for take in takes:
+        ours = segments[id(take)]
+        for index, true_start in _matched(take):
+            errors.append(ours[index].start - true_start)
+            classes.append(phonemes.phoneme_class(take.phones[index].phoneme).value)
+        times = (np.arange(int(take.truth.duration * CLOSED_FPS)) + 0.5) / CLOSED_FPS
+        truth = _closed(take.truth.segments, times)
+        truth_closed += int(truth.sum())
+        hits += int((truth & _closed(ours, times)).sum())
+    error = np.abs(np.array(errors))
+    other = error[[c not in STOP_CLASSES for c in classes]]
+    return {"within20_pct": float((error < 0.02).mean() * 100), "within50_pct": float((error < 0.05).mean() * 100),
+            "closed_recall_pct": 100.0 * hits / max(truth_closed, 1), "nonstop_within20_pct": float((other < 0.02).mean() * 100),
+            "boundaries": float(error.size)}
+
+
+def fit_start_models(takes: list[Take]) -> dict[str, StartModel]:
+    """Per class, the least-squares linear start model (refitted without the boundaries it misses by 50 ms)."""
+    samples: dict[str, list[tuple[tuple, float]]] = defaultdict(list)
+    for take in takes:
+        for index, true_start in _fitted_pairs(take):
+            phone = take.phones[index]
+            samples[phonemes.phoneme_class(phone.phoneme).value].append(
+                (StartModel.features(take.phones[index - 1], phone), phone.start * sphinx.FRAME_S - true_start))
+    models = {}
+    for phone_class in CLASSES:
+        rows = samples.get(phone_class, [])
+        if len(rows) < 5:
+            models[phone_class] = StartModel()
+            continue
+        target = -np.array([e for _, e in rows])
+        if len(rows) < 30:
+            models[phone_class] = StartModel(round(float(np.median(target)), 4))
+            continue
+        design = np.array([(1.0, *f) for f, _ in rows])
+        weights = np.linalg.lstsq(design, target, rcond=None)[0]
+        keep = np.abs(design @ weights - target) < 0.05
+        weights = np.linalg.lstsq(design[keep], target[keep], rcond=None)[0]
+        models[phone_class] = StartModel(*(round(float(w), 5) for w in weights))
+    return models
+
+
+@dataclass
+class _Boundaries:
+    """The training boundaries of one model key, with every detector's curve at the candidate hops."""
+
+    speaker: list[str]
+    engine: list[str]
+    start: list[float]
+    low: list[float]
+    high: list[float]
+    truth: list[float]
+    candidates: list[np.ndarray]
+    valid: list[np.ndarray]
+    curves: list[dict[tuple[str, float], np.ndarray]]
+
+
+def _boundary_table(takes: list[Take], start_models: dict, features: dict[int, refine.Features]) -> dict[str, _Boundaries]:
+    radius = int(round(refine.MAX_SHIFT_S / refine.HOP_S))
+    table: dict[str, _Boundaries] = {}
+    for take in takes:
+        segments = _segments(take, start_models)
+        truth = dict(_fitted_pairs(take))
+        feats = features[id(take)]
+        curves = {(d, c): refine.detector_curve(feats, d, c) for d in refine.DETECTORS[1:] for c in REFINE_CONTEXTS_S}
+        for index in refine.boundaries(segments):
+            if index not in truth:
+                continue
+            start = segments[index].start
+            low, high = refine._limits(segments, index)
+            hops = np.arange(int(round(start / refine.HOP_S)) - radius, int(round(start / refine.HOP_S)) + radius + 1)
+            times = hops * refine.HOP_S
+            valid = (hops >= 0) & (hops < feats.hops) & (times >= low - 1e-9) & (times <= high + 1e-9)
+            clipped = np.clip(hops, 0, max(feats.hops - 1, 0))
+            for key in refine.boundary_key(segments[index - 1], segments[index]):
+                rows = table.setdefault(key, _Boundaries(*([] for _ in range(9))))
+                rows.speaker.append(take.speaker)
+                rows.engine.append(take.engine)
+                rows.start.append(start)
+                rows.low.append(low)
+                rows.high.append(high)
+                rows.truth.append(truth[index])
+                rows.candidates.append(times)
+                rows.valid.append(valid)
+                rows.curves.append({k: v[clipped] for k, v in curves.items()})
+    return table
+
+
+def fit_refinement(takes: list[Take], start_models: dict, features: dict[int, refine.Features]) -> dict[str, refine.BoundaryModel]:
+    """Per boundary key, the detector, context, search radius and penalty (then the median offset) that best place starts.
+
+    The score is the gain in starts within 20 ms (plus 0.3 per start within
+    10 ms) over leaving the boundary where the start correction put it,
+    averaged per engine so no engine outweighs another; a key keeps no model
+    unless one gains. A class pair gets its own model with at least
+    REFINE_MIN_PAIR boundaries.
+    """
+    models: dict[str, refine.BoundaryModel] = {}
+    for key, rows in _boundary_table(takes, start_models, features).items():
+        if ">" in key and len(rows.start) < REFINE_MIN_PAIR:
+            continue
+        start, low, high, truth = (np.array(v) for v in (rows.start, rows.low, rows.high, rows.truth))
+        candidates, valid = np.stack(rows.candidates), np.stack(rows.valid)
+        engines = [np.array(rows.engine) == e for e in sorted(set(rows.engine))]
+        voices = [np.array(rows.speaker) == v for v in sorted(set(rows.speaker))]
+
+        def hits(placed: np.ndarray) -> np.ndarray:
+            return (np.abs(placed - truth) < 0.02) + 0.3 * (np.abs(placed - truth) < 0.01)
+
+        base = hits(start)
+        best: tuple[float, refine.BoundaryModel] = (1e-9, refine.BoundaryModel("none"))
+        for detector in refine.DETECTORS:
+            for context in REFINE_CONTEXTS_S if detector != "none" else (0.01,):
+                curve = np.stack([c[(detector, context)] for c in rows.curves]) if detector != "none" else None
+                for search in REFINE_SEARCHES_S if curve is not None else (0.0,):
+                    for penalty in REFINE_PENALTIES if curve is not None else (0.0,):
+                        if curve is None:
+                            target = start
+                        else:
+                            distance = np.abs(candidates - start[:, None])
+                            score = np.where(valid & (distance <= search + 1e-9), curve - penalty * distance / 0.01, -np.inf)
+                            pick = np.argmax(score, axis=1)
+                            found = np.isfinite(score[np.arange(pick.size), pick])
+                            target = np.where(found, candidates[np.arange(pick.size), pick], start)
+                        residual = truth - target
+                        near = np.abs(residual) < 0.05
+                        offset = round(float(np.median(residual[near])), 3) if near.any() else 0.0
+                        gain = hits(np.clip(target + offset, low, high)) - base
+                        if REFINE_SELECTION == "mean":
+                            value = float(np.mean([gain[e].mean() for e in engines]))
+                        else:
+                            per_voice = np.array([gain[v].mean() for v in voices])
+                            value = float(per_voice.mean() - REFINE_SPREAD * per_voice.std())
+                        if value > best[0] + 1e-9:
+                            best = (value, refine.BoundaryModel(detector, search, context, penalty, offset))
+        if best[1].detector != "none" or best[1].offset_s:
+            models[key] = best[1]
+    return models
+
+
+def _refined(take: Take, start_models: dict, models: dict) -> list[PhonemeSegment]:
+    samples, rate = take.samples()
+    return refine.refine_segments(samples, rate, _segments(take, start_models), models)
+
+
+def leave_one_voice_out(quick: bool) -> tuple[list[Row], dict[str, StartModel], dict[str, refine.BoundaryModel]]:
+    """The per held-out voice rows, and the start and refinement models fitted on every voice."""
+    takes, failed = _takes(quick)
+    features = {}
+    for take in takes:
+        features[id(take)] = refine.features(*take.samples())
+    rows = []
+    speakers = list(dict.fromkeys(t.speaker for t in takes))
+    for speaker in speakers:
+        fit = [t for t in takes if t.speaker != speaker and t.train]
+        test = [t for t in takes if t.speaker == speaker and not t.train]
+        start_models = fit_start_models(fit)
+        refine_models = fit_refinement(fit, start_models, features)
+        columns = {
+            "raw": {id(t): _segments(t, {}) for t in test},
+            "today": {id(t): _segments(t, None) for t in test},
+            "refit": {id(t): _segments(t, start_models) for t in test},
+            "refined": {id(t): _refined(t, start_models, refine_models) for t in test},
+        }
+        metrics = {}
+        for name, segments in columns.items():
+            summary = _summary(test, segments)
+            metrics.update({f"{name}_{k}": v for k, v in summary.items() if k != "boundaries"})
+        metrics["boundaries"] = summary["boundaries"]
+        rows.append(Row(
+            "speech_accuracy", f"held-out voice {speaker} ({len(test)} sentences)", metrics=metrics,
+            ratios={"refined/raw within20": metrics["refined_within20_pct"] / metrics["raw_within20_pct"]},
+            note="fitted on the other voices; raw = decoder, today = calibration file, refit = linear start model, "
+                 "refined = refit + acoustic refinement; goal >= 90 / 97 % within 20 / 50 ms, >= 90 % closed recall",
+        ))
+    all_train = [t for t in takes if t.train]
+    start_models = fit_start_models(all_train)
+    refine_models = fit_refinement(all_train, start_models, features)
+    means = {k: float(np.mean([r.metrics[k] for r in rows])) for k in rows[0].metrics if k != "boundaries"}
+    rows.append(Row("speech_accuracy", f"held-out voices, mean of {len(rows)}", metrics={**means, "unaligned_takes": float(failed)},
+                    note="mean over the held-out voice rows"))
+    return rows, start_models, refine_models
+
+
 def run(quick: bool) -> list[Row]:
-    return measure(quick)[0]
+    return measure(quick)[0] + leave_one_voice_out(quick)[0]
 
 
 def write_calibration(calibration: dict, path: Path = DATA_FILE) -> None:
     """Store fitted values in the calibration data file, with how they were measured."""
     from usdface.fileio import atomic_write_text
 
-    def table(models: dict[str, StartModel]) -> str:
-        lines = []
-        for name, model in models.items():
-            values = {f.name: getattr(model, f.name) for f in fields(StartModel)}
-            kept = {k: v for k, v in values.items() if v or k == "intercept"}
-            lines.append(f"{name} = {{ " + ", ".join(f"{k} = {v:.5f}" for k, v in kept.items()) + " }")
-        return "\n".join(lines)
+    table = _start_table
 
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d")
     atomic_write_text(path, f"""# Calibration of the pocketsphinx front end (usdface.speech.calibration).
@@ -377,10 +708,7 @@ def write_calibration(calibration: dict, path: Path = DATA_FILE) -> None:
 # (ground truth: flite's own phone times); the benchmark reports the effect on
 # lists 2 and 4, which the fit never saw.
 
-# Per phone class, the model of seconds added to a phone's start as
-# pocketsphinx reports it (weights per frame; see usdface.speech.calibration):
-# a least-squares fit of minus the start error for alignment, the median for
-# recognition. The boundary between two phones moves with the second's start.
+{_start_header()}
 [alignment.start_correction]
 {table(calibration["alignment"])}
 
@@ -418,19 +746,102 @@ confidence = {calibration["recognition_confidence"]:.2f}
 """)
 
 
+def _start_table(models: dict[str, StartModel]) -> str:
+    lines = []
+    for name, model in models.items():
+        values = {f.name: getattr(model, f.name) for f in fields(StartModel)}
+        kept = {k: v for k, v in values.items() if v or k == "intercept"}
+        lines.append(f"{name} = {{ " + ", ".join(f"{k} = {v:.5f}" for k, v in kept.items()) + " }")
+    return "\n".join(lines)
+
+
+START_HEADER = """# Per phone class, the model of seconds added to a phone's start as
+# pocketsphinx reports it (weights per frame; see usdface.speech.calibration):
+# a least-squares fit of minus the start error for alignment, the median for
+# recognition. The boundary between two phones moves with the second's start.
+# The alignment models are fitted on all the voices of the leave-one-voice-out
+# benchmark, Harvard lists 1, 3, 5 (stop and affricate starts on flite only:
+# espeak-ng puts them at the release):
+#     flite {flite}
+#     espeak-ng {espeak}"""
+
+
+def _start_header() -> str:
+    return START_HEADER.format(flite=", ".join(v for e, v in LOVO_VOICES if e == "flite"),
+                               espeak=", ".join(v for e, v in LOVO_VOICES if e != "flite"))
+
+
+def write_start_correction(models: dict[str, StartModel], path: Path = DATA_FILE) -> None:
+    """Replace only the alignment start correction (and its comment) in the calibration data file."""
+    from usdface.fileio import atomic_write_text
+
+    text = path.read_text()
+    head, rest = text.split("[alignment.start_correction]\n", 1)
+    _, tail = rest.split("\n\n[recognition.start_correction]", 1)
+    comment_start = head.rindex("# Per phone class")
+    head = head[:comment_start] + _start_header() + "\n"
+    atomic_write_text(path, f"{head}[alignment.start_correction]\n{_start_table(models)}\n\n[recognition.start_correction]{tail}")
+
+
+def write_refinement(models: dict[str, refine.BoundaryModel], path: Path = refine.DATA_FILE) -> None:
+    """Store the fitted boundary refinement models (usdface.speech.refine) with how they were measured."""
+    from usdface.fileio import atomic_write_text
+
+    stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d")
+    lines = []
+    for key, model in sorted(models.items(), key=lambda kv: (">" in kv[0], kv[0])):
+        name = f'"{key}"' if ">" in key else key
+        lines.append(f'{name} = {{ detector = "{model.detector}", search_ms = {model.search_s * 1000:g}, '
+                     f"context_ms = {model.context_s * 1000:g}, penalty = {model.penalty:g}, offset_ms = {model.offset_s * 1000 + 0.0:g} }}")
+    body = "\n".join(lines)
+    atomic_write_text(path, f"""# Acoustic refinement of aligned phone boundaries (usdface.speech.refine).
+#
+# Measured {stamp} with
+#     .venv/bin/python -m benchmarks.bench_speech_accuracy --write-refinement
+# (or --write-calibration) on Harvard lists 1, 3 and 5 spoken by
+#     flite {", ".join(v for e, v in LOVO_VOICES if e == "flite")}
+#     espeak-ng {", ".join(v for e, v in LOVO_VOICES if e != "flite")}
+# (truth: the engines' own phone times; stop and affricate starts from flite
+# only, as espeak-ng puts them at the release), on top of the start
+# correction in alignment.toml. The benchmark's leave-one-voice-out rows fit
+# the same way without the voice they report.
+#
+# One model per boundary: "<previous class>><class>" where that pair had at
+# least {REFINE_MIN_PAIR} training boundaries, else "<class>" of the phone that starts
+# there. detector: the change looked for; search_ms: how far from the
+# aligner's boundary; context_ms: the length averaged either side; penalty:
+# dB one 10 ms of movement costs; offset_ms: added after. Picked per key from
+# a grid by the gain in starts within 20 ms over the unrefined boundary,
+# averaged per engine; keys without a gain are absent (left alone).
+[boundary]
+{body}
+""")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--write-calibration", action="store_true", help=f"store the fitted values in {DATA_FILE.name}")
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--write-refinement", action="store_true",
+                        help=f"store only the all-voice start correction and {refine.DATA_FILE.name} (the match test's values stay)")
     args = parser.parse_args(argv)
-    rows, calibration = measure(args.quick)
     from .harness import markdown_table
 
-    print(markdown_table(rows))
+    lovo_rows, start_models, refine_models = leave_one_voice_out(args.quick)
+    if args.write_refinement:
+        print(markdown_table(lovo_rows))
+        write_start_correction(start_models)
+        write_refinement(refine_models)
+        print(f"wrote the alignment start correction in {DATA_FILE} and {refine.DATA_FILE}")
+        return 0
+    rows, calibration = measure(args.quick)
+    calibration["alignment"] = start_models
+    print(markdown_table(rows + lovo_rows))
     print(calibration)
     if args.write_calibration:
         write_calibration(calibration)
-        print(f"wrote {DATA_FILE}")
+        write_refinement(refine_models)
+        print(f"wrote {DATA_FILE} and {refine.DATA_FILE}")
     return 0
 
 

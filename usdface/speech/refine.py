@@ -1,0 +1,269 @@
+"""Acoustic refinement of aligned phone boundaries.
+
+The forced aligner places boundaries on a 10 ms frame and through an
+acoustic model; the audio itself marks most boundaries more sharply: a stop's
+closure is an energy drop and its release a rise, frication begins with a
+rise of the high band, voicing with a rise of the low band, and every change
+of phone is a change of spectrum. :func:`refine_segments` looks at each
+boundary between two phones within a few tens of milliseconds of where the
+aligner put it, on a 2.5 ms hop, and moves it to the strongest such change
+(weighed against the distance moved), then adds a measured offset.
+
+What is looked for depends on the class of the phone that starts at the
+boundary (:class:`BoundaryModel`, one per class, in ``data/refine.toml``,
+fitted by ``benchmarks/bench_speech_accuracy.py`` on TTS voices whose own
+phone times are the truth). A boundary never moves more than
+:data:`MAX_SHIFT_S`, and never past the midpoint to either neighbouring
+boundary, so the order of the phones is kept and each phone keeps at least
+:data:`MIN_PHONE_S` unless it was shorter to begin with.
+
+:func:`boundary_confidence` says, for each boundary, how sharply the audio
+marks it where it now lies (0..1): a low value is where a person should
+look.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from .. import phonemes
+from ..track import PhonemeSegment
+
+DATA_FILE = Path(__file__).resolve().parent / "data" / "refine.toml"
+
+HOP_S = 0.0025
+WINDOW_S = 0.01
+SAMPLE_RATE = 16000
+MAX_SHIFT_S = 0.03
+MIN_PHONE_S = 0.005
+HIGH_HZ = 3500.0
+LOW_HZ = 400.0
+DETECTORS = ("none", "spectrum", "energy_rise", "energy_drop", "high_rise", "high_drop", "low_rise", "low_drop")
+
+
+@dataclass(frozen=True)
+class BoundaryModel:
+    """How the boundary before a phone of one class is refined.
+
+    ``detector`` names the change looked for (one of :data:`DETECTORS`;
+    ``"none"`` only adds the offset), ``context_s`` the length averaged on
+    each side of a candidate time, ``search_s`` how far from the aligner's
+    boundary candidates lie, ``penalty`` the detector units (dB) one 10 ms
+    of movement costs, and ``offset_s`` the seconds added after.
+    """
+
+    detector: str = "none"
+    search_s: float = 0.02
+    context_s: float = 0.01
+    penalty: float = 1.0
+    offset_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.detector not in DETECTORS:
+            raise ValueError(f"unknown boundary detector {self.detector!r}: expected one of {', '.join(DETECTORS)}")
+
+
+@dataclass(frozen=True)
+class Features:
+    """Per 2.5 ms hop of one clip: log band energies (dB) and the total, high- and low-band levels."""
+
+    bands: np.ndarray  # (hops, bands)
+    energy: np.ndarray
+    high: np.ndarray
+    low: np.ndarray
+
+    @property
+    def hops(self) -> int:
+        return int(self.energy.size)
+
+
+def features(samples: np.ndarray, sample_rate: int = SAMPLE_RATE) -> Features:
+    """The refinement features of mono float ``samples`` (hop ``i`` centred on ``i * HOP_S`` seconds).
+
+    Levels are relative to the clip's loudest hop, so they do not depend on
+    the recording level.
+    """
+    samples = np.asarray(samples, dtype=np.float64).reshape(-1)
+    hop = max(int(round(HOP_S * sample_rate)), 1)
+    width = max(int(round(WINDOW_S * sample_rate)), 8)
+    count = int(math.ceil(samples.size / hop)) + 1
+    padded = np.concatenate([np.zeros(width // 2), samples, np.zeros(width + count * hop)])
+    index = np.arange(count)[:, None] * hop + np.arange(width)[None, :]
+    frames = padded[index] * np.hanning(width)[None, :]
+    size = 1 << (width - 1).bit_length()
+    power = np.abs(np.fft.rfft(frames, size, axis=1)) ** 2 + 1e-12
+    frequencies = np.fft.rfftfreq(size, 1.0 / sample_rate)
+    edges = np.geomspace(100.0, min(7600.0, sample_rate / 2 - 1), 17)
+    bands = np.stack([power[:, (frequencies >= lo) & (frequencies < hi)].sum(axis=1) for lo, hi in zip(edges, edges[1:])], axis=1)
+
+    def level(values: np.ndarray) -> np.ndarray:
+        return 10.0 * np.log10(values + 1e-10)
+
+    total = level(power.sum(axis=1))
+    reference = float(total.max()) if total.size else 0.0
+    return Features(
+        bands=level(bands) - reference,
+        energy=total - reference,
+        high=level(power[:, frequencies >= HIGH_HZ].sum(axis=1)) - reference,
+        low=level(power[:, (frequencies >= 60.0) & (frequencies < LOW_HZ)].sum(axis=1)) - reference,
+    )
+
+
+def _window_means(values: np.ndarray, context: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of ``values`` over the ``context`` hops before and from each hop (edges repeat)."""
+    padded = np.concatenate([np.repeat(values[:1], context, axis=0), values, np.repeat(values[-1:], context, axis=0)])
+    sums = np.concatenate([np.zeros((1, *values.shape[1:])), np.cumsum(padded, axis=0)])
+    hops = np.arange(values.shape[0]) + context
+    before = (sums[hops] - sums[hops - context]) / context
+    after = (sums[hops + context] - sums[hops]) / context
+    return before, after
+
+
+def detector_curve(feats: Features, detector: str, context_s: float) -> np.ndarray:
+    """How strongly each hop looks like the start of the change ``detector`` names (dB; larger is stronger)."""
+    if feats.hops == 0 or detector == "none":
+        return np.zeros(feats.hops)
+    context = max(int(round(context_s / HOP_S)), 1)
+    if detector == "spectrum":
+        before, after = _window_means(feats.bands, context)
+        return np.sqrt(np.mean((after - before) ** 2, axis=1))
+    name, direction = detector.rsplit("_", 1)
+    before, after = _window_means({"energy": feats.energy, "high": feats.high, "low": feats.low}[name], context)
+    change = after - before
+    return change if direction == "rise" else -change
+
+
+def _load_models(path: Path) -> dict[str, BoundaryModel]:
+    with path.open("rb") as handle:
+        data = tomllib.load(handle)
+    models = {}
+    for name, values in data.get("boundary", {}).items():
+        models[name] = BoundaryModel(
+            detector=str(values.get("detector", "none")),
+            search_s=float(values.get("search_ms", 20.0)) / 1000,
+            context_s=float(values.get("context_ms", 10.0)) / 1000,
+            penalty=float(values.get("penalty", 1.0)),
+            offset_s=float(values.get("offset_ms", 0.0)) / 1000,
+        )
+    return models
+
+
+@cache
+def boundary_models(path: Path = DATA_FILE) -> dict[str, BoundaryModel]:
+    """The per-class boundary models of ``path`` (cached); none when the file is absent."""
+    return _load_models(path) if path.is_file() else {}
+
+
+def boundaries(segments: Sequence[PhonemeSegment]) -> list[int]:
+    """Indices of the segments whose start is a boundary refinement may move (contiguous with the one before)."""
+    return [i for i in range(1, len(segments)) if abs(segments[i].start - segments[i - 1].end) < 1e-9]
+
+
+def _limits(segments: Sequence[PhonemeSegment], index: int) -> tuple[float, float]:
+    """The range the start of ``segments[index]`` may move in: its cell between the neighbouring boundaries."""
+    start = segments[index].start
+    previous = segments[index - 1].start
+    following = segments[index].end
+    low = max(start - MAX_SHIFT_S, (previous + start) / 2 + MIN_PHONE_S / 2)
+    high = min(start + MAX_SHIFT_S, (start + following) / 2 - MIN_PHONE_S / 2)
+    return min(low, start), max(high, start)
+
+
+def boundary_key(previous: PhonemeSegment, segment: PhonemeSegment) -> tuple[str, str]:
+    """The model names for the boundary between two segments: ``"<previous class>><class>"``, then ``"<class>"``.
+
+    >>> boundary_key(PhonemeSegment("AA", 0.0, 0.1), PhonemeSegment("M", 0.1, 0.2))
+    ('unitary>nasal', 'nasal')
+    """
+    before = phonemes.phoneme_class(previous.phoneme).value
+    after = phonemes.phoneme_class(segment.phoneme).value
+    return f"{before}>{after}", after
+
+
+def _model_for(previous: PhonemeSegment, segment: PhonemeSegment, models: Mapping[str, BoundaryModel]) -> BoundaryModel | None:
+    pair, single = boundary_key(previous, segment)
+    return models.get(pair) or models.get(single)
+
+
+def refined_starts(feats: Features, segments: Sequence[PhonemeSegment],
+                   models: Mapping[str, BoundaryModel]) -> dict[int, float]:
+    """The new start of every movable segment, by index (see :func:`refine_segments`)."""
+    curves: dict[tuple[str, float], np.ndarray] = {}
+    moved: dict[int, float] = {}
+    for index in boundaries(segments):
+        model = _model_for(segments[index - 1], segments[index], models)
+        if model is None:
+            continue
+        start = segments[index].start
+        low, high = _limits(segments, index)
+        target = start
+        if model.detector != "none" and feats.hops:
+            key = (model.detector, model.context_s)
+            if key not in curves:
+                curves[key] = detector_curve(feats, model.detector, model.context_s)
+            curve = curves[key]
+            first = max(int(math.ceil((max(start - model.search_s, low)) / HOP_S - 1e-9)), 0)
+            last = min(int(math.floor((min(start + model.search_s, high)) / HOP_S + 1e-9)), feats.hops - 1)
+            if last >= first:
+                hops = np.arange(first, last + 1)
+                score = curve[hops] - model.penalty * np.abs(hops * HOP_S - start) / 0.01
+                target = float(hops[int(np.argmax(score))] * HOP_S)
+        moved[index] = min(max(target + model.offset_s, low), high)
+    return moved
+
+
+def refine_segments(samples: np.ndarray, sample_rate: int, segments: Sequence[PhonemeSegment],
+                    models: Mapping[str, BoundaryModel] | None = None) -> list[PhonemeSegment]:
+    """``segments`` with each boundary between two contiguous phones moved to where the audio marks it.
+
+    ``samples`` is the whole clip the segments' times refer to (mono float,
+    any rate). Each boundary moves by at most :data:`MAX_SHIFT_S` and stays
+    in its cell (halfway to the neighbouring boundaries), so the segments
+    keep their order; the first start, the last end and gaps between
+    segments stay where they are. ``models`` overrides the data file's per
+    class models (``{}`` leaves every boundary alone). The result depends
+    only on the arguments.
+
+    >>> from usdface.track import PhonemeSegment
+    >>> quiet = np.zeros(16000, dtype=np.float32)
+    >>> segments = [PhonemeSegment("SIL", 0.0, 0.5), PhonemeSegment("AA", 0.5, 1.0)]
+    >>> [s.start for s in refine_segments(quiet, 16000, segments, {})]
+    [0.0, 0.5]
+    """
+    models = boundary_models() if models is None else models
+    segments = list(segments)
+    if not models or len(segments) < 2:
+        return segments
+    moved = refined_starts(features(samples, sample_rate), segments, models)
+    result = list(segments)
+    for index, start in moved.items():
+        result[index] = replace(result[index], start=start)
+        result[index - 1] = replace(result[index - 1], end=start)
+    return result
+
+
+def boundary_confidence(samples: np.ndarray, sample_rate: int, segments: Sequence[PhonemeSegment],
+                        context_s: float = 0.01, scale_db: float = 6.0) -> list[float]:
+    """For each segment, how sharply the spectrum changes at its start (0..1; 1.0 where the start is not a boundary).
+
+    The spectral change (dB) at the boundary, relative to the clip's median
+    change, through a logistic of width ``scale_db``: a boundary the audio
+    hardly marks scores low.
+    """
+    feats = features(samples, sample_rate)
+    curve = detector_curve(feats, "spectrum", context_s)
+    typical = float(np.median(curve)) if curve.size else 0.0
+    result = [1.0] * len(segments)
+    for index in boundaries(segments):
+        hop = min(max(int(round(segments[index].start / HOP_S)), 0), max(feats.hops - 1, 0))
+        lo, hi = max(hop - 2, 0), min(hop + 3, feats.hops)
+        value = float(curve[lo:hi].max()) if hi > lo else typical
+        result[index] = round(1.0 / (1.0 + math.exp(-(value - typical - scale_db) / (scale_db / 2))), 4)
+    return result
