@@ -91,3 +91,26 @@ def adapt(
 
     model = adapt_head(head, source, AUTO if landmarks == AUTO else Path(landmarks), ict_dir=ict_dir, units=units)
     typer.echo(str(write_face_asset(model, output, modifier=modifier)))
+
+
+@face_app.command("fit-photo")
+def fit_photo(
+    front: Path = typer.Argument(..., help="A front photograph of the face (JPEG, PNG or any image OpenImageIO reads)."),
+    profile: Path | None = typer.Argument(None, help="Optionally a profile (side) photograph of the same head, same camera."),
+    output: Path = typer.Option(..., "--output", "-o", help="Face asset to write (.usda, .usdc or .usd)."),
+    model: str = typer.Option("ict", "--model", help="The identity model to fit: ict (ICT-FaceKit)."),
+    ict_dir: Path | None = typer.Option(None, "--ict-dir", help="The ICT-FaceKit FaceXModel folder (default: $USDFACE_ICT_DIR)."),
+    fov: float | None = typer.Option(None, "--fov", help="The camera's vertical field of view in degrees, when known (default: estimated)."),
+    outline: str = typer.Option("head", "--outline", help="Front outline matched: head (top of the head to the chin), face (brows to chin, for hair) or none."),
+    visemes: str = typer.Option("arkit", "--visemes", help="arkit: the 53 ARKit shapes only; blendshapes: add fd16 viseme and expression shapes."),
+    modifier: float = typer.Option(1.0, "--modifier", help="Articulation modifier M of eq. 7.3."),
+) -> None:
+    """Fit a head to photographs (detected landmarks and outlines) and write it with its expression shapes."""
+    from ..face import write_face_asset
+    from ..face.photofit import fit_photo as fit
+
+    result = fit(front, profile, model=model, ict_dir=ict_dir, fov=fov, outline=outline, visemes=visemes)
+    path = write_face_asset(result.model, output, modifier=modifier)
+    residuals = ", ".join(f"{name} {value:.2f} px" for name, value in result.residuals_px.items())
+    typer.echo(f"fitted in {result.seconds:.1f} s (field of view {result.cameras[0].fov:.1f}°; RMS residuals {residuals})", err=True)
+    typer.echo(str(path))

@@ -85,6 +85,8 @@ FOREGROUND_THRESHOLD = 12
 #: Outline correspondences: one per band of this share of the image height, re-found this many times.
 SILHOUETTE_STEP = 0.006
 SILHOUETTE_ROUNDS = 4
+#: The subject covers at least this share of a photograph whose outline is used.
+MIN_SUBJECT = 0.02
 #: The subject's own contrast against the background is read this many pixels inside its outline.
 EDGE_INSET = 3
 #: ``outline`` choices: the landmarks whose rows the front outline is matched from, down to the chin (empty: the top of the head).
@@ -573,9 +575,13 @@ def fit_photo(
     pixels = _detect_or_fail(front_image, "the front photograph") + 0.5
     use = np.array([k for k in INNER if marks.valid[k]])
     height, width = front_image.shape[:2]
+    if outline != "none" and foreground(front_image).sum() < MIN_SUBJECT * width * height:
+        outline = "none"  # the subject does not stand out from the background: landmarks only
     views = [_View(width, height, Outline.of(front_image) if outline != "none" else None, pixels[use],
                    ("left", "right"), (OUTLINES[outline], (8,)))]
     if profile_image is not None:
+        if foreground(profile_image).sum() < MIN_SUBJECT * profile_image.shape[0] * profile_image.shape[1]:
+            raise FaceModelError("no head found in the profile photograph (nothing stands out from its background)")
         views.append(_View(profile_image.shape[1], profile_image.shape[0], Outline.of(profile_image), None,
                            ("left", "right"), ((), (8,))))
     fitter = _Fitter(identity, marks, use, views, count, fov, prior_weight)
