@@ -45,6 +45,10 @@ log = logging.getLogger(__name__)
 
 FRAME_S = 0.01
 ALIGNMENT_OPTIONS = {"bestpath": False, "beam": 1e-100, "wbeam": 1e-80, "pbeam": 1e-100}
+# Prefix passes only count words: scoring every other frame finds the same
+# words (and leaves the same cepstral mean, which the front end computes) in
+# two thirds of the time.
+PREFIX_OPTIONS = {"ds": 2}
 ALLPHONE_OPTIONS = {"lw": 2.0, "pip": 0.3, "beam": 1e-200, "pbeam": 1e-20}
 _ALTERNATE = re.compile(r"\(\d+\)$")
 
@@ -87,8 +91,13 @@ def _is_filler(word: str) -> bool:
 
 class _Decoders(threading.local):
     decoder: pocketsphinx.Decoder | None = None
+    prefix: pocketsphinx.Decoder | None = None
+    last: pocketsphinx.Decoder | None = None  # the one that decoded last
     initial_mean: str = ""
     allphone_ready: bool = False
+
+    def __init__(self) -> None:
+        self.entries: dict[str, list[tuple[str, str]]] = {}  # word -> its (name, phones) pronunciations
 
 
 _decoders = _Decoders()
@@ -97,23 +106,52 @@ _ALLPHONE_SEARCH = "allphone"
 _PREFIX_SEARCH = "prefix"
 
 
-def _decoder(words: Sequence[str] = ()) -> pocketsphinx.Decoder:
-    """This thread's decoder: one acoustic model for alignment and recognition.
+def _build(options: dict[str, object]) -> pocketsphinx.Decoder:
+    """A decoder whose dictionary holds just the words given so far (loading the whole one would cost most of its start)."""
+    with tempfile.TemporaryDirectory(prefix="usdface-dict-") as folder:
+        path = os.path.join(folder, "words.dict")
+        with open(path, "w", encoding="utf-8") as handle:
+            handle.writelines(f"{name} {phones}\n" for entries in _decoders.entries.values() for name, phones in entries)
+        return pocketsphinx.Decoder(lm=None, dict=path, loglevel="FATAL", **options)
 
-    Its dictionary holds only the words asked for (``words`` when it is made,
-    then those :func:`ensure_pronunciations` adds): loading the whole
-    pronouncing dictionary would cost most of the decoder's start.
-    """
+
+def _decoder(words: Sequence[str] = ()) -> pocketsphinx.Decoder:
+    """This thread's decoder: one acoustic model for alignment and recognition (made knowing ``words``)."""
     if _decoders.decoder is None:
-        with tempfile.TemporaryDirectory(prefix="usdface-dict-") as folder:
-            path = os.path.join(folder, "words.dict")
-            with open(path, "wb") as handle:
-                handle.write(b"".join(line + b"\n" for word in dict.fromkeys(words) for line in _dictionary_lines(word)))
-            decoder = pocketsphinx.Decoder(lm=None, dict=path, loglevel="FATAL", **ALIGNMENT_OPTIONS)
+        _learn(words)
+        decoder = _build(ALIGNMENT_OPTIONS)
         _decoders.initial_mean = decoder.get_cmn(False)
         _decoders.decoder = decoder
         _decoders.allphone_ready = False
     return _decoders.decoder
+
+
+def _prefix_decoder() -> pocketsphinx.Decoder:
+    """This thread's decoder for prefix passes: the alignment options, scoring every other frame (:data:`PREFIX_OPTIONS`)."""
+    if _decoders.prefix is None:
+        _decoder()
+        _decoders.prefix = _build({**ALIGNMENT_OPTIONS, **PREFIX_OPTIONS})
+    return _decoders.prefix
+
+
+def _pronunciations(word: str) -> list[tuple[str, str]]:
+    """(name, phones) of each pronunciation of ``word``: the pronouncing dictionary's, else G2P's."""
+    entries = [tuple(line.decode("utf-8").split(None, 1)) for line in _dictionary_lines(word)]
+    if entries:
+        return entries  # type: ignore[return-value]
+    phones = " ".join(p for p, _ in g2p.pronounce(word))
+    log.info("adding %r to the alignment dictionary as %s", word, phones)
+    return [(word, phones)]
+
+
+def _learn(words: Sequence[str]) -> list[tuple[str, str]]:
+    """Record the pronunciations of the words not known yet; the new ones."""
+    new = []
+    for word in dict.fromkeys(words):
+        if word not in _decoders.entries:
+            _decoders.entries[word] = _pronunciations(word)
+            new.extend(_decoders.entries[word])
+    return new
 
 
 @functools.cache
@@ -185,8 +223,8 @@ def initial_cepstral_mean() -> str:
 
 
 def cepstral_mean() -> str:
-    """The decoder's cepstral mean after its last utterance (a ``cmn`` to start from)."""
-    return _decoder().get_cmn(False)
+    """The cepstral mean after the last utterance this thread decoded (a ``cmn`` to start from)."""
+    return (_decoders.last or _decoder()).get_cmn(False)
 
 
 def _reset_noise(decoder: pocketsphinx.Decoder) -> None:
@@ -205,6 +243,7 @@ def _decode(decoder: pocketsphinx.Decoder, pcm: bytes, cmn: str | None = None) -
     decoder.start_utt()
     decoder.process_raw(pcm, full_utt=True)
     decoder.end_utt()
+    _decoders.last = decoder
 
 
 def recognize_phones(pcm: bytes, cmn: str | None = None) -> list[Phone]:
@@ -236,18 +275,17 @@ def frame_scores(phones: Sequence[Phone], frames: int) -> np.ndarray:
 
 
 def ensure_pronunciations(words: Sequence[str]) -> None:
-    """Give the decoder every word: the pronouncing dictionary's pronunciations, else a G2P one."""
-    decoder = _decoder(words)
-    missing = [w for w in dict.fromkeys(words) if decoder.lookup_word(w) is None]
-    for index, word in enumerate(missing):
-        entries = [line.decode("utf-8").split(None, 1) for line in _dictionary_lines(word)]
-        if not entries:
-            phones = " ".join(p for p, _ in g2p.pronounce(word))
-            log.info("adding %r to the alignment dictionary as %s", word, phones)
-            entries = [[word, phones]]
-        for number, (name, phones) in enumerate(entries):
+    """Give the decoders every word: the pronouncing dictionary's pronunciations, else a G2P one."""
+    if _decoders.decoder is None:
+        _decoder(words)
+        return
+    new = _learn(words)
+    for decoder in (_decoders.decoder, _decoders.prefix):
+        if decoder is None:
+            continue
+        for index, (name, phones) in enumerate(new):
             # searches made before now learn of new words only on update; do it once, last
-            decoder.add_word(name, phones, index == len(missing) - 1 and number == len(entries) - 1)
+            decoder.add_word(name, phones, index == len(new) - 1)
 
 
 def count_prefix_words(pcm: bytes, words: Sequence[str], cmn: str | None = None) -> int:
@@ -256,11 +294,11 @@ def count_prefix_words(pcm: bytes, words: Sequence[str], cmn: str | None = None)
     Decodes with a grammar that accepts any prefix of ``words`` (a chain with
     an exit after every word), so a piece cut from long audio takes just the
     words it contains. Starts from cepstral mean ``cmn`` (default: the
-    model's initial one).
+    model's initial one); decodes with :data:`PREFIX_OPTIONS`.
     """
     if not words:
         return 0
-    decoder = _decoder()
+    decoder = _prefix_decoder()
     grammar = pocketsphinx.FsgModel(_PREFIX_SEARCH, decoder.get_logmath(), 1.0, len(words) + 2)
     final = len(words) + 1
     grammar.set_start_state(0)
