@@ -566,6 +566,8 @@ def fit_photo(
         prior_weight = PRIOR_WEIGHT if profile is None else PRIOR_WEIGHT_PROFILE
     front_image = _as_image(front)
     profile_image = _as_image(profile) if profile is not None else None
+    if profile_image is not None and foreground(profile_image).sum() < MIN_SUBJECT * profile_image.shape[0] * profile_image.shape[1]:
+        raise FaceModelError("no head found in the profile photograph (nothing stands out from its background)")
     directory = find_ict_dir(ict_dir)
     _dlib_models()  # a clear error now when the detector is not installed
     identity = identity_model(directory)
@@ -580,8 +582,6 @@ def fit_photo(
     views = [_View(width, height, Outline.of(front_image) if outline != "none" else None, pixels[use],
                    ("left", "right"), (OUTLINES[outline], (8,)))]
     if profile_image is not None:
-        if foreground(profile_image).sum() < MIN_SUBJECT * profile_image.shape[0] * profile_image.shape[1]:
-            raise FaceModelError("no head found in the profile photograph (nothing stands out from its background)")
         views.append(_View(profile_image.shape[1], profile_image.shape[0], Outline.of(profile_image), None,
                            ("left", "right"), ((), (8,))))
     fitter = _Fitter(identity, marks, use, views, count, fov, prior_weight)

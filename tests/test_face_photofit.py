@@ -1,0 +1,155 @@
+"""``usdface face fit-photo``: the ICT-FaceKit identity model fitted to photographs (detected landmarks and outlines).
+
+The error cases run without dlib; the fits need dlib (the ``[detect]``
+extra) and the ICT-FaceKit asset from ../shared and skip without them. The
+first fit on a machine embeds the landmarks on 21 renders of the model
+(about 30-50 s, then cached in the user cache folder).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usdface.errors import ConfigurationError, FaceModelError, InputFileError
+from usdface.face.photofit import fit_photo, read_photo, rodrigues
+
+HAVE_DLIB = importlib.util.find_spec("dlib") is not None and importlib.util.find_spec("face_recognition_models") is not None
+needs_dlib = pytest.mark.skipif(not HAVE_DLIB, reason="fitting photographs needs dlib and its 68-point model (the [detect] extra: dlib-bin, face-recognition-models)")
+
+
+def _write_png(path: Path, rgb: np.ndarray) -> Path:
+    from usdface.render.preview import write_image
+
+    return write_image(path, rgb)
+
+
+def test_a_missing_photograph_is_an_input_error(tmp_path: Path, run_cli) -> None:
+    result = run_cli("face", "fit-photo", str(tmp_path / "nobody.jpg"), "-o", str(tmp_path / "face.usdc"), check=False)
+    assert result.returncode == InputFileError.exit_code
+    assert "no photograph at" in result.stderr and "nobody.jpg" in result.stderr
+    assert not (tmp_path / "face.usdc").exists()
+
+
+def test_a_corrupt_photograph_is_an_input_error(tmp_path: Path, run_cli) -> None:
+    corrupt = tmp_path / "front.jpg"
+    corrupt.write_bytes(b"\xff\xd8\xff\xe0 this is not really a JPEG")
+    result = run_cli("face", "fit-photo", str(corrupt), "-o", str(tmp_path / "face.usdc"), check=False)
+    assert result.returncode == InputFileError.exit_code
+    assert "front.jpg" in result.stderr and "Traceback" not in result.stderr
+    with pytest.raises(InputFileError):
+        read_photo(corrupt)
+
+
+def test_a_corrupt_profile_is_an_input_error(tmp_path: Path, run_cli) -> None:
+    front = _write_png(tmp_path / "front.png", np.full((64, 64, 3), 128, np.uint8))
+    profile = tmp_path / "profile.png"
+    profile.write_bytes(b"\x89PNG\r\n\x1a\n truncated")
+    result = run_cli("face", "fit-photo", str(front), str(profile), "-o", str(tmp_path / "face.usdc"), check=False)
+    assert result.returncode == InputFileError.exit_code
+    assert "profile.png" in result.stderr
+
+
+def test_without_the_ict_asset_the_error_says_where_to_point(tmp_path: Path, run_cli, monkeypatch) -> None:
+    front = _write_png(tmp_path / "front.png", np.full((64, 64, 3), 128, np.uint8))
+    monkeypatch.delenv("USDFACE_ICT_DIR", raising=False)
+    result = run_cli("face", "fit-photo", str(front), "-o", str(tmp_path / "face.usdc"), check=False)
+    assert result.returncode == ConfigurationError.exit_code
+    assert "--ict-dir" in result.stderr
+    result = run_cli("face", "fit-photo", str(front), "-o", str(tmp_path / "face.usdc"), "--ict-dir", str(tmp_path), check=False)
+    assert result.returncode == InputFileError.exit_code
+    assert "generic_neutral_mesh.obj" in result.stderr
+
+
+def test_unknown_model_and_bad_options_are_refused(tmp_path: Path) -> None:
+    image = np.full((64, 64, 3), 128, np.uint8)
+    with pytest.raises(FaceModelError, match="model must be one of"):
+        fit_photo(image, model="bfm")
+    with pytest.raises(FaceModelError, match="outline"):
+        fit_photo(image, outline="hair")
+    with pytest.raises(FaceModelError, match="field of view"):
+        fit_photo(image, fov=0.0)
+    with pytest.raises(InputFileError, match="RGB"):
+        fit_photo(np.zeros((4, 4)))
+
+
+def test_rotation_helpers_agree() -> None:
+    from usdface.face.photofit import axis_angle
+
+    vector = np.array([0.1, -0.4, 0.25])
+    assert np.allclose(axis_angle(rodrigues(vector)), vector)
+
+
+def test_without_dlib_the_error_names_the_packages(tmp_path: Path, run_cli, ict_dir: Path) -> None:
+    """dlib hidden from the interpreter: a configuration error naming the [detect] packages."""
+    import os
+
+    blocker = tmp_path / "block"
+    blocker.mkdir()
+    (blocker / "dlib.py").write_text("raise ImportError('dlib is hidden for this test')\n")
+    front = _write_png(tmp_path / "front.png", np.full((64, 64, 3), 128, np.uint8))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(blocker), os.environ.get("PYTHONPATH")])))
+    result = run_cli("face", "fit-photo", str(front), "-o", str(tmp_path / "face.usdc"), "--ict-dir", str(ict_dir), check=False, env=env)
+    assert result.returncode == ConfigurationError.exit_code, result.stderr
+    assert "dlib-bin" in result.stderr
+
+
+@needs_dlib
+def test_a_photograph_without_a_face_is_refused(tmp_path: Path, run_cli, ict_dir: Path) -> None:
+    grey = _write_png(tmp_path / "wall.png", np.full((256, 256, 3), 128, np.uint8))
+    result = run_cli("face", "fit-photo", str(grey), "-o", str(tmp_path / "face.usdc"), "--ict-dir", str(ict_dir), check=False)
+    assert result.returncode == FaceModelError.exit_code
+    assert "no face found" in result.stderr
+
+
+@pytest.fixture(scope="module")
+def photographed(ict_dir: Path):
+    """A random ICT head (seeded, c ~ N(0, 1)) turned a little, rendered from the front and from its left side."""
+    from usdface.face.photofit import HeadRenderer, _turn_y, identity_model, landmark_model
+
+    identity = identity_model(ict_dir)
+    landmark_model(identity)
+    rng = np.random.default_rng(11)
+    coefficients = np.clip(rng.normal(0.0, 1.0, identity.size), -2.0, 2.0)
+    turn = rodrigues(np.radians([4.0, -6.0, 1.0]))
+    truth = identity.head(coefficients)
+    renderer = HeadRenderer(ict_dir)
+    return identity, truth, renderer.render(truth, turn), renderer.render(truth, turn @ _turn_y(90.0))
+
+
+def _face_rms_mm(points: np.ndarray, truth: np.ndarray) -> float:
+    from usdface.face.photofit import FACE_VERTICES
+
+    return 10.0 * float(np.sqrt(((points[:FACE_VERTICES] - truth[:FACE_VERTICES]) ** 2).sum(axis=1).mean()))
+
+
+@needs_dlib
+def test_a_fit_to_a_front_render_beats_the_mean_head(ict_dir: Path, photographed, tmp_path: Path) -> None:
+    from usdface.face import write_face_asset
+    from usdface.testing import assert_stage_valid
+
+    identity, truth, front, _ = photographed
+    result = fit_photo(front, ict_dir=ict_dir)
+    fitted, mean = _face_rms_mm(result.points, truth), _face_rms_mm(identity.neutral, truth)
+    assert fitted < 0.8 * mean, (fitted, mean)
+    assert result.residuals_px["front_landmarks"] < 4.0 and result.residuals_px["front_outline"] < 2.0, result.residuals_px
+    assert len(result.model.targets) == 53
+    assert_stage_valid(write_face_asset(result.model, tmp_path / "face.usdc"))
+
+
+@needs_dlib
+@pytest.mark.slow
+def test_fit_photo_cli_with_a_profile(ict_dir: Path, photographed, tmp_path: Path, run_cli) -> None:
+    from usdface.face.evaluator import FaceEvaluator
+    from usdface.usd.layers import open_stage
+
+    identity, truth, front, profile = photographed
+    output = tmp_path / "face.usda"
+    run_cli("face", "fit-photo", str(_write_png(tmp_path / "front.png", front)), str(_write_png(tmp_path / "side.png", profile)),
+            "-o", str(output), "--ict-dir", str(ict_dir))
+    rest = FaceEvaluator.from_stage(open_stage(output)).rest_points()
+    skin = next(points for name, points in rest.items() if name.endswith("Skin"))
+    assert _face_rms_mm(np.asarray(skin, dtype=np.float64), truth) < 0.6 * _face_rms_mm(identity.neutral, truth)
