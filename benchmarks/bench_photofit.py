@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import statistics
 from pathlib import Path
 
@@ -38,12 +39,17 @@ def rms_mm(points: np.ndarray, truth: np.ndarray, count: int) -> float:
 def run(quick: bool) -> list[Row]:
     if not (ICT_DIR / "generic_neutral_mesh.obj").is_file():
         return [Row("photofit", "skipped", note=f"ICT-FaceKit asset not present at {ICT_DIR}")]
-    try:
-        import dlib  # noqa: F401
-        import face_recognition_models  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("dlib") is None or importlib.util.find_spec("face_recognition_models") is None:
         return [Row("photofit", "skipped", note="needs the [detect] extra (dlib-bin, face-recognition-models)")]
-    from usdface.face.photofit import FACE_VERTICES, SKIN_VERTICES, HeadRenderer, _turn_y, fit_photo, identity_model, landmark_model
+    from usdface.face.photofit import (
+        FACE_VERTICES,
+        SKIN_VERTICES,
+        HeadRenderer,
+        fit_photo,
+        identity_model,
+        landmark_model,
+        turn_y,
+    )
 
     identity = identity_model(ICT_DIR)
     landmark_model(identity)  # embedded once (cached), not timed with the fits
@@ -51,7 +57,7 @@ def run(quick: bool) -> list[Row]:
     photos = []
     for coefficients, turn, side in random_heads(identity, 2 if quick else HEADS):
         truth = identity.head(coefficients)
-        photos.append((truth, renderer.render(truth, turn), renderer.render(truth, turn @ _turn_y(side))))
+        photos.append((truth, renderer.render(truth, turn), renderer.render(truth, turn @ turn_y(side))))
     rows = []
     for label, with_profile in (("front", False), ("front + profile", True)):
         fit_face, fit_head, mean_face, mean_head, seconds, per_head = [], [], [], [], [], []

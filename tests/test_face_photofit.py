@@ -108,7 +108,12 @@ def test_a_photograph_without_a_face_is_refused(tmp_path: Path, run_cli, ict_dir
 @pytest.fixture(scope="module")
 def photographed(ict_dir: Path):
     """A random ICT head (seeded, c ~ N(0, 1)) turned a little, rendered from the front and from its left side."""
-    from usdface.face.photofit import HeadRenderer, _turn_y, identity_model, landmark_model
+    from usdface.face.photofit import (
+        HeadRenderer,
+        identity_model,
+        landmark_model,
+        turn_y,
+    )
 
     identity = identity_model(ict_dir)
     landmark_model(identity)
@@ -117,7 +122,7 @@ def photographed(ict_dir: Path):
     turn = rodrigues(np.radians([4.0, -6.0, 1.0]))
     truth = identity.head(coefficients)
     renderer = HeadRenderer(ict_dir)
-    return identity, truth, renderer.render(truth, turn), renderer.render(truth, turn @ _turn_y(90.0))
+    return identity, truth, renderer.render(truth, turn), renderer.render(truth, turn @ turn_y(90.0))
 
 
 def _face_rms_mm(points: np.ndarray, truth: np.ndarray) -> float:

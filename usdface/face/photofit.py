@@ -21,16 +21,23 @@ each photograph, the landmark residuals and the time taken.
   Only the inner points (brows, eyes, nose, mouth: iBUG 17-67) are used;
   the jaw contour (0-16) is a silhouette that slides with pose as well.
   The embedding is cached in the user cache folder.
-- **Camera and fit.** A pinhole camera (rotation, translation, focal
-  length; principal point at the image centre) and c are solved jointly by
-  regularised non-linear least squares (:func:`scipy.optimize.least_squares`,
-  soft-L1 loss on the landmark residuals, Tikhonov on c, a weak prior on
-  the field of view), from a scaled-orthographic start.
-- **Profile.** A side photograph adds its silhouette: the foreground
-  (pixels unlike the background read from the image border) gives the
-  face's outline from brow to chin, matched to the outline of the
-  current head seen by a second camera (closest-point correspondences,
-  re-found each round).
+- **Outlines.** The subject's outline (pixels unlike the background,
+  read from the image border; edges placed to a fraction of a pixel by the
+  edge pixels' coverage) is matched, row by row, to the outline of the
+  current head: per row the projected skin edge furthest left or right
+  that crosses it (correspondences re-found each round, so they slide
+  over the mesh). On the front photograph from the top of the head (or
+  the brows, ``outline="face"``) down to the chin; on a profile from the
+  top of the head down to the chin, both sides (the face's profile and
+  the back of the head).
+- **Camera and fit.** A pinhole camera per photograph (rotation,
+  translation; one focal length, principal point at the image centre) and
+  c are solved jointly by regularised non-linear least squares
+  (:func:`scipy.optimize.least_squares`, soft-L1 loss, Tikhonov on c, a
+  weak prior on the field of view): first the landmarks alone from a
+  scaled-orthographic start, then a profile camera from the front one
+  turned 90° either way (the better kept), then everything with the
+  outlines.
 
 The head's absolute size cannot be seen in a photograph (a head twice the
 size twice as far away looks the same); it comes from the identity model,
@@ -42,10 +49,8 @@ from __future__ import annotations
 import logging
 import os
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -59,11 +64,11 @@ MODELS = ("ict",)
 #: iBUG 68 numbers of the inner landmarks (brows, nose, eyes, mouth) used on a front photograph.
 INNER = tuple(range(17, 68))
 #: iBUG 68 numbers of the jaw contour.
-JAW = tuple(range(0, 17))
+JAW = tuple(range(17))
 #: ICT-FaceKit vertex ranges: the full face area and the skin (face, head and neck) of the neutral OBJ.
 FACE_VERTICES = 9409
 SKIN_VERTICES = 11248
-#: Landmark residual scale: pixels per unit of the image's height (a 512-pixel photo: about 1.5 px).
+#: Landmark residual scale: pixels per unit of the image's height (a 512-pixel photo: about 2.6 px).
 LANDMARK_SIGMA = 0.005
 #: Prior weight on the identity coefficients (their prior standard deviation is 1): front only, and with a profile.
 PRIOR_WEIGHT = 1.0
@@ -91,7 +96,7 @@ MIN_SUBJECT = 0.02
 EDGE_INSET = 3
 #: ``outline`` choices: the landmarks whose rows the front outline is matched from, down to the chin (empty: the top of the head).
 OUTLINES: dict[str, tuple[int, ...]] = {"head": (), "face": (19, 24), "none": ()}
-#: Weight of an outline residual against a landmark's.
+#: Weight of an outline residual against a landmark's (outlines are steadier than dlib's points: 0.3-0.5 px RMS on renders).
 SILHOUETTE_WEIGHT = 5.0
 
 
@@ -511,7 +516,8 @@ def _default_focal(height: int, fov: float | None) -> float:
     return height / 2.0 / np.tan(np.radians(fov if fov is not None else FOV_GUESS) / 2.0)
 
 
-def _turn_y(degrees: float) -> np.ndarray:
+def turn_y(degrees: float) -> np.ndarray:
+    """The rotation by ``degrees`` about +Y (the head's vertical axis); +90 turns the face (+Z) to +X."""
     angle = np.radians(degrees)
     return np.array([[np.cos(angle), 0.0, np.sin(angle)], [0.0, 1.0, 0.0], [-np.sin(angle), 0.0, np.cos(angle)]])
 
@@ -524,9 +530,9 @@ class _View:
     height: int
     outline: Outline | None
     landmarks: np.ndarray | None  # (k, 2) observed, for INNER landmarks in ``use``
-    sides: tuple[str, ...]  # outline sides matched: ("left", "right") front, the facing side for a profile
-    row_marks: tuple[tuple[int, ...], tuple[int, ...]]  # landmark numbers bounding the matched rows (top, bottom)
-    chosen: dict[str, np.ndarray] = field(default_factory=dict)
+    sides: tuple[str, ...]  # outline sides matched ("left", "right")
+    row_marks: tuple[tuple[int, ...], tuple[int, ...]]  # landmark numbers bounding the matched rows (top: none = the top of the head; bottom)
+    chosen: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # side: (edges, weights) of the crossings
 
 
 def fit_photo(
@@ -651,7 +657,7 @@ class _Fitter:
         return (1.0 - weights)[:, None] * ends[:, 0] + weights[:, None] * ends[:, 1]
 
     def choose(self, x: np.ndarray) -> None:
-        """Pick, per view and side, the skin vertices on the outline of the current head (per band of rows)."""
+        """Pick, per view, side and row, the skin edge on the outline of the current head (:func:`outline_crossings`)."""
         poses, focal, coefficients = self.unpack(x)
         skin = self.skin(coefficients)
         all_marks = self.marks.points(coefficients)
@@ -729,12 +735,12 @@ class _Fitter:
         """The profile camera: the front camera turned 90° either way, scaled and moved onto the outline; the better side kept."""
         view = self.views[number]
         poses, focal, coefficients = self.unpack(x)
-        front_rotation, front_translation = poses[0]
+        front_rotation = poses[0][0]
         skin = self.skin(coefficients)
         top, bottom = view.outline.rows
         best = None
         for turn in (90.0, -90.0):
-            rotation = front_rotation @ _turn_y(turn)
+            rotation = front_rotation @ turn_y(turn)
             centre = skin.mean(axis=0)
             extent = np.ptp((skin - centre) @ rotation.T, axis=0)
             depth = focal * extent[1] / max(bottom - top, 1)
