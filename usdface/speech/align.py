@@ -54,6 +54,7 @@ _WINDOW_MARGIN = 10
 SAMPLE_S = 15.0
 SAMPLE_WINDOWS = 3
 _BYTES_PER_FRAME = 2 * 160  # 16-bit samples, 10 ms at 16 kHz
+_INLINE = sphinx.InlineExecutor()
 
 
 @dataclass(frozen=True)
@@ -126,17 +127,21 @@ def align_audio(audio: Audio, transcript: str, workers: int | None = None) -> Ph
     sphinx.ensure_pronunciations(words)
     chunks = speech_chunks(audio, silent=silent)
     workers = (os.cpu_count() or 1) if workers is None else workers
-    with sphinx.decoder_pool(min(workers, _tasks(chunks, silent)), words) as pool:
+    with sphinx.decoder_pool(_processes(workers, chunks, silent), words) as pool:
         pieces = _decode_pieces(audio, chunks, words, silent, pool)
         return _track(audio, pieces, words, spoken, pool)
 
 
-def _tasks(chunks: Sequence[Chunk], silent: np.ndarray) -> int:
-    """How many decoding tasks the pieces make: an alignment each, and a recognition per sample window.
+def _processes(workers: int, chunks: Sequence[Chunk], silent: np.ndarray) -> int:
+    """Worker processes for ``workers`` cores: none when serial, else one per pool task up to ``workers``.
 
-    Even one piece makes two, so its recognition runs beside its alignment.
+    The pool takes each piece's alignment but the last one's (this process
+    aligns that) and every sample window's recognition, so even one piece is
+    aligned here while a worker recognises it.
     """
-    return len(chunks) + sum(len(w) for w in sample_windows(chunks, silent))
+    if workers <= 1:
+        return 0
+    return min(workers, len(chunks) - 1 + sum(len(w) for w in sample_windows(chunks, silent)))
 
 
 def transcript_match_sums(audio: Audio, transcript: str, workers: int = 1) -> tuple[float, float, int] | None:
@@ -149,7 +154,7 @@ def transcript_match_sums(audio: Audio, transcript: str, workers: int = 1) -> tu
     silent = silent_frames(audio)
     sphinx.ensure_pronunciations(words)
     chunks = speech_chunks(audio, silent=silent)
-    with sphinx.decoder_pool(min(workers, len(chunks)), words) as pool:
+    with sphinx.decoder_pool(_processes(workers, chunks, silent), words) as pool:
         pieces = _decode_pieces(audio, chunks, words, silent, pool)
     sums = [s for s in (p.score_sums() for p in pieces) if s is not None]
     if not sums:
@@ -242,8 +247,10 @@ def _decode_pieces(audio: Audio, chunks: Sequence[Chunk], words: Sequence[str], 
             window = math.ceil(speech_seconds[index] * words_per_second * _WINDOW_FACTOR) + _WINDOW_MARGIN
             taken = tuple(remaining[: sphinx.count_prefix_words(pcm, remaining[:window], cmn)])
             cmn = align_cmn = sphinx.cepstral_mean()  # read before any inline task moves it
-        alignment = pool.submit(_align_task, pcm, taken, align_cmn) if taken else None
         recognitions = [(w, pool.submit(_recognise_task, _window_pcm(pcm, w))) for w in windows[index]]
+        # the last piece is aligned here, beside the pool's queue, as soon as its words are known
+        aligner = _INLINE if index == len(chunks) - 1 else pool
+        alignment = aligner.submit(_align_task, pcm, taken, align_cmn) if taken else None
         pending.append((chunk, taken, cursor, alignment, recognitions))
         cursor += len(taken)
     pieces = []

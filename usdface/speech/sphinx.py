@@ -360,7 +360,7 @@ def _state_alignment(decoder: pocketsphinx.Decoder, pcm: bytes, words: Sequence[
     return phones
 
 
-class _InlineExecutor(Executor):
+class InlineExecutor(Executor):
     """Runs each task at once in this process (the serial path)."""
 
     def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def, override]
@@ -378,12 +378,12 @@ def _start_worker(words: tuple[str, ...]) -> None:
 
 @contextmanager
 def decoder_pool(workers: int, words: Sequence[str]) -> Iterator[Executor]:
-    """An executor for decoding tasks: ``workers`` processes that know ``words``, or this process when ``workers`` <= 1.
+    """An executor for decoding tasks: ``workers`` processes that know ``words``, or this process when ``workers`` is 0.
 
     Tasks that pass their ``cmn`` give the same results either way.
     """
-    if workers <= 1:
-        yield _InlineExecutor()
+    if workers <= 0:
+        yield InlineExecutor()
         return
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
