@@ -739,16 +739,23 @@ class _Fitter:
         skin = self.skin(coefficients)
         top, bottom = view.outline.rows
         best = None
+        rows = np.arange(top, bottom)
+        box = np.array([np.nanmin(view.outline.left[rows]), top, np.nanmax(view.outline.right[rows]), bottom], dtype=np.float64)
+        size = (view.width, view.height)
         for turn in (90.0, -90.0):
             rotation = front_rotation @ turn_y(turn)
             centre = skin.mean(axis=0)
-            extent = np.ptp((skin - centre) @ rotation.T, axis=0)
-            depth = focal * extent[1] / max(bottom - top, 1)
-            mask_centre_y = (top + bottom) / 2.0
-            rows = np.arange(top, bottom)
-            middle_x = np.nanmean((view.outline.left[rows] + view.outline.right[rows]) / 2.0)
-            target = np.array([(middle_x - view.width / 2.0) * depth / focal, (mask_centre_y - view.height / 2.0) * depth / focal, depth])
-            translation = target - rotation @ centre
+            translation = np.array([0.0, 0.0, focal * np.ptp((skin - centre) @ rotation.T, axis=0)[1] / max(bottom - top, 1)]) - rotation @ centre
+            for _ in range(3):
+                # Move and scale the projected head onto the subject's bounding box.
+                projected = project(skin, rotation, translation, focal, size)
+                shown = np.array([*projected.min(axis=0), *projected.max(axis=0)])
+                grow = (box[3] - box[1]) / max(shown[3] - shown[1], 1.0)
+                camera_centre = rotation @ centre + translation
+                shift = ((box[:2] + box[2:]) / 2.0 - (shown[:2] + shown[2:]) / 2.0) * camera_centre[2] / focal
+                camera_centre = np.array([camera_centre[0] + shift[0], camera_centre[1] + shift[1], camera_centre[2]])
+                camera_centre /= grow  # nearer or further, the image position kept
+                translation = camera_centre - rotation @ centre
             trial = x.copy()
             trial[6 * number : 6 * number + 3] = axis_angle(rotation)
             trial[6 * number + 3 : 6 * number + 6] = translation * np.array([1.0, 1.0, self.focal0 / focal])
