@@ -5,13 +5,16 @@ dictionary lacks get a G2P pronunciation. Long audio is cut at pauses
 (:mod:`usdface.speech.chunking`); each piece takes the transcript words it
 holds, found with a prefix grammar, and is aligned on its own, so time and
 memory grow linearly with the audio; a piece that takes no words is silence.
-The prefix passes run one after another (each piece starts where the last
-one stopped); the alignments run on all cores, each from the cepstral mean
-its prefix pass left, so the result is the same however many cores decode.
+The prefix passes run one after another in this process (each piece starts
+where the last one stopped), which then aligns the last piece; the other
+pieces' alignments and the sample's recognitions run on a pool of one
+process per core, each decode from the cepstral mean its prefix pass left,
+so the result is the same however many cores decode.
 
 Whether the transcript matches is checked on a sample: all the audio up to
-15 s, else three 5 s windows centred on the speech (at its 1/6, 1/2 and 5/6
-points) are decoded by free phone recognition. The alignment's acoustic
+9 s, else three 3 s windows centred on the speech (at its 1/6, 1/2 and 5/6
+points) are decoded by free phone recognition (the costliest decode per
+second of audio, so the sample is kept small). The alignment's acoustic
 score per frame over exactly those frames minus recognition's, scaled down
 by a calibrated power of recognition's own score per frame
 (:func:`match_score`: audio the acoustic model fits badly, such as espeak-ng
@@ -51,7 +54,7 @@ log = logging.getLogger(__name__)
 _WINDOW_FACTOR = 1.5
 _WINDOW_MARGIN = 10
 # The transcript match test decodes at most this much audio by free recognition.
-SAMPLE_S = 15.0
+SAMPLE_S = 9.0
 SAMPLE_WINDOWS = 3
 _BYTES_PER_FRAME = 2 * 160  # 16-bit samples, 10 ms at 16 kHz
 _INLINE = sphinx.InlineExecutor()
