@@ -162,6 +162,63 @@ def test_builtin_source_onto_a_remeshed_variant(tmp_path: Path, run_cli) -> None
     assert float(probe.lip_gap(evaluator.evaluate(_weights(evaluator, {"AA": 1.0})))[0]) > 0.5
 
 
+def _parted_remesh(specific, opening: dict[str, float], parts: tuple[str, ...], keep: float, path: Path, source) -> tuple[HeadMesh, Path]:
+    """``specific`` posed by ``opening`` (lips parted at rest), its ``parts`` remeshed; a landmarks file for it."""
+    posed = specific.points + _dense(specific, opening)
+    remeshed = remesh_skin(specific.with_changes(points=posed), parts, keep=keep)
+    return remeshed, _landmark_file(path, {name: posed[source.landmarks[name]] for name in LANDMARK_NAMES})
+
+
+def test_builtin_mbp_closes_a_head_resting_with_parted_lips(tmp_path: Path) -> None:
+    """Built-in variant 1 with its lips parted about 4 mm at rest (AA at 0.15), remeshed: MBP still shuts them."""
+    source, specific = builtin_source(), builtin_face(1)
+    head, marks = _parted_remesh(specific, {"AA": 0.15}, ("Skin", "Lips"), 0.3, tmp_path / "marks.json", source)
+    model = adapt(head, source, marks)
+    asset = write_face_asset(model, tmp_path / "parted.usdc")
+    evaluator, probe = FaceEvaluator.from_stage(open_stage(asset)), FaceProbe.from_stage(assert_stage_valid(asset))
+    rest = float(probe.lip_gap(evaluator.evaluate(_weights(evaluator, {})))[0])
+    assert rest > 0.3, rest  # parted at rest (cm)
+    for shape in ("MBP", "smileClosed"):
+        gap = float(probe.lip_gap(evaluator.evaluate(_weights(evaluator, {shape: 1.0})))[0])
+        assert -0.05 <= gap <= 0.05, (shape, gap)
+    assert float(probe.lip_gap(evaluator.evaluate(_weights(evaluator, {"AA": 1.0})))[0]) > rest + 0.3  # still opens
+    assert "MBP: lip gap" in model.metadata["adaptClosure"]
+    # The correction is part of the offsets, so the modifier M scales it with the rest of the shape.
+    half = FaceEvaluator.from_stage(open_stage(write_face_asset(model, tmp_path / "half.usdc", modifier=0.5)))
+    gap = float(probe.lip_gap(half.evaluate(_weights(half, {"MBP": 1.0})))[0])
+    assert gap == pytest.approx(0.5 * rest, abs=0.03), (gap, rest)
+
+
+def test_ict_closes_lips_and_lids_of_a_head_resting_open(ict_dir: Path, tmp_path: Path) -> None:
+    """ICT identity 3 with the jaw dropped about 3 mm and the lids half open wider at rest, remeshed: MBP and blinks still close."""
+    source = ict_source(ict_dir)
+    specific = import_ict(ict_dir, identity=IDENTITY)
+    head, marks = _parted_remesh(specific, {"jawOpen": 0.2, "eyeWide_L": 1.0, "eyeWide_R": 1.0}, ("Skin",), 0.25,
+                                 tmp_path / "marks.json", source)
+    model = adapt(head, source, marks)
+    asset = write_face_asset(model, tmp_path / "open.usdc")
+    evaluator, probe = FaceEvaluator.from_stage(open_stage(asset)), FaceProbe.from_stage(assert_stage_valid(asset))
+    recipes = recipes_for_channels(evaluator.channels)
+    rest = evaluator.evaluate(_weights(evaluator, {}))
+    assert float(probe.lip_gap(rest)[0]) > 0.2
+    own = specific.lip_gap(specific.points + _dense(specific, recipes["MBP"]))  # ICT's MBP presses the lips 5 mm past each other
+    gap = float(probe.lip_gap(evaluator.evaluate(_weights(evaluator, recipes["MBP"])))[0])
+    assert own - 0.05 <= gap <= 0.05, (gap, own)
+    blink = evaluator.evaluate(_weights(evaluator, {"eyeBlink_L": 1.0, "eyeBlink_R": 1.0}))
+    for side in ("Left", "Right"):
+        # The lid landmarks land about 1.5 mm apart across the eye on this remesh: their vertical gap is measured.
+        opened = float(probe.point(rest, f"upperLid{side}")[0, 1] - probe.point(rest, f"lowerLid{side}")[0, 1])
+        closed = float(probe.point(blink, f"upperLid{side}")[0, 1] - probe.point(blink, f"lowerLid{side}")[0, 1])
+        assert opened > 0.6 and -0.05 <= closed <= 0.05, (side, opened, closed)
+    assert "eyeBlink_L: lid gap" in model.metadata["adaptClosure"]
+    # With no overlap allowed, the pressed MBP is brought back to meeting.
+    strict = adapt(head, source, marks, overlap="none")
+    gap = float(strict.lip_gap(strict.points + _dense(strict, recipes["MBP"])))
+    assert 0.0 <= gap <= 0.05, gap
+    with pytest.raises(FaceModelError, match="overlap"):
+        adapt(head, source, marks, overlap="sometimes")
+
+
 def test_landmark_files(tmp_path: Path) -> None:
     good = tmp_path / "good.json"
     good.write_text(json.dumps({"noseTip": 12, "chin": [0, -1.5, 2]}), encoding="utf-8")

@@ -11,7 +11,8 @@ The canonical mesh is a face mask: one open border (the face oval), no back
 of the head, no inner mouth, and its mouth and eyes are filled (triangles
 join the upper and lower inner-lip contours and the lid contours), with the
 lips parted 5.5 mm at rest. The landmarks file is written from MediaPipe's
-documented vertex ids. Its failing cases are kept as strict xfails.
+documented vertex ids. Adaptation closes the lips on MBP and the lids on
+blink explicitly (:mod:`usdface.face.closure`), from either source.
 """
 
 from __future__ import annotations
@@ -133,6 +134,13 @@ def _skin(points: dict[str, np.ndarray]) -> np.ndarray:
     return points["/Face/Skin"][0]
 
 
+def _dense(model, name: str) -> np.ndarray:
+    offsets = np.zeros((model.vertex_count, 3))
+    target = model.target(name)
+    offsets[target.indices] = target.offsets
+    return offsets
+
+
 def _lid_gap(points: dict[str, np.ndarray], side: str) -> float:
     """Upper minus lower lid centre of the head's own eye contour, vertically (cm)."""
     upper, lower = LIDS[side]
@@ -228,12 +236,24 @@ def test_on_the_closed_mask_the_mouth_stretches_instead_of_parting(builtin_shot)
     assert not (opened == PART_IDS["teeth"]).any() and np.isin(opened, INTERIOR).sum() < 50, np.isin(opened, INTERIOR).sum()
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="the built-in MBP moves the lips about 1 mm from the built-in's closed rest; "
-                   "the canonical head's lips part 5.4 mm at rest, so MBP leaves a 4.5 mm gap")
 def test_builtin_mbp_closes_the_parted_lips(builtin_shot) -> None:
+    """The head rests 5.4 mm open; the built-in's MBP moves its own lips about 1 mm: adaptation closes the rest explicitly."""
     stage = open_stage(builtin_shot[0])
-    gap = float(FaceProbe.from_stage(stage).lip_gap(_weights(FaceEvaluator.from_stage(stage), {"MBP": 1.0}))[0])
-    assert gap <= 0.05, gap
+    evaluator, probe = FaceEvaluator.from_stage(stage), FaceProbe.from_stage(stage)
+    assert float(probe.lip_gap(_weights(evaluator, {}))[0]) > 0.5
+    gap = float(probe.lip_gap(_weights(evaluator, {"MBP": 1.0}))[0])
+    assert -0.05 <= gap <= 0.05, gap  # closed, not interpenetrating (cm)
+    assert float(probe.lip_gap(_weights(evaluator, {"smileClosed": 1.0}))[0]) <= 0.05  # the closed-mouth smile closes too
+    # Along MediaPipe's inner-lip contour the lips meet within a millimetre.
+    closed = _skin(_weights(evaluator, {"MBP": 1.0}))
+    contour = closed[list(INNER_LIP_UPPER[1:-1]), 1] - closed[list(INNER_LIP_LOWER[1:-1]), 1]
+    assert np.abs(contour).max() <= 0.1, contour
+    # Half the MBP weight leaves the lips about half open: the correction scales with the shape.
+    half = float(probe.lip_gap(_weights(evaluator, {"MBP": 0.5}))[0])
+    assert 0.2 < half < 0.35, half
+    # What was corrected is recorded in the asset.
+    info = stage.GetRootLayer().customLayerData["usdface"]
+    assert "MBP: lip gap 4.5" in info["adaptClosure"], info
 
 
 def test_builtin_blink_closes_the_heads_filled_eyes(builtin_shot) -> None:
@@ -244,14 +264,35 @@ def test_builtin_blink_closes_the_heads_filled_eyes(builtin_shot) -> None:
         assert -0.3 < _lid_gap(blink, side) <= 0.1, side  # the rims meet (the upper one ends 2.3 mm past the lower)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="with the eyes cut open the built-in's lids do not fit the head's: under blink its "
-                   "upper-lid rim rises about 4 mm while the skin above it comes down about 7 mm over the eye (the lid folds)")
 def test_builtin_blink_closes_cut_eye_holes(canonical_head: Path, tmp_path: Path) -> None:
+    """With the eyes cut open the built-in's lids do not fit the head's (its transferred blink leaves 8.8 mm):
+    the upper-lid rim is taken onto the lower one and the lid above follows it, unfolded."""
     head = _cut(canonical_head, tmp_path / "eyes.obj", EYE_RIGHT, EYE_LEFT, removed=28)
-    evaluator = FaceEvaluator.from_stage(open_stage(write_face_asset(adapt(head, "builtin", MEDIAPIPE_LANDMARKS), tmp_path / "eyes.usdc")))
-    blink = _weights(evaluator, {"blink": 1.0})
-    for side in LIDS:
-        assert _lid_gap(blink, side) <= 0.1, (side, _lid_gap(blink, side))
+    model = adapt(head, "builtin", MEDIAPIPE_LANDMARKS)
+    evaluator = FaceEvaluator.from_stage(open_stage(write_face_asset(model, tmp_path / "eyes.usdc")))
+    rest, blink = _weights(evaluator, {}), _weights(evaluator, {"blink": 1.0})
+    triangles = read_mesh(head).face_vertex_indices.reshape(-1, 3)
+
+    def normals(points: np.ndarray) -> np.ndarray:
+        a, b, c = (points[triangles[:, k]] for k in range(3))
+        return np.cross(b - a, c - a)
+
+    turned = np.einsum("ij,ij->i", normals(_skin(rest)), normals(_skin(blink)))
+    for side, contour in (("Right", EYE_RIGHT), ("Left", EYE_LEFT)):
+        assert _lid_gap(rest, side) > 0.5
+        assert -0.05 <= _lid_gap(blink, side) <= 0.01, (side, _lid_gap(blink, side))  # the rims meet (cm)
+        upper, lower = contour[1:8], contour[9:]  # paired outer to inner
+        gaps = _skin(blink)[list(upper), 1] - _skin(blink)[list(lower), 1]
+        assert np.abs(gaps).max() <= 0.1, (side, gaps)  # along the whole rim, within a millimetre
+        # No fold: every triangle within 2 cm of the eye keeps its facing, and the lid skin stays above the rim.
+        centre = _skin(rest)[list(contour)].mean(axis=0)
+        near = np.linalg.norm(_skin(rest)[triangles].mean(axis=1) - centre, axis=1) < 2.0
+        assert (turned[near] > 0).all(), (side, int((turned[near] <= 0).sum()))
+        lid = LIDS[side][0]
+        above = np.flatnonzero((np.abs(_skin(rest)[:, 0] - _skin(rest)[lid, 0]) < 0.4) & (_skin(rest)[:, 1] > _skin(rest)[lid, 1] + 0.1)
+                               & (np.linalg.norm(_skin(rest) - _skin(rest)[lid], axis=1) < 1.5))
+        assert above.size and (_skin(blink)[above, 1] > _skin(blink)[lid, 1]).all(), side
+    assert "blink Left: lid gap" in model.metadata["adaptClosure"]
 
 
 def test_a_cut_lip_slit_opens_onto_the_teeth(canonical_head: Path, builtin_shot, tmp_path: Path) -> None:
@@ -278,13 +319,18 @@ def test_ict_shapes_close_the_lips_and_lids_of_the_outside_head(canonical_head: 
     recipes = recipes_for_channels(evaluator.channels)
     rest = _weights(evaluator, {})
     assert float(probe.lip_gap(rest)[0]) > 0.5
-    # ICT-FaceKit's MBP presses the lower lip past the upper one; here it ends 1.2 mm past it.
+    # ICT-FaceKit's MBP presses the lower lip past the upper one (5.1 mm on its own head, 1.2 mm here):
+    # adaptation allows the source's own overlap, or none with overlap="none".
     assert -0.3 < float(probe.lip_gap(_weights(evaluator, recipes["MBP"]))[0]) <= 0.05
     assert float(probe.lip_gap(_weights(evaluator, {"jawOpen": 1.0}))[0]) > 3.0
     blink = _weights(evaluator, {"eyeBlink_L": 1.0, "eyeBlink_R": 1.0})
     for side in LIDS:
         assert _lid_gap(rest, side) > 0.5  # 6.8 mm open
-        assert -0.3 < _lid_gap(blink, side) <= 0.1, side  # the rims meet (the upper one ends 1.9 mm past the lower)
+        assert -0.05 <= _lid_gap(blink, side) <= 0.01, side  # the rims meet (transferred, the upper one ended 1.9 mm past the lower)
+    strict = adapt(canonical_head, "ict", MEDIAPIPE_LANDMARKS, ict_dir=ict_dir, overlap="none")
+    closed = strict.points + sum(weight * _dense(strict, name) for name, weight in recipes["MBP"].items())
+    assert -0.05 <= float(strict.lip_gap(closed)) <= 0.05
+    assert "MBP (recipe): lip gap -1.1" in strict.metadata["adaptClosure"], strict.metadata["adaptClosure"]
 
 
 def test_auto_landmarks_find_the_outside_face(canonical_head: Path) -> None:

@@ -27,11 +27,20 @@ topology. :func:`adapt` removes that limit:
    lashes, and the skin parts a head does not replace (the ICT-FaceKit eye
    sockets: :attr:`SourceFace.surface_parts`), come along, moved by the blended affine transforms, their
    offsets turned by its rotation.
+5. **Closure.** The lip-closing shapes (MBP, smileClosed) and the blinks are
+   measured on the head and corrected so the lips and lids meet
+   (:mod:`usdface.face.closure`); the lip contours are the source's inner-lip
+   line carried onto the head, the lid rims the head's own eye holes. What
+   was corrected (gap before and after, mm) is kept in the metadata
+   ``adaptClosure``. A head with filled eyes (no eye holes) keeps its
+   transferred blinks.
 
 The head must have an open mouth (a lip slit: the upper and lower lip
 separate surfaces) for the mouth to open; a head whose lips are one
 closed surface gets the transferred offsets all the same, so its lips
-stretch instead of parting.
+stretch instead of parting. A head whose mouth is filled (triangles join
+its inner-lip contours) still has its lips closed on MBP: the filling
+stretches shut with them.
 """
 
 from __future__ import annotations
@@ -40,7 +49,7 @@ import json
 import logging
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING
@@ -93,6 +102,12 @@ MULTI_PIE: Mapping[str, int] = MappingProxyType({
 #: Eyelid landmarks the adapted model carries (Multi-PIE numbers), for measuring a blink.
 EYELIDS: Mapping[str, int] = MappingProxyType({"upperLidRight": 37, "lowerLidRight": 41, "upperLidLeft": 44, "lowerLidLeft": 46})
 
+#: Lid rims as Multi-PIE numbers, inner to outer corner: (upper, lower) per eye.
+ICT_RIMS: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]] = MappingProxyType({
+    "Right": ((39, 38, 37, 36), (39, 40, 41, 36)),
+    "Left": ((42, 43, 44, 45), (42, 47, 46, 45)),
+})
+
 #: The ``landmarks`` value that has them found on renders of the head (:mod:`usdface.face.detect`).
 AUTO = "auto"
 #: The registration's source skin is decimated to about this many vertices.
@@ -111,6 +126,9 @@ class SourceFace:
     model: FaceModel
     landmarks: Mapping[str, int]
     surface_parts: tuple[str, ...] = ()
+    #: Lid rims, for closing blinks where the source's skin has no border there to find them by:
+    #: ``{"Left" | "Right": (upper rim, lower rim)}``, each source vertices from the inner to the outer corner.
+    rims: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]] = field(default_factory=dict)
 
     def replaced_parts(self) -> list[FacePart]:
         """The parts the head replaces."""
@@ -127,8 +145,9 @@ def ict_source(directory: str | os.PathLike[str]) -> SourceFace:
     multi_pie = load_ict_arrays(directory)["multi_pie_68"]
     landmarks = {name: int(multi_pie[number]) for name, number in {**MULTI_PIE, **EYELIDS}.items()}
     landmarks.update({f"multiPie{number:02d}": int(vertex) for number, vertex in enumerate(multi_pie)})
+    rims = {side: tuple(tuple(int(multi_pie[number]) for number in rim) for rim in numbers) for side, numbers in ICT_RIMS.items()}
     # The eye sockets stay: a head's eye holes need them.
-    return SourceFace(model, landmarks, ("Skin",))
+    return SourceFace(model, landmarks, ("Skin",), rims)
 
 
 def builtin_source() -> SourceFace:
@@ -281,6 +300,7 @@ def adapt(
     ict_dir: str | os.PathLike[str] | None = None,
     units: float | None = None,
     name: str | None = None,
+    overlap: str = "source",
 ) -> FaceModel:
     """The source's targets adapted onto ``mesh`` (a head of any topology; see the module docstring).
 
@@ -291,9 +311,15 @@ def adapt(
     5 names the source has too, or ``"auto"``: found by a detector on
     renders of the head (:func:`usdface.face.detect.auto_landmarks`). ``units``: centimetres per unit of the
     head file when the file does not say (default: guessed from its size).
+    ``overlap``: how far closed lips may press past each other after the
+    closure correction (:func:`usdface.face.closure.close`): ``"source"``, as
+    far as the source's shape does on its own head, or ``"none"``.
     """
+    from .closure import OVERLAP_POLICIES
     from .registration import TriangleSurface, nicp, umeyama
 
+    if overlap not in OVERLAP_POLICIES:
+        raise FaceModelError(f"overlap must be one of {', '.join(OVERLAP_POLICIES)}, got {overlap!r}")
     head = mesh if isinstance(mesh, HeadMesh) else read_mesh(mesh)
     face = _source(source, ict_dir)
     if landmarks is None:
@@ -375,7 +401,10 @@ def adapt(
         indices.append(new_index[model.face_vertex_indices[mask]])
     parts = (FacePart("Skin", "skin", np.arange(count), covered[0].look),
              *(FacePart(part.name, part.kind, new_index[part.vertices], part.look) for part in kept))
-    labels = _labels(model, face, covered, position, rest, skin_triangles, corner_rows, closest.barycentric, new_index)
+    matcher = _GeodesicMatcher(rest, skin_triangles, corner_rows, closest.barycentric)
+    labels = _labels(model, face, covered, position, matcher, new_index)
+    given = dict(zip(common, goal))
+    targets, closure = _close(model, face, skin, scale, position, rest, skin_triangles, matcher, target_points, target_triangles, given, targets, labels[0], points.shape[0], overlap)
     metadata = {
         **dict(model.metadata),
         "source": f"{model.name} adapted onto {head.name}",
@@ -383,6 +412,9 @@ def adapt(
         "adaptScale": f"{1.0 / scale:.6g}",
         "adaptCmPerUnit": f"{cm:g}",
     }
+    if closure.shapes:
+        metadata["adaptClosure"] = closure.summary()
+        log.info("adapt: closure %s", metadata["adaptClosure"])
     return FaceModel(
         name or f"{head.name}_adapted",
         points,
@@ -422,46 +454,322 @@ def _carry_target(target: FaceTarget, count: int, carry) -> FaceTarget:
     return FaceTarget(target.name, indices, moved[indices], tuple(Inbetween(w, offsets[indices]) for w, offsets in inbetweens))
 
 
+class _GeodesicMatcher:
+    """Head vertices for source skin vertices: the head vertex whose correspondence lies nearest along the source surface.
+
+    Geodesic distance keeps a point of the upper lip on the upper lip even
+    where the lips nearly touch, and a point of a lid on that lid.
+    """
+
+    def __init__(self, rest: np.ndarray, skin_triangles: np.ndarray, corners: np.ndarray, barycentric: np.ndarray) -> None:
+        import scipy.sparse as sp
+
+        from .registration import edges_of
+
+        edges = edges_of(skin_triangles)
+        lengths = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
+        self.graph = sp.csr_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(rest.shape[0], rest.shape[0]))
+        self.corners = corners
+        self.barycentric = barycentric
+
+    def distances(self, positions: np.ndarray, limit: float = np.inf, predecessors: bool = False):
+        """Geodesic distances (len(positions), skin vertices) on the source skin; unreached ones are 1e9."""
+        from scipy.sparse.csgraph import dijkstra
+
+        found = dijkstra(self.graph, directed=False, indices=np.asarray(positions, dtype=np.int64), limit=limit,
+                         return_predecessors=predecessors)
+        distance = found[0] if predecessors else found
+        distance[~np.isfinite(distance)] = 1e9
+        return found if predecessors else distance
+
+    def match(self, positions: np.ndarray, limit: float = np.inf) -> np.ndarray:
+        """The head vertex of each source skin position (index into the skin vertices)."""
+        positions = np.asarray(positions, dtype=np.int64)
+        if positions.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        distance = self.distances(positions, limit)
+        return np.array([int(np.argmin(np.einsum("qc,qc->q", self.barycentric, row[self.corners]))) for row in distance])
+
+
 def _labels(
     model: FaceModel,
     face: SourceFace,
     covered: list[FacePart],
     position: np.ndarray,
-    rest: np.ndarray,
-    skin_triangles: np.ndarray,
-    corners: np.ndarray,
-    barycentric: np.ndarray,
+    matcher: _GeodesicMatcher,
     new_index: np.ndarray,
 ) -> tuple[dict[str, int], dict[str, np.ndarray]]:
     """Landmarks and regions of the adapted model.
 
     A landmark on a replaced part goes to the head vertex whose
-    correspondence lies nearest to it along the source surface (geodesic
-    distance, so the upper lip's landmark stays on the upper lip even where
-    the lips nearly touch).
+    correspondence lies nearest to it along the source surface
+    (:class:`_GeodesicMatcher`).
     """
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import dijkstra
-
-    from .registration import edges_of
-
     replaced = np.zeros(model.vertex_count, dtype=bool)
     for part in covered:
         replaced[part.vertices] = True
-    edges = edges_of(skin_triangles)
-    lengths = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
-    graph = sp.csr_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(rest.shape[0], rest.shape[0]))
     names = {**dict(model.landmarks), **{key: value for key, value in face.landmarks.items() if key in LANDMARK_NAMES or key in EYELIDS}}
     on_skin = [key for key, vertex in names.items() if replaced[vertex]]
     landmarks = {key: int(new_index[vertex]) for key, vertex in names.items() if not replaced[vertex]}
     if on_skin:
-        distance = dijkstra(graph, directed=False, indices=position[[names[key] for key in on_skin]])
-        distance[~np.isfinite(distance)] = 1e9
-        for key, field in zip(on_skin, distance):
-            landmarks[key] = int(np.argmin(np.einsum("qc,qc->q", barycentric, field[corners])))
+        for key, vertex in zip(on_skin, matcher.match(position[[names[key] for key in on_skin]])):
+            landmarks[key] = int(vertex)
     regions = {}
     for key, vertices in model.regions.items():
         inside = vertices[~replaced[vertices]]
         if inside.size:
             regions[key] = new_index[inside]
     return landmarks, regions
+
+
+#: Samples along each half of a lip contour and along each lid rim (between the corners).
+CONTOUR_SAMPLES = 4
+
+
+def _resample(chain: np.ndarray, rest: np.ndarray, count: int) -> np.ndarray:
+    """``count`` + 1 entries of a vertex chain, evenly spaced by arc length, both ends kept."""
+    steps = np.linalg.norm(np.diff(rest[chain], axis=0), axis=1)
+    length = np.concatenate([[0.0], np.cumsum(steps)])
+    goals = np.linspace(0.0, length[-1], count + 1)
+    picked = chain[np.clip(np.searchsorted(length, goals), 0, chain.size - 1)]
+    picked[0], picked[-1] = chain[0], chain[-1]
+    return picked
+
+
+def _path(predecessors: np.ndarray, start: int, end: int) -> np.ndarray:
+    """The shortest-path chain from ``start`` (the search's source) to ``end``."""
+    chain = [end]
+    while chain[-1] != start and chain[-1] >= 0 and len(chain) <= predecessors.size:
+        chain.append(int(predecessors[chain[-1]]))
+    return np.array(chain[::-1], dtype=np.int64) if chain[-1] == start else np.array([start, end], dtype=np.int64)
+
+
+def _source_lips(model: FaceModel, position: np.ndarray, rest: np.ndarray, matcher: _GeodesicMatcher) -> tuple[np.ndarray, np.ndarray] | None:
+    """Upper and lower inner-lip chains on the source skin (skin positions): corner, samples, centre, samples, corner."""
+    names = ("mouthCornerRight", "upperLipCentre", "lowerLipCentre", "mouthCornerLeft")
+    if not all(name in model.landmarks and position[model.landmarks[name]] >= 0 for name in names):
+        return None
+    right, upper, lower, left = (int(position[model.landmarks[name]]) for name in names)
+    _, predecessors = matcher.distances([upper, lower], predecessors=True)
+    chains = []
+    for row, centre in enumerate((upper, lower)):
+        first = _resample(_path(predecessors[row], centre, right), rest, CONTOUR_SAMPLES)[::-1]
+        second = _resample(_path(predecessors[row], centre, left), rest, CONTOUR_SAMPLES)
+        chains.append(np.concatenate([first, second[1:]]))
+    return chains[0], chains[1]
+
+
+def _border_loops(triangles: np.ndarray) -> list[np.ndarray]:
+    """The open-border loops of a triangle mesh, each an ordered vertex cycle."""
+    edges = np.sort(triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    unique, counts = np.unique(edges, axis=0, return_counts=True)
+    neighbours: dict[int, list[int]] = {}
+    for a, b in unique[counts == 1].tolist():
+        neighbours.setdefault(a, []).append(b)
+        neighbours.setdefault(b, []).append(a)
+    seen: set[int] = set()
+    loops = []
+    for start, around in neighbours.items():
+        if start in seen or len(around) != 2:
+            continue
+        loop, previous, current = [start], -1, start
+        seen.add(start)
+        while True:
+            following = [vertex for vertex in neighbours[current] if vertex != previous]
+            if not following or len(neighbours[following[0]]) != 2:
+                break
+            previous, current = current, following[0]
+            if current == start:
+                loops.append(np.array(loop, dtype=np.int64))
+                break
+            if current in seen:
+                break
+            seen.add(current)
+            loop.append(current)
+    return loops
+
+
+def _head_eyes(points: np.ndarray, triangles: np.ndarray, corners: Mapping[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per eye side, the head's own lid rims: the two arcs of the open border (an eye hole) that runs through both corners.
+
+    ``corners``: per side, the (inner, outer) corner positions. An eye whose
+    opening is filled (no border passes its corners) gets no rims.
+    """
+    loops = _border_loops(triangles)
+    eyes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for side, (inner, outer) in corners.items():
+        width = float(np.linalg.norm(inner - outer))
+        for loop in loops:
+            if loop.size < 6:
+                continue
+            ends = [int(np.argmin(np.linalg.norm(points[loop] - corner, axis=1))) for corner in (inner, outer)]
+            if ends[0] == ends[1] or max(float(np.linalg.norm(points[loop[end]] - corner)) for end, corner in zip(ends, (inner, outer))) > 0.15 * width:
+                continue
+            if np.ptp(points[loop, 0]) > 1.5 * width:  # the face's outer border, not an eye hole
+                continue
+            rolled = np.roll(loop, -ends[0])
+            cut = (ends[1] - ends[0]) % loop.size
+            one = rolled[: cut + 1]
+            other = np.concatenate([rolled[cut:], rolled[:1]])[::-1]
+            upper, lower = sorted((one, other), key=lambda arc: -float(points[arc, 1].mean()))
+            eyes[side] = (_resample(upper, points, 2 * CONTOUR_SAMPLES), _resample(lower, points, 2 * CONTOUR_SAMPLES))
+            break
+    return eyes
+
+
+def _distinct(chain: np.ndarray) -> np.ndarray:
+    """The chain without repeats of the entry before."""
+    return chain[np.r_[True, chain[1:] != chain[:-1]]]
+
+
+def _head_path(points: np.ndarray, triangles: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """The shortest edge path on the head through ``stops`` in order."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import dijkstra
+
+    from .registration import edges_of
+
+    edges = edges_of(triangles)
+    lengths = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    graph = sp.csr_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(points.shape[0], points.shape[0]))
+    _, predecessors = dijkstra(graph, directed=False, indices=np.asarray(stops[:-1], dtype=np.int64), return_predecessors=True)
+    pieces = [_path(predecessors[number], int(stops[number]), int(stops[number + 1])) for number in range(len(stops) - 1)]
+    return np.concatenate([pieces[0], *(piece[1:] for piece in pieces[1:])])
+
+
+def _source_eyes(face: SourceFace, position: np.ndarray, rest: np.ndarray, matcher: _GeodesicMatcher) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per eye side, the upper and lower lid rim on the source skin (skin positions), corner to corner.
+
+    They run along the shortest paths on the source skin through the
+    source's rim vertices (:attr:`SourceFace.rims`), resampled evenly.
+    """
+    eyes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for side, rims in face.rims.items():
+        if not all(position[vertex] >= 0 for rim in rims for vertex in rim):
+            continue
+        chains = []
+        for rim in rims:
+            stops = position[np.asarray(rim, dtype=np.int64)]
+            _, predecessors = matcher.distances(stops[:-1], predecessors=True)
+            pieces = [_path(predecessors[number], int(stops[number]), int(stops[number + 1])) for number in range(stops.size - 1)]
+            chain = np.concatenate([pieces[0], *(piece[1:] for piece in pieces[1:])])
+            picked = set(_resample(chain, rest, 2 * CONTOUR_SAMPLES).tolist()) | set(stops.tolist())
+            chains.append(np.array([vertex for vertex in dict.fromkeys(chain.tolist()) if vertex in picked], dtype=np.int64))
+        eyes[side] = (chains[0], chains[1])
+    return eyes
+
+
+def _close(
+    model: FaceModel,
+    face: SourceFace,
+    skin: np.ndarray,
+    scale: float,
+    position: np.ndarray,
+    rest: np.ndarray,
+    skin_triangles: np.ndarray,
+    matcher: _GeodesicMatcher,
+    head_points: np.ndarray,
+    head_triangles: np.ndarray,
+    head_landmarks: Mapping[str, np.ndarray],
+    targets: tuple[FaceTarget, ...],
+    landmarks: Mapping[str, int],
+    vertex_count: int,
+    overlap: str,
+):
+    """The targets with lips and lids closed explicitly on the head (:mod:`usdface.face.closure`)."""
+    from .closure import LID_RADIUS, LIP_RADIUS, Contour, close
+
+    limit = 0.25 * float(np.linalg.norm(np.ptp(rest, axis=0)))
+    count = head_points.shape[0]
+    lips = None
+    chains = _source_lips(model, position, rest, matcher)
+    if chains is not None:
+        upper, lower = (matcher.match(chain, limit) for chain in chains)
+        # The head's own inner-lip line: shortest paths on the head from the corners (as given, else carried)
+        # through the carried lip centres, so every head vertex along it is measured.
+        for number, key in ((0, "mouthCornerRight"), (-1, "mouthCornerLeft")):
+            if key in head_landmarks:
+                corner = int(np.argmin(np.linalg.norm(head_points - head_landmarks[key], axis=1)))
+                upper[number] = lower[number] = corner
+        middle = upper.size // 2
+        upper, lower = (_head_path(head_points, head_triangles, chain[[0, middle, -1]]) for chain in (upper, lower))
+        width = float(np.linalg.norm(head_points[upper[0]] - head_points[upper[-1]]))
+        pair = (landmarks.get("upperLipCentre", -1), landmarks.get("lowerLipCentre", -1))
+        lips = Contour("lips", upper, lower, LIP_RADIUS * width, pair if pair[0] in upper[1:-1] and 0 <= pair[1] < count else None)
+    corners = {}
+    for side in ("Left", "Right"):
+        keys = (f"eyeInnerCorner{side}", f"eyeOuterCorner{side}")
+        if all(key in head_landmarks for key in keys):
+            corners[side] = tuple(np.asarray(head_landmarks[key], dtype=np.float64) for key in keys)
+        elif all(key in landmarks and landmarks[key] < count for key in keys):
+            corners[side] = tuple(head_points[landmarks[key]] for key in keys)
+    # The lid rims: the head's own eye holes, unless the source's eye holes are no lid rims (they stay open
+    # on its blink, as ICT-FaceKit's socket borders do); else the source's rims carried onto the head.
+    rims = _head_eyes(head_points, head_triangles, corners)
+    for side in _socket_borders(model, face, skin, position, rest, skin_triangles, scale):
+        rims.pop(side, None)
+    for side, chains in _source_eyes(face, position, rest, matcher).items():
+        if side not in rims:
+            rims[side] = tuple(_distinct(matcher.match(chain, limit)) for chain in chains)
+    eyes = {}
+    for side, (upper, lower) in rims.items():
+        width = float(np.linalg.norm(head_points[upper[0]] - head_points[upper[-1]]))
+        pair = (landmarks.get(f"upperLid{side}", -1), landmarks.get(f"lowerLid{side}", -1))
+        eyes[side] = Contour(f"eye{side}", upper, lower, LID_RADIUS * width, pair if pair[0] in upper[1:-1] and 0 <= pair[1] < count else None)
+    probe = None
+    if "upperLipCentre" in landmarks and "lowerLipCentre" in landmarks:
+        probe = (landmarks["upperLipCentre"], landmarks["lowerLipCentre"])
+        if max(probe) >= count:
+            probe = None
+    return close(head_points, targets, vertex_count, lips, eyes, probe, _source_gaps(model), overlap)
+
+
+def _socket_borders(model: FaceModel, face: SourceFace, skin: np.ndarray, position: np.ndarray, rest: np.ndarray,
+                    skin_triangles: np.ndarray, scale: float) -> set[str]:
+    """The eye sides whose source skin has an eye hole that its own blink leaves open: a socket's border, not the lid rim.
+
+    (ICT-FaceKit's skin ends inside the eye socket; the built-in's lids have no border.)
+    """
+    from .closure import LID_GAP_MAX, blink_shapes
+
+    corners = {}
+    for side in ("Left", "Right"):
+        keys = (f"eyeInnerCorner{side}", f"eyeOuterCorner{side}")
+        if all(key in face.landmarks and position[face.landmarks[key]] >= 0 for key in keys):
+            corners[side] = tuple(rest[position[face.landmarks[key]]] for key in keys)
+    blinks = blink_shapes(model.target_names)
+    open_sides = set()
+    for side, (upper, lower) in _head_eyes(rest, skin_triangles, corners).items():
+        shape = next((name for name, sides in blinks.items() if side in sides), None)
+        if shape is None:
+            continue
+        target = model.target(shape)
+        offsets = np.zeros((model.vertex_count, 3))
+        offsets[target.indices] = target.offsets
+        closed = rest + offsets[skin] / scale
+        middle = upper.size // 2
+        if closed[upper[middle], 1] - closed[lower[middle], 1] > 10.0 * LID_GAP_MAX:
+            open_sides.add(side)
+    return open_sides
+
+
+def _source_gaps(model: FaceModel) -> dict[str, float]:
+    """Each lip-closing shape's signed lip gap (cm) on the source's own head (the MBP recipe's on an ARKit face)."""
+    from .closure import lip_closing_shapes
+    from .recipes import resolve_recipe, viseme_recipes
+
+    if not {"upperLipCentre", "lowerLipCentre"} <= set(model.landmarks):
+        return {}
+    shapes = {name: {name: 1.0} for name in lip_closing_shapes(model.target_names)}
+    if "MBP" not in shapes:
+        recipe = resolve_recipe(viseme_recipes()["MBP"], model.target_names)
+        if recipe:
+            shapes["MBP"] = recipe
+    gaps = {}
+    for name, weights in shapes.items():
+        points = model.points.copy()
+        for channel, weight in weights.items():
+            target = model.target(channel)
+            points[target.indices] += weight * target.offsets
+        gaps[name] = float(model.lip_gap(points))
+    return gaps
