@@ -158,3 +158,19 @@ def test_fit_photo_cli_with_a_profile(ict_dir: Path, photographed, tmp_path: Pat
     rest = FaceEvaluator.from_stage(open_stage(output)).rest_points()
     skin = next(points for name, points in rest.items() if name.endswith("Skin"))
     assert _face_rms_mm(np.asarray(skin, dtype=np.float64), truth) < 0.6 * _face_rms_mm(identity.neutral, truth)
+
+
+def test_a_photograph_is_read_upright_by_its_exif_orientation(tmp_path: Path) -> None:
+    """A camera that stored the picture turned (Orientation 6) gets it back the right way up."""
+    import OpenImageIO as oiio
+
+    shown = np.zeros((40, 60, 3), np.uint8)
+    shown[:10, :, 0] = 255  # a red band along the top
+    stored = np.ascontiguousarray(np.rot90(shown, 1))  # what the sensor wrote: turned 90° anticlockwise
+    path = tmp_path / "turned.png"
+    spec = oiio.ImageSpec(stored.shape[1], stored.shape[0], 3, oiio.UINT8)
+    spec.attribute("Orientation", 6)
+    output = oiio.ImageOutput.create(str(path))
+    assert output.open(str(path), spec) and output.write_image(stored)
+    output.close()
+    assert np.array_equal(read_photo(path), shown)

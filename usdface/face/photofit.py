@@ -196,6 +196,7 @@ def read_photo(path: str | os.PathLike[str]) -> np.ndarray:
     if image is None:
         raise InputFileError(f"{path} is not an image OpenImageIO can read: {oiio.geterror() or 'unknown format'}")
     try:
+        orientation = image.spec().get_int_attribute("Orientation", 1)
         pixels = image.read_image(oiio.UINT8)
         message = image.geterror()
     finally:
@@ -207,7 +208,26 @@ def read_photo(path: str | os.PathLike[str]) -> np.ndarray:
         pixels = pixels[:, :, None]
     if pixels.shape[2] == 1:
         pixels = np.repeat(pixels, 3, axis=2)
-    return np.ascontiguousarray(pixels[:, :, :3])
+    return np.ascontiguousarray(upright(pixels[:, :, :3], orientation))
+
+
+def upright(pixels: np.ndarray, orientation: int) -> np.ndarray:
+    """An image turned as its EXIF orientation (1-8) says it is to be shown.
+
+    >>> a = np.arange(6).reshape(2, 3, 1)
+    >>> upright(a, 6)[..., 0].tolist()  # stored turned 90° anticlockwise: shown turned back clockwise
+    [[3, 0], [4, 1], [5, 2]]
+    """
+    turns = {
+        2: lambda a: a[:, ::-1],
+        3: lambda a: a[::-1, ::-1],
+        4: lambda a: a[::-1],
+        5: lambda a: a.transpose(1, 0, 2),
+        6: lambda a: np.rot90(a, -1),
+        7: lambda a: a[::-1, ::-1].transpose(1, 0, 2),
+        8: lambda a: np.rot90(a, 1),
+    }
+    return turns[orientation](pixels) if orientation in turns else pixels
 
 
 def _as_image(photo: str | os.PathLike[str] | np.ndarray) -> np.ndarray:
