@@ -16,7 +16,9 @@ and measured on the held-out voice's lists 2, 4: % of phone starts within
 starts those at the release, flite at the closure; their fits use flite
 only), and closed recall (frames at 100 fps where the truth's Madsen-4
 viseme is ``closed`` and ours is too, over the truth's closed frames), raw,
-with the calibration file's correction, refitted, and refitted + refined.
+with the previous calibration's procedure (linear start model on flite slt,
+awb, rms), refitted on the other voices, and refitted + refined; and how well
+boundary confidence flags the starts missed by 20 ms.
 Those takes (audio, truth, raw alignment) are cached under
 ``benchmarks/.cache/speech_accuracy/``.
 
@@ -401,6 +403,7 @@ REFINE_MIN_PAIR = 80  # boundaries a class pair needs for its own model (else it
 REFINE_SELECTION = "mean"
 REFINE_SPREAD = 1.0
 CLOSED = viseme_set("madsen4")
+FLAG_BELOW = 0.5  # boundary confidence under which a start is flagged for a person to look at
 CLOSED_FPS = 100
 
 
@@ -425,12 +428,20 @@ class Take:
         return audio.samples, audio.sample_rate
 
 
+def _source_key(*modules) -> str:
+    """A digest of the modules' source files and the calibration data, so a cached decode is redone when they change."""
+    digest = hashlib.sha1()
+    for module in modules:
+        digest.update(Path(module.__file__).read_bytes())
+    return digest.hexdigest()[:12]
+
+
 def _take(engine: str, voice: str, sentence: str, train: bool) -> Take | None:
     """A take from the cache, synthesised and aligned (from the model's initial cepstral mean, as align_audio does) when absent.
 
     None when pocketsphinx finds no alignment.
     """
-    key = hashlib.sha1(f"{engine}|{voice}|{sentence}|{sphinx.version()}".encode()).hexdigest()[:16]
+    key = hashlib.sha1(f"{engine}|{voice}|{sentence}|{sphinx.version()}|{_source_key(sphinx)}".encode()).hexdigest()[:16]
     folder = CACHE / f"{engine}-{voice}"
     folder.mkdir(parents=True, exist_ok=True)
     wav, meta = folder / f"{key}.wav", folder / f"{key}.json"
@@ -467,10 +478,14 @@ def _takes(quick: bool) -> tuple[list[Take], int]:
     return takes, failed
 
 
-def _matched(take: Take) -> list[tuple[int, float]]:
-    """(phone index, true start) of every aligned phone matched by name to the truth (first phone and zero starts left out)."""
+def _matched(take: Take, names: list[str] | None = None) -> list[tuple[int, float]]:
+    """(index, true start) of every aligned phone (of ``names``, default the take's phones) matched by name to the truth.
+
+    The first phone and starts at zero are left out.
+    """
     true = [(s.phoneme, s.start) for s in take.truth.segments]
-    matcher = difflib.SequenceMatcher(None, [p.phoneme for p in take.phones], [p for p, _ in true], autojunk=False)
+    names = [p.phoneme for p in take.phones] if names is None else names
+    matcher = difflib.SequenceMatcher(None, names, [p for p, _ in true], autojunk=False)
     found = []
     for block in matcher.get_matching_blocks():
         for k in range(block.size):
@@ -503,21 +518,24 @@ def _closed(segments, times: np.ndarray) -> np.ndarray:
 
 
 def _summary(takes: list[Take], segments: dict[int, list[PhonemeSegment]]) -> dict[str, float]:
-    """Within 20 / 50 ms (all matched starts, and those not of stops), closed recall at 100 fps, boundaries."""
-    errors, classes, truth_closed, hits = [], [], 0, 0
+    """Within 20 / 50 ms (all matched starts, and those not of stops), closed recall and precision at 100 fps, boundaries."""
+    errors, classes, truth_closed, hits, ours_closed = [], [], 0, 0, 0
     for take in takes:
         ours = segments[id(take)]
-        for index, true_start in _matched(take):
+        for index, true_start in _matched(take, [s.phoneme for s in ours]):
             errors.append(ours[index].start - true_start)
-            classes.append(phonemes.phoneme_class(take.phones[index].phoneme).value)
+            classes.append(phonemes.phoneme_class(ours[index].phoneme).value)
         times = (np.arange(int(take.truth.duration * CLOSED_FPS)) + 0.5) / CLOSED_FPS
         truth = _closed(take.truth.segments, times)
+        said = _closed(ours, times)
         truth_closed += int(truth.sum())
-        hits += int((truth & _closed(ours, times)).sum())
+        ours_closed += int(said.sum())
+        hits += int((truth & said).sum())
     error = np.abs(np.array(errors))
     other = error[[c not in STOP_CLASSES for c in classes]]
     return {"within20_pct": float((error < 0.02).mean() * 100), "within50_pct": float((error < 0.05).mean() * 100),
-            "closed_recall_pct": 100.0 * hits / max(truth_closed, 1), "nonstop_within20_pct": float((other < 0.02).mean() * 100),
+            "closed_recall_pct": 100.0 * hits / max(truth_closed, 1), "closed_precision_pct": 100.0 * hits / max(ours_closed, 1),
+            "nonstop_within20_pct": float((other < 0.02).mean() * 100),
             "boundaries": float(error.size)}
 
 
@@ -611,8 +629,9 @@ def fit_refinement(takes: list[Take], start_models: dict, features: dict[int, re
         engines = [np.array(rows.engine) == e for e in sorted(set(rows.engine))]
         voices = [np.array(rows.speaker) == v for v in sorted(set(rows.speaker))]
 
-        def hits(placed: np.ndarray) -> np.ndarray:
-            return (np.abs(placed - truth) < 0.02) + 0.3 * (np.abs(placed - truth) < 0.01)
+        def hits(placed: np.ndarray, where: np.ndarray | slice = slice(None)) -> np.ndarray:
+            error = np.abs(placed - truth[where])
+            return (error < 0.02) + 0.3 * (error < 0.01)
 
         base = hits(start)
         best: tuple[float, refine.BoundaryModel] = (1e-9, refine.BoundaryModel("none"))
@@ -633,21 +652,108 @@ def fit_refinement(takes: list[Take], start_models: dict, features: dict[int, re
                         near = np.abs(residual) < 0.05
                         offset = round(float(np.median(residual[near])), 3) if near.any() else 0.0
                         gain = hits(np.clip(target + offset, low, high)) - base
-                        if REFINE_SELECTION == "mean":
+                        if REFINE_SELECTION == "cv":
+                            per_voice = {}
+                            for name, voice in zip(sorted(set(rows.speaker)), voices):
+                                others = near & ~voice
+                                shift = float(np.median(residual[others])) if others.any() else 0.0
+                                per_voice[name] = float((hits(np.clip(target[voice] + shift, low[voice], high[voice]), voice) - base[voice]).mean())
+                            by_engine = defaultdict(list)
+                            for name, value in per_voice.items():
+                                by_engine[name.split()[0]].append(value)
+                            value = float(np.mean([np.mean(v) for v in by_engine.values()]))
+                        elif REFINE_SELECTION == "mean":
                             value = float(np.mean([gain[e].mean() for e in engines]))
                         else:
                             per_voice = np.array([gain[v].mean() for v in voices])
                             value = float(per_voice.mean() - REFINE_SPREAD * per_voice.std())
                         if value > best[0] + 1e-9:
                             best = (value, refine.BoundaryModel(detector, search, context, penalty, offset))
-        if best[1].detector != "none" or best[1].offset_s:
-            models[key] = best[1]
+        chosen = best[1]
+        if ">" in key and chosen.detector == "none" and not chosen.offset_s:
+            continue  # the class model (or nothing) serves this pair
+        if chosen.detector == "none":
+            placed = np.clip(start + chosen.offset_s, low, high)
+        else:
+            placed = _placed(chosen, rows, start, low, high)
+        within = np.abs(placed - truth) < 0.02
+        models[key] = replace(chosen, reliability=round(float(np.mean([within[e].mean() for e in engines])), 3))
     return models
+
+
+def _placed(model: refine.BoundaryModel, rows: _Boundaries, start: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Where ``model`` puts the training boundaries ``rows`` (as refine.refined_starts does)."""
+    candidates, valid = np.stack(rows.candidates), np.stack(rows.valid)
+    curve = np.stack([c[(model.detector, model.context_s)] for c in rows.curves])
+    distance = np.abs(candidates - start[:, None])
+    score = np.where(valid & (distance <= model.search_s + 1e-9), curve - model.penalty * distance / 0.01, -np.inf)
+    pick = np.argmax(score, axis=1)
+    found = np.isfinite(score[np.arange(pick.size), pick])
+    target = np.where(found, candidates[np.arange(pick.size), pick], start)
+    return np.clip(target + model.offset_s, low, high)
 
 
 def _refined(take: Take, start_models: dict, models: dict) -> list[PhonemeSegment]:
     samples, rate = take.samples()
     return refine.refine_segments(samples, rate, _segments(take, start_models), models)
+
+
+def _flag_metrics(takes: list[Take], segments: dict[int, list[PhonemeSegment]], models: dict) -> dict[str, float]:
+    """How well :func:`usdface.speech.refine.boundary_confidence` below FLAG_BELOW flags the starts missed by 20 ms or more."""
+    flagged, missed, values = [], [], []
+    for take in takes:
+        ours = segments[id(take)]
+        confidence = refine.boundary_confidence(*take.samples(), ours, models)
+        for index, true_start in _matched(take):
+            values.append(confidence[index])
+            flagged.append(confidence[index] < FLAG_BELOW)
+            missed.append(abs(ours[index].start - true_start) >= 0.02)
+    flagged_array, missed_array, value_array = np.array(flagged), np.array(missed), np.array(values)
+    # the chance that a missed start has lower confidence than a hit one (ties count half)
+    low, high = value_array[missed_array], value_array[~missed_array]
+    auc = float(((low[:, None] < high[None, :]).mean() + 0.5 * (low[:, None] == high[None, :]).mean())) if low.size and high.size else float("nan")
+
+    def rate(mask: np.ndarray) -> float:
+        return float(missed_array[mask].mean() * 100) if mask.any() else float("nan")
+
+    return {"flag_auc": auc, "flagged_pct": float(flagged_array.mean() * 100), "missed_when_flagged_pct": rate(flagged_array),
+            "missed_when_not_flagged_pct": rate(~flagged_array)}
+
+
+def _pipeline_track(take: Take) -> PhonemeTrack:
+    """:func:`usdface.speech.align.align_audio` of the take, cached while the speech modules and calibration stay the same."""
+    import importlib
+
+    align, calibration, chunking = (importlib.import_module(f"usdface.speech.{m}") for m in ("align", "calibration", "chunking"))
+    key = _source_key(align, sphinx, chunking, calibration)
+    key = hashlib.sha1(f"{key}|{DATA_FILE.read_bytes()!r}|{take.wav.name}".encode()).hexdigest()[:16]
+    path = take.wav.parent / f"track-{key}.json"
+    if path.is_file():
+        return PhonemeTrack.from_json(path.read_text())
+    track = align.align_audio(load_audio(take.wav), take.sentence, workers=1)
+    path.write_text(track.to_json(None))
+    return track
+
+
+def pipeline_rows(takes: list[Take]) -> list[Row]:
+    """align_audio as shipped, alone and followed by refine_segments with the shipped models, on every voice's lists 2, 4.
+
+    The shipped models were fitted on every voice's lists 1, 3, 5, so these
+    voices are not held out: the rows check that the hook works through the
+    real pipeline (pieces, offsets, silence merging), not generalisation.
+    """
+    rows = []
+    for speaker in dict.fromkeys(t.speaker for t in takes):
+        test = [t for t in takes if t.speaker == speaker and not t.train]
+        aligned = {id(t): list(_pipeline_track(t).segments) for t in test}
+        refined = {id(t): refine.refine_segments(*t.samples(), aligned[id(t)]) for t in test}
+        metrics = {}
+        for name, segments in (("align_audio", aligned), ("refined", refined)):
+            summary = _summary(test, segments)
+            metrics.update({f"{name}_{k}": v for k, v in summary.items() if k != "boundaries"})
+        rows.append(Row("speech_accuracy", f"align_audio + refine_segments, {speaker} ({len(test)} sentences)", metrics=metrics,
+                        note="shipped calibration and refinement; voices seen in fitting, sentences not"))
+    return rows
 
 
 def leave_one_voice_out(quick: bool) -> tuple[list[Row], dict[str, StartModel], dict[str, refine.BoundaryModel]]:
@@ -663,9 +769,10 @@ def leave_one_voice_out(quick: bool) -> tuple[list[Row], dict[str, StartModel], 
         test = [t for t in takes if t.speaker == speaker and not t.train]
         start_models = fit_start_models(fit)
         refine_models = fit_refinement(fit, start_models, features)
+        before = fit_start_models([t for t in fit if t.engine == "flite" and t.voice in FLITE_VOICES])
         columns = {
             "raw": {id(t): _segments(t, {}) for t in test},
-            "today": {id(t): _segments(t, None) for t in test},
+            "before": {id(t): _segments(t, before) for t in test},
             "refit": {id(t): _segments(t, start_models) for t in test},
             "refined": {id(t): _refined(t, start_models, refine_models) for t in test},
         }
@@ -674,11 +781,13 @@ def leave_one_voice_out(quick: bool) -> tuple[list[Row], dict[str, StartModel], 
             summary = _summary(test, segments)
             metrics.update({f"{name}_{k}": v for k, v in summary.items() if k != "boundaries"})
         metrics["boundaries"] = summary["boundaries"]
+        metrics.update(_flag_metrics(test, columns["refined"], refine_models))
         rows.append(Row(
             "speech_accuracy", f"held-out voice {speaker} ({len(test)} sentences)", metrics=metrics,
             ratios={"refined/raw within20": metrics["refined_within20_pct"] / metrics["raw_within20_pct"]},
-            note="fitted on the other voices; raw = decoder, today = calibration file, refit = linear start model, "
-                 "refined = refit + acoustic refinement; goal >= 90 / 97 % within 20 / 50 ms, >= 90 % closed recall",
+            note="fitted without this voice; raw = decoder, before = linear start model on flite slt, awb, rms (the "
+                 "previous calibration), refit = linear start model on the other voices, refined = refit + acoustic "
+                 "refinement; flag_* = boundary_confidence < 0.5; goal >= 90 / 97 % within 20 / 50 ms, >= 90 % closed recall",
         ))
     all_train = [t for t in takes if t.train]
     start_models = fit_start_models(all_train)
@@ -686,6 +795,7 @@ def leave_one_voice_out(quick: bool) -> tuple[list[Row], dict[str, StartModel], 
     means = {k: float(np.mean([r.metrics[k] for r in rows])) for k in rows[0].metrics if k != "boundaries"}
     rows.append(Row("speech_accuracy", f"held-out voices, mean of {len(rows)}", metrics={**means, "unaligned_takes": float(failed)},
                     note="mean over the held-out voice rows"))
+    rows += pipeline_rows(takes)
     return rows, start_models, refine_models
 
 
@@ -792,7 +902,8 @@ def write_refinement(models: dict[str, refine.BoundaryModel], path: Path = refin
     for key, model in sorted(models.items(), key=lambda kv: (">" in kv[0], kv[0])):
         name = f'"{key}"' if ">" in key else key
         lines.append(f'{name} = {{ detector = "{model.detector}", search_ms = {model.search_s * 1000:g}, '
-                     f"context_ms = {model.context_s * 1000:g}, penalty = {model.penalty:g}, offset_ms = {model.offset_s * 1000 + 0.0:g} }}")
+                     f"context_ms = {model.context_s * 1000:g}, penalty = {model.penalty:g}, offset_ms = {model.offset_s * 1000 + 0.0:g}, "
+                     f"reliability = {model.reliability:g} }}")
     body = "\n".join(lines)
     atomic_write_text(path, f"""# Acoustic refinement of aligned phone boundaries (usdface.speech.refine).
 #
@@ -812,7 +923,10 @@ def write_refinement(models: dict[str, refine.BoundaryModel], path: Path = refin
 # aligner's boundary; context_ms: the length averaged either side; penalty:
 # dB one 10 ms of movement costs; offset_ms: added after. Picked per key from
 # a grid by the gain in starts within 20 ms over the unrefined boundary,
-# averaged per engine; keys without a gain are absent (left alone).
+# averaged per engine ("none" with no offset: left alone; a pair without a
+# gain is absent and takes its class's model); reliability: the
+# share of training starts the model placed within 20 ms (per engine, then
+# averaged), which boundary_confidence weighs.
 [boundary]
 {body}
 """)

@@ -57,6 +57,7 @@ class BoundaryModel:
     each side of a candidate time, ``search_s`` how far from the aligner's
     boundary candidates lie, ``penalty`` the detector units (dB) one 10 ms
     of movement costs, and ``offset_s`` the seconds added after.
+    ``reliability`` is the share of training starts it placed within 20 ms.
     """
 
     detector: str = "none"
@@ -64,6 +65,7 @@ class BoundaryModel:
     context_s: float = 0.01
     penalty: float = 1.0
     offset_s: float = 0.0
+    reliability: float = 1.0  # the share of such starts the fit placed within 20 ms of the truth
 
     def __post_init__(self) -> None:
         if self.detector not in DETECTORS:
@@ -151,6 +153,7 @@ def _load_models(path: Path) -> dict[str, BoundaryModel]:
             context_s=float(values.get("context_ms", 10.0)) / 1000,
             penalty=float(values.get("penalty", 1.0)),
             offset_s=float(values.get("offset_ms", 0.0)) / 1000,
+            reliability=float(values.get("reliability", 1.0)),
         )
     return models
 
@@ -250,13 +253,17 @@ def refine_segments(samples: np.ndarray, sample_rate: int, segments: Sequence[Ph
 
 
 def boundary_confidence(samples: np.ndarray, sample_rate: int, segments: Sequence[PhonemeSegment],
-                        context_s: float = 0.01, scale_db: float = 6.0) -> list[float]:
-    """For each segment, how sharply the spectrum changes at its start (0..1; 1.0 where the start is not a boundary).
+                        models: Mapping[str, BoundaryModel] | None = None, context_s: float = 0.01,
+                        scale_db: float = 6.0) -> list[float]:
+    """For each segment, how far its start can be trusted (0..1; 1.0 where the start is not a boundary).
 
-    The spectral change (dB) at the boundary, relative to the clip's median
-    change, through a logistic of width ``scale_db``: a boundary the audio
-    hardly marks scores low.
+    The reliability of the boundary's model (the share of training starts of
+    that kind placed within 20 ms) times a sharpness factor from 0.5 to 1:
+    the spectral change (dB) at the boundary over the clip's median change,
+    through a logistic of width ``scale_db``. A boundary of an unreliable
+    kind, or one the audio hardly marks, scores low.
     """
+    models = boundary_models() if models is None else models
     feats = features(samples, sample_rate)
     curve = detector_curve(feats, "spectrum", context_s)
     typical = float(np.median(curve)) if curve.size else 0.0
@@ -265,5 +272,8 @@ def boundary_confidence(samples: np.ndarray, sample_rate: int, segments: Sequenc
         hop = min(max(int(round(segments[index].start / HOP_S)), 0), max(feats.hops - 1, 0))
         lo, hi = max(hop - 2, 0), min(hop + 3, feats.hops)
         value = float(curve[lo:hi].max()) if hi > lo else typical
-        result[index] = round(1.0 / (1.0 + math.exp(-(value - typical - scale_db) / (scale_db / 2))), 4)
+        sharpness = 1.0 / (1.0 + math.exp(-(value - typical - scale_db) / (scale_db / 2)))
+        model = _model_for(segments[index - 1], segments[index], models)
+        reliability = model.reliability if model is not None else 1.0
+        result[index] = round(reliability * (0.5 + 0.5 * sharpness), 4)
     return result
