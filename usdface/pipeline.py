@@ -2,7 +2,8 @@
 
 Both produce a shot folder (see :mod:`usdface.usd.shot`): they write the
 generated layers (``track.usda``, ``anim.usdc``, ``shot.usda`` when it
-changes, the built-in ``face.usda``) and never the person's ``edits.usda``,
+changes, the built-in ``face.usdc``, linked from the user cache where it is
+authored once) and never the person's ``edits.usda``,
 so running them again on the same folder keeps every edit whose marker
 still exists (and reports the others as orphans).
 """
