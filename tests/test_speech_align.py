@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import numpy as np
 import pytest
 import soundfile
 
-from usdface.errors import AudioError, TextError
+from usdface.errors import AudioError, SpeechEngineError, TextError
 from usdface.speech import align, phonemes_for_audio, recognize, synthesize
 from usdface.speech.audio import load_audio
 from usdface.speech.chunking import speech_chunks
@@ -287,3 +288,57 @@ def test_long_espeak_speech_with_a_wrong_transcript_falls_back(long_espeak_audio
     assert track.source == "recognition" and len(track.warnings) == 1
     assert "recognised without the transcript" in track.warnings[0]
     _assert_covers(track)
+
+
+def test_decoding_does_not_depend_on_what_was_decoded_before(spoken):
+    from usdface.speech import sphinx
+    from usdface.speech.text import words
+
+    truth, _ = spoken
+    pcm = load_audio(truth.audio).pcm16()
+    said = words(SENTENCE)
+    sphinx.ensure_pronunciations(said)
+    aligned, recognised = sphinx.align_phones(pcm, said), sphinx.recognize_phones(pcm)
+    # other audio through every search in between: prefix pass, recognition, alignment
+    other = pcm[len(pcm) // 3:]
+    sphinx.count_prefix_words(other, said[3:])
+    sphinx.recognize_phones(other[::-1])
+    with contextlib.suppress(SpeechEngineError):
+        sphinx.align_phones(other, said)  # fails, or not: either leaves its own state
+    assert sphinx.recognize_phones(pcm) == recognised
+    assert sphinx.align_phones(pcm, said) == aligned
+
+
+def test_the_decoder_dictionary_takes_the_pronouncing_dictionarys_entries():
+    from usdface.speech import sphinx
+
+    assert sphinx._dictionary_lines("the") == [b"the DH AH", b"the(2) DH IY"]
+    assert sphinx._dictionary_lines("'bout") == [b"'bout B AW T"]  # the first entry
+    assert sphinx._dictionary_lines("zyuganov")[0].startswith(b"zyuganov ")
+    assert sphinx._dictionary_lines("quibberfloops") == []
+    sphinx.ensure_pronunciations(["read", "quibberfloops"])
+    decoder = sphinx._decoder()
+    assert decoder.lookup_word("read") == "R EH D" and decoder.lookup_word("read(2)") == "R IY D"
+    assert decoder.lookup_word("quibberfloops")  # from G2P
+
+
+def test_prefix_passes_at_half_the_frame_rate_count_as_the_full_rate(spoken):
+    from usdface.speech import sphinx
+    from usdface.speech.text import words
+
+    truth, _ = spoken
+    pcm = load_audio(truth.audio).pcm16()
+    said = words(SENTENCE)
+    offered = said + words("and the boy was there when the sun rose")
+    sphinx.ensure_pronunciations(offered)
+    fast = [sphinx.count_prefix_words(pcm, offered), sphinx.count_prefix_words(pcm[: len(pcm) // 2], said)]
+    fast_mean = sphinx.cepstral_mean()
+    kept = sphinx._decoders.prefix
+    sphinx._decoders.prefix = sphinx._build(sphinx.ALIGNMENT_OPTIONS)
+    try:
+        full = [sphinx.count_prefix_words(pcm, offered), sphinx.count_prefix_words(pcm[: len(pcm) // 2], said)]
+        full_mean = sphinx.cepstral_mean()
+    finally:
+        sphinx._decoders.prefix = kept
+    assert fast == full and fast[0] == len(said) and 0 < fast[1] < len(said)
+    assert fast_mean == full_mean
