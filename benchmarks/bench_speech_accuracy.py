@@ -401,6 +401,16 @@ REFINE_MIN_PAIR = 80  # boundaries a class pair needs for its own model (else it
 # A model is kept when it gains on every training voice's boundaries at least
 # this much on average (the mean gain per voice, minus REFINE_SPREAD times their spread).
 REFINE_SELECTION = "mean"
+# The detectors offered per class of the phone that starts at the boundary,
+# from what marks its start: a stop's closure drops the energy, frication
+# raises the high band, a nasal's murmur drops it, a vowel's onset raises the
+# energy or the voicing band; any change shows in the spectrum.
+REFINE_ALLOWED: dict[str, tuple[str, ...]] = {
+    "plosive": ("energy_drop", "spectrum"), "affricate": ("energy_drop", "spectrum"),
+    "fricative": ("high_rise", "spectrum"), "nasal": ("spectrum", "high_drop"), "silence": ("energy_drop",),
+    "unitary": ("spectrum", "energy_rise", "low_rise"), "diphthong": ("spectrum", "energy_rise", "low_rise"),
+    "liquid": ("spectrum",), "glide": ("spectrum",),
+}
 REFINE_SPREAD = 1.0
 CLOSED = viseme_set("madsen4")
 FLAG_BELOW = 0.5  # boundary confidence under which a start is flagged for a person to look at
@@ -635,7 +645,8 @@ def fit_refinement(takes: list[Take], start_models: dict, features: dict[int, re
 
         base = hits(start)
         best: tuple[float, refine.BoundaryModel] = (1e-9, refine.BoundaryModel("none"))
-        for detector in refine.DETECTORS:
+        allowed = REFINE_ALLOWED.get(key.split(">")[-1], refine.DETECTORS) if REFINE_ALLOWED else refine.DETECTORS
+        for detector in ("none", *(d for d in allowed if d != "none")):
             for context in REFINE_CONTEXTS_S if detector != "none" else (0.01,):
                 curve = np.stack([c[(detector, context)] for c in rows.curves]) if detector != "none" else None
                 for search in REFINE_SEARCHES_S if curve is not None else (0.0,):
@@ -922,11 +933,12 @@ def write_refinement(models: dict[str, refine.BoundaryModel], path: Path = refin
 # there. detector: the change looked for; search_ms: how far from the
 # aligner's boundary; context_ms: the length averaged either side; penalty:
 # dB one 10 ms of movement costs; offset_ms: added after. Picked per key from
-# a grid by the gain in starts within 20 ms over the unrefined boundary,
+# a grid of the detectors that mark the class's start (REFINE_ALLOWED in the
+# benchmark) by the gain in starts within 20 ms over the unrefined boundary,
 # averaged per engine ("none" with no offset: left alone; a pair without a
-# gain is absent and takes its class's model); reliability: the
-# share of training starts the model placed within 20 ms (per engine, then
-# averaged), which boundary_confidence weighs.
+# gain is absent and takes its class's model). reliability: the share of
+# training starts the model placed within 20 ms (per engine, then averaged),
+# which boundary_confidence weighs.
 [boundary]
 {body}
 """)
