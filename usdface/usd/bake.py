@@ -21,6 +21,7 @@ import numpy as np
 from pxr import Sdf, Usd, UsdSkel
 
 from ..errors import EditError, VisemeSetError
+from ..fileio import remove_stale_temporaries
 from ..expressions import expression_weights
 from ..face.recipes import arkit_name, recipes_for_channels, viseme_recipes
 from ..interpolation import viseme_weights
@@ -203,6 +204,7 @@ def bake(shot: str | os.PathLike[str]) -> BakeResult:
     """Re-bake ``anim.usdc`` of a shot from its composed track."""
     paths = ShotPaths.of(shot)
     stage = open_shot(paths.shot)
+    remove_stale_temporaries(paths.folder)  # like every writer of a shot folder
     composed = read_track(stage, generated_layer=str(paths.track.resolve()))
     for orphan in composed.orphans:
         log.warning("orphaned edit %s in %s: its marker is no longer generated (kept)", orphan.path, ", ".join(orphan.layers))
