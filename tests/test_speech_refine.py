@@ -98,6 +98,24 @@ def test_boundaries_never_move_more_than_the_limit_nor_out_of_order(rng):
         assert refine_segments(audio, RATE, segments, models) == refined  # deterministic
 
 
+def test_only_nearby_audio_matters_and_long_audio_is_read_in_runs(rng):
+    pattern = np.concatenate([_vowel(0.3, rng), _quiet(0.05, rng), _hiss(0.25, rng), _vowel(0.4, rng)])
+    spans = [("AA", 0.0, 0.31), ("K", 0.31, 0.345), ("S", 0.345, 0.62), ("IY", 0.62, 1.0)]
+    models = boundary_models()
+    alone = refine_segments(pattern, RATE, _segments(*spans), models)
+    # the same pattern 30 times over (past BLOCK_S), with loud noise after it
+    repeats = 30
+    audio = np.concatenate([np.tile(pattern, repeats), 0.9 * rng.standard_normal(RATE * 5)])
+    long = _segments(*[(p, s + k * 1.0, e + k * 1.0) for k in range(repeats) for p, s, e in spans])
+    refined = refine_segments(audio, RATE, long, models)
+    for k in (0, 11, repeats - 1):
+        for index in range(1, 4):
+            assert refined[4 * k + index].start - k == pytest.approx(alone[index].start, abs=1e-9)
+    # the whole clip's features give the same starts as the runs
+    whole = refine.refined_starts(refine.features(audio, RATE), long, models)
+    assert all(abs(whole[i] - refined[i].start) < 1e-9 for i in whole)
+
+
 def test_gaps_between_segments_stay_where_they_are(rng):
     audio = np.concatenate([_vowel(0.3, rng), _quiet(0.1, rng), _hiss(0.3, rng)])
     segments = _segments(("AA", 0.0, 0.29), ("S", 0.41, 0.7))

@@ -42,6 +42,11 @@ HOP_S = 0.0025
 WINDOW_S = 0.01
 SAMPLE_RATE = 16000
 MAX_SHIFT_S = 0.03
+# Boundaries are refined in runs of at most BLOCK_S, each from the features of
+# its span and MARGIN_S either side (more than any search plus context), so
+# time and memory stay linear in the audio and nothing far away matters.
+BLOCK_S = 10.0
+MARGIN_S = 0.25
 MIN_PHONE_S = 0.005
 HIGH_HZ = 3500.0
 LOW_HZ = 400.0
@@ -74,36 +79,50 @@ class BoundaryModel:
 
 @dataclass(frozen=True)
 class Features:
-    """Per 2.5 ms hop of one clip: log band energies (dB) and the total, high- and low-band levels."""
+    """Per 2.5 ms hop of (part of) a clip: log band energies (dB) and the total, high- and low-band levels.
+
+    Row ``i`` is the hop centred on ``(first_hop + i) * HOP_S`` seconds.
+    """
 
     bands: np.ndarray  # (hops, bands)
     energy: np.ndarray
     high: np.ndarray
     low: np.ndarray
+    first_hop: int = 0
 
     @property
     def hops(self) -> int:
         return int(self.energy.size)
 
 
-def features(samples: np.ndarray, sample_rate: int = SAMPLE_RATE) -> Features:
-    """The refinement features of mono float ``samples`` (hop ``i`` centred on ``i * HOP_S`` seconds).
+def features(samples: np.ndarray, sample_rate: int = SAMPLE_RATE, start_s: float = 0.0,
+             end_s: float | None = None) -> Features:
+    """The refinement features of mono float ``samples`` from ``start_s`` to ``end_s`` seconds (default: all).
 
-    Levels are relative to the clip's loudest hop, so they do not depend on
-    the recording level.
+    Hops lie on one grid for the whole clip (hop ``k`` centred on
+    ``k * HOP_S`` seconds), so a part's features are the whole clip's rows.
+    Levels are relative to the part's loudest hop, so they do not depend on
+    the recording level (the detectors take differences, so nor on the part).
     """
     samples = np.asarray(samples, dtype=np.float64).reshape(-1)
     hop = max(int(round(HOP_S * sample_rate)), 1)
     width = max(int(round(WINDOW_S * sample_rate)), 8)
-    count = int(math.ceil(samples.size / hop)) + 1
-    padded = np.concatenate([np.zeros(width // 2), samples, np.zeros(width + count * hop)])
+    duration = samples.size / sample_rate
+    first = max(int(math.floor(max(start_s, 0.0) / HOP_S)), 0)
+    last = int(math.ceil(samples.size / hop)) if end_s is None else int(math.ceil(min(end_s, duration) / HOP_S))
+    count = max(last - first + 1, 0)
+    origin = first * hop - width // 2  # the first frame's first sample
+    lo, hi = max(origin, 0), min(origin + count * hop + width, samples.size)
+    padded = np.zeros(count * hop + width)
+    if hi > lo:
+        padded[lo - origin: hi - origin] = samples[lo:hi]
     index = np.arange(count)[:, None] * hop + np.arange(width)[None, :]
     frames = padded[index] * np.hanning(width)[None, :]
     size = 1 << (width - 1).bit_length()
     power = np.abs(np.fft.rfft(frames, size, axis=1)) ** 2 + 1e-12
     frequencies = np.fft.rfftfreq(size, 1.0 / sample_rate)
     edges = np.geomspace(100.0, min(7600.0, sample_rate / 2 - 1), 17)
-    bands = np.stack([power[:, (frequencies >= lo) & (frequencies < hi)].sum(axis=1) for lo, hi in zip(edges, edges[1:])], axis=1)
+    bands = np.stack([power[:, (frequencies >= a) & (frequencies < b)].sum(axis=1) for a, b in zip(edges, edges[1:])], axis=1)
 
     def level(values: np.ndarray) -> np.ndarray:
         return 10.0 * np.log10(values + 1e-10)
@@ -115,6 +134,7 @@ def features(samples: np.ndarray, sample_rate: int = SAMPLE_RATE) -> Features:
         energy=total - reference,
         high=level(power[:, frequencies >= HIGH_HZ].sum(axis=1)) - reference,
         low=level(power[:, (frequencies >= 60.0) & (frequencies < LOW_HZ)].sum(axis=1)) - reference,
+        first_hop=first,
     )
 
 
@@ -195,12 +215,12 @@ def _model_for(previous: PhonemeSegment, segment: PhonemeSegment, models: Mappin
     return models.get(pair) or models.get(single)
 
 
-def refined_starts(feats: Features, segments: Sequence[PhonemeSegment],
-                   models: Mapping[str, BoundaryModel]) -> dict[int, float]:
-    """The new start of every movable segment, by index (see :func:`refine_segments`)."""
+def refined_starts(feats: Features, segments: Sequence[PhonemeSegment], models: Mapping[str, BoundaryModel],
+                   indices: Sequence[int] | None = None) -> dict[int, float]:
+    """The new start of every movable segment (or of those of ``indices``), by index (see :func:`refine_segments`)."""
     curves: dict[tuple[str, float], np.ndarray] = {}
     moved: dict[int, float] = {}
-    for index in boundaries(segments):
+    for index in boundaries(segments) if indices is None else indices:
         model = _model_for(segments[index - 1], segments[index], models)
         if model is None:
             continue
@@ -212,14 +232,29 @@ def refined_starts(feats: Features, segments: Sequence[PhonemeSegment],
             if key not in curves:
                 curves[key] = detector_curve(feats, model.detector, model.context_s)
             curve = curves[key]
-            first = max(int(math.ceil((max(start - model.search_s, low)) / HOP_S - 1e-9)), 0)
-            last = min(int(math.floor((min(start + model.search_s, high)) / HOP_S + 1e-9)), feats.hops - 1)
+            first = max(int(math.ceil((max(start - model.search_s, low)) / HOP_S - 1e-9)), feats.first_hop)
+            last = min(int(math.floor((min(start + model.search_s, high)) / HOP_S + 1e-9)), feats.first_hop + feats.hops - 1)
             if last >= first:
                 hops = np.arange(first, last + 1)
-                score = curve[hops] - model.penalty * np.abs(hops * HOP_S - start) / 0.01
+                score = curve[hops - feats.first_hop] - model.penalty * np.abs(hops * HOP_S - start) / 0.01
                 target = float(hops[int(np.argmax(score))] * HOP_S)
         moved[index] = min(max(target + model.offset_s, low), high)
     return moved
+
+
+def _blocks(segments: Sequence[PhonemeSegment]) -> list[list[int]]:
+    """The movable boundaries in runs spanning at most BLOCK_S, each refined from the features of its own span."""
+    blocks: list[list[int]] = []
+    for index in boundaries(segments):
+        if blocks and segments[index].start - segments[blocks[-1][0]].start <= BLOCK_S:
+            blocks[-1].append(index)
+        else:
+            blocks.append([index])
+    return blocks
+
+
+def _block_features(samples: np.ndarray, sample_rate: int, segments: Sequence[PhonemeSegment], block: list[int]) -> Features:
+    return features(samples, sample_rate, segments[block[0]].start - MARGIN_S, segments[block[-1]].start + MARGIN_S)
 
 
 def refine_segments(samples: np.ndarray, sample_rate: int, segments: Sequence[PhonemeSegment],
@@ -244,7 +279,9 @@ def refine_segments(samples: np.ndarray, sample_rate: int, segments: Sequence[Ph
     segments = list(segments)
     if not models or len(segments) < 2:
         return segments
-    moved = refined_starts(features(samples, sample_rate), segments, models)
+    moved: dict[int, float] = {}
+    for block in _blocks(segments):
+        moved.update(refined_starts(_block_features(samples, sample_rate, segments, block), segments, models, block))
     result = list(segments)
     for index, start in moved.items():
         result[index] = replace(result[index], start=start)
@@ -259,21 +296,23 @@ def boundary_confidence(samples: np.ndarray, sample_rate: int, segments: Sequenc
 
     The reliability of the boundary's model (the share of training starts of
     that kind placed within 20 ms) times a sharpness factor from 0.5 to 1:
-    the spectral change (dB) at the boundary over the clip's median change,
-    through a logistic of width ``scale_db``. A boundary of an unreliable
+    the spectral change (dB) at the boundary over the median change of the
+    audio around it (its run of boundaries, as refinement reads it), through
+    a logistic of width ``scale_db``. A boundary of an unreliable
     kind, or one the audio hardly marks, scores low.
     """
     models = boundary_models() if models is None else models
-    feats = features(samples, sample_rate)
-    curve = detector_curve(feats, "spectrum", context_s)
-    typical = float(np.median(curve)) if curve.size else 0.0
     result = [1.0] * len(segments)
-    for index in boundaries(segments):
-        hop = min(max(int(round(segments[index].start / HOP_S)), 0), max(feats.hops - 1, 0))
-        lo, hi = max(hop - 2, 0), min(hop + 3, feats.hops)
-        value = float(curve[lo:hi].max()) if hi > lo else typical
-        sharpness = 1.0 / (1.0 + math.exp(-(value - typical - scale_db) / (scale_db / 2)))
-        model = _model_for(segments[index - 1], segments[index], models)
-        reliability = model.reliability if model is not None else 1.0
-        result[index] = round(reliability * (0.5 + 0.5 * sharpness), 4)
+    for block in _blocks(segments):
+        feats = _block_features(samples, sample_rate, segments, block)
+        curve = detector_curve(feats, "spectrum", context_s)
+        typical = float(np.median(curve)) if curve.size else 0.0
+        for index in block:
+            hop = min(max(int(round(segments[index].start / HOP_S)) - feats.first_hop, 0), max(feats.hops - 1, 0))
+            lo, hi = max(hop - 2, 0), min(hop + 3, feats.hops)
+            value = float(curve[lo:hi].max()) if hi > lo else typical
+            sharpness = 1.0 / (1.0 + math.exp(-(value - typical - scale_db) / (scale_db / 2)))
+            model = _model_for(segments[index - 1], segments[index], models)
+            reliability = model.reliability if model is not None else 1.0
+            result[index] = round(reliability * (0.5 + 0.5 * sharpness), 4)
     return result
