@@ -398,9 +398,6 @@ REFINE_CONTEXTS_S = (0.005, 0.01, 0.02)
 REFINE_SEARCHES_S = (0.01, 0.02, 0.03)
 REFINE_PENALTIES = (0.0, 0.5, 1.0, 2.0, 4.0)
 REFINE_MIN_PAIR = 80  # boundaries a class pair needs for its own model (else its second class's)
-# A model is kept when it gains on every training voice's boundaries at least
-# this much on average (the mean gain per voice, minus REFINE_SPREAD times their spread).
-REFINE_SELECTION = "mean"
 # The detectors offered per class of the phone that starts at the boundary,
 # from what marks its start: a stop's closure drops the energy, frication
 # raises the high band, a nasal's murmur drops it, a vowel's onset raises the
@@ -411,7 +408,6 @@ REFINE_ALLOWED: dict[str, tuple[str, ...]] = {
     "unitary": ("spectrum", "energy_rise", "low_rise"), "diphthong": ("spectrum", "energy_rise", "low_rise"),
     "liquid": ("spectrum",), "glide": ("spectrum",),
 }
-REFINE_SPREAD = 1.0
 CLOSED = viseme_set("madsen4")
 FLAG_BELOW = 0.5  # boundary confidence under which a start is flagged for a person to look at
 CLOSED_FPS = 100
@@ -621,14 +617,25 @@ def _boundary_table(takes: list[Take], start_models: dict, features: dict[int, r
     return table
 
 
+def _targets(curve: np.ndarray, candidates: np.ndarray, valid: np.ndarray, start: np.ndarray,
+             search: float, penalty: float) -> np.ndarray:
+    """The candidate time of each boundary with the best detector score less the movement penalty (as refine does)."""
+    distance = np.abs(candidates - start[:, None])
+    score = np.where(valid & (distance <= search + 1e-9), curve - penalty * distance / 0.01, -np.inf)
+    pick = np.argmax(score, axis=1)
+    found = np.isfinite(score[np.arange(pick.size), pick])
+    return np.where(found, candidates[np.arange(pick.size), pick], start)
+
+
 def fit_refinement(takes: list[Take], start_models: dict, features: dict[int, refine.Features]) -> dict[str, refine.BoundaryModel]:
     """Per boundary key, the detector, context, search radius and penalty (then the median offset) that best place starts.
 
     The score is the gain in starts within 20 ms (plus 0.3 per start within
     10 ms) over leaving the boundary where the start correction put it,
-    averaged per engine so no engine outweighs another; a key keeps no model
-    unless one gains. A class pair gets its own model with at least
-    REFINE_MIN_PAIR boundaries.
+    averaged per engine so no engine outweighs another. A class pair gets its
+    own model with at least REFINE_MIN_PAIR boundaries and a gain; a class
+    without a gain gets ``"none"`` (left alone). Each model carries its
+    reliability: the share of the training starts it places within 20 ms.
     """
     models: dict[str, refine.BoundaryModel] = {}
     for key, rows in _boundary_table(takes, start_models, features).items():
@@ -637,71 +644,38 @@ def fit_refinement(takes: list[Take], start_models: dict, features: dict[int, re
         start, low, high, truth = (np.array(v) for v in (rows.start, rows.low, rows.high, rows.truth))
         candidates, valid = np.stack(rows.candidates), np.stack(rows.valid)
         engines = [np.array(rows.engine) == e for e in sorted(set(rows.engine))]
-        voices = [np.array(rows.speaker) == v for v in sorted(set(rows.speaker))]
 
-        def hits(placed: np.ndarray, where: np.ndarray | slice = slice(None)) -> np.ndarray:
-            error = np.abs(placed - truth[where])
+        def hits(placed: np.ndarray) -> np.ndarray:
+            error = np.abs(placed - truth)
             return (error < 0.02) + 0.3 * (error < 0.01)
 
+        def placed(target: np.ndarray) -> tuple[np.ndarray, float]:
+            residual = truth - target
+            near = np.abs(residual) < 0.05
+            offset = round(float(np.median(residual[near])), 3) if near.any() else 0.0
+            return np.clip(target + offset, low, high), offset
+
         base = hits(start)
-        best: tuple[float, refine.BoundaryModel] = (1e-9, refine.BoundaryModel("none"))
-        allowed = REFINE_ALLOWED.get(key.split(">")[-1], refine.DETECTORS) if REFINE_ALLOWED else refine.DETECTORS
-        for detector in ("none", *(d for d in allowed if d != "none")):
-            for context in REFINE_CONTEXTS_S if detector != "none" else (0.01,):
-                curve = np.stack([c[(detector, context)] for c in rows.curves]) if detector != "none" else None
-                for search in REFINE_SEARCHES_S if curve is not None else (0.0,):
-                    for penalty in REFINE_PENALTIES if curve is not None else (0.0,):
-                        if curve is None:
-                            target = start
-                        else:
-                            distance = np.abs(candidates - start[:, None])
-                            score = np.where(valid & (distance <= search + 1e-9), curve - penalty * distance / 0.01, -np.inf)
-                            pick = np.argmax(score, axis=1)
-                            found = np.isfinite(score[np.arange(pick.size), pick])
-                            target = np.where(found, candidates[np.arange(pick.size), pick], start)
-                        residual = truth - target
-                        near = np.abs(residual) < 0.05
-                        offset = round(float(np.median(residual[near])), 3) if near.any() else 0.0
-                        gain = hits(np.clip(target + offset, low, high)) - base
-                        if REFINE_SELECTION == "cv":
-                            per_voice = {}
-                            for name, voice in zip(sorted(set(rows.speaker)), voices):
-                                others = near & ~voice
-                                shift = float(np.median(residual[others])) if others.any() else 0.0
-                                per_voice[name] = float((hits(np.clip(target[voice] + shift, low[voice], high[voice]), voice) - base[voice]).mean())
-                            by_engine = defaultdict(list)
-                            for name, value in per_voice.items():
-                                by_engine[name.split()[0]].append(value)
-                            value = float(np.mean([np.mean(v) for v in by_engine.values()]))
-                        elif REFINE_SELECTION == "mean":
-                            value = float(np.mean([gain[e].mean() for e in engines]))
-                        else:
-                            per_voice = np.array([gain[v].mean() for v in voices])
-                            value = float(per_voice.mean() - REFINE_SPREAD * per_voice.std())
-                        if value > best[0] + 1e-9:
-                            best = (value, refine.BoundaryModel(detector, search, context, penalty, offset))
-        chosen = best[1]
+        best = (1e-9, refine.BoundaryModel("none"), np.clip(start, low, high))
+        trials = [(refine.BoundaryModel("none"), start)]
+        for detector in REFINE_ALLOWED.get(key.split(">")[-1], refine.DETECTORS[1:]):
+            for context in REFINE_CONTEXTS_S:
+                curve = np.stack([c[(detector, context)] for c in rows.curves])
+                for search in REFINE_SEARCHES_S:
+                    for penalty in REFINE_PENALTIES:
+                        trials.append((refine.BoundaryModel(detector, search, context, penalty),
+                                       _targets(curve, candidates, valid, start, search, penalty)))
+        for model, target in trials:
+            where, offset = placed(target)
+            value = float(np.mean([(hits(where) - base)[e].mean() for e in engines]))
+            if value > best[0] + 1e-9:
+                best = (value, replace(model, offset_s=offset), where)
+        _, chosen, where = best
         if ">" in key and chosen.detector == "none" and not chosen.offset_s:
-            continue  # the class model (or nothing) serves this pair
-        if chosen.detector == "none":
-            placed = np.clip(start + chosen.offset_s, low, high)
-        else:
-            placed = _placed(chosen, rows, start, low, high)
-        within = np.abs(placed - truth) < 0.02
+            continue  # the class model serves this pair
+        within = np.abs(where - truth) < 0.02
         models[key] = replace(chosen, reliability=round(float(np.mean([within[e].mean() for e in engines])), 3))
     return models
-
-
-def _placed(model: refine.BoundaryModel, rows: _Boundaries, start: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """Where ``model`` puts the training boundaries ``rows`` (as refine.refined_starts does)."""
-    candidates, valid = np.stack(rows.candidates), np.stack(rows.valid)
-    curve = np.stack([c[(model.detector, model.context_s)] for c in rows.curves])
-    distance = np.abs(candidates - start[:, None])
-    score = np.where(valid & (distance <= model.search_s + 1e-9), curve - model.penalty * distance / 0.01, -np.inf)
-    pick = np.argmax(score, axis=1)
-    found = np.isfinite(score[np.arange(pick.size), pick])
-    target = np.where(found, candidates[np.arange(pick.size), pick], start)
-    return np.clip(target + model.offset_s, low, high)
 
 
 def _refined(take: Take, start_models: dict, models: dict) -> list[PhonemeSegment]:
