@@ -708,14 +708,17 @@ def _close(
     rims = _head_eyes(head_points, head_triangles, corners)
     for side in _socket_borders(model, face, skin, position, rest, skin_triangles, scale):
         rims.pop(side, None)
+    own_gaps = {}
     for side, chains in _source_eyes(face, position, rest, matcher).items():
         if side not in rims:
             rims[side] = tuple(_distinct(matcher.match(chain, limit)) for chain in chains)
+            own_gaps[side] = _source_lid_gaps(model, skin, rest, scale, chains)
     eyes = {}
     for side, (upper, lower) in rims.items():
         width = float(np.linalg.norm(head_points[upper[0]] - head_points[upper[-1]]))
         pair = (landmarks.get(f"upperLid{side}", -1), landmarks.get(f"lowerLid{side}", -1))
-        eyes[side] = Contour(f"eye{side}", upper, lower, LID_RADIUS * width, pair if pair[0] in upper[1:-1] and 0 <= pair[1] < count else None)
+        eyes[side] = Contour(f"eye{side}", upper, lower, LID_RADIUS * width, pair if pair[0] in upper[1:-1] and 0 <= pair[1] < count else None,
+                             own_gaps.get(side))
     probe = None
     if "upperLipCentre" in landmarks and "lowerLipCentre" in landmarks:
         probe = (landmarks["upperLipCentre"], landmarks["lowerLipCentre"])
@@ -751,6 +754,25 @@ def _socket_borders(model: FaceModel, face: SourceFace, skin: np.ndarray, positi
         if closed[upper[middle], 1] - closed[lower[middle], 1] > 10.0 * LID_GAP_MAX:
             open_sides.add(side)
     return open_sides
+
+
+def _source_lid_gaps(model: FaceModel, skin: np.ndarray, rest: np.ndarray, scale: float,
+                     chains: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The gaps (cm, head scale) the source's own blinks leave between these source rims (skin positions),
+    by share of the way along them (:attr:`usdface.face.closure.Contour.own_gaps`)."""
+    from .closure import Contour, _gaps, along, blink_shapes
+
+    shapes = blink_shapes(model.target_names)
+    one_sided = [name for name, sides in shapes.items() if len(sides) == 1]
+    names = one_sided if len(one_sided) >= 2 else [name for name, sides in shapes.items() if len(sides) == 2][:1]
+    if not names:
+        return None
+    offsets = np.zeros((model.vertex_count, 3))
+    for name in names:
+        target = model.target(name)
+        offsets[target.indices] += target.offsets
+    posed = rest + offsets[skin] / scale
+    return along(rest, chains[0]), _gaps(posed, Contour("source", chains[0], chains[1], 1.0))
 
 
 def _source_gaps(model: FaceModel) -> dict[str, float]:

@@ -18,10 +18,13 @@ with the modifier M of eq. 7.3 like the rest of the offset:
   recipe's shapes that no other viseme uses (``mouthPress``), shared between
   them as they move each vertex.
 - **Lids** (``blink``, ``eyeBlink_L``/``_R``, either spelling). The upper-lid
-  rim is taken onto the lower rim's posed position, and the lid above it
-  follows: near the rim the transferred offsets are replaced by the rim's,
-  blending back to the transferred ones over the lid, so the lid moves as
-  one sheet and cannot fold; the eye corners may drop but not rise.
+  rim is taken straight down onto the lower rim, and the lid above it
+  follows. Where the transferred rim already comes most of the way down,
+  the rim's correction is added with a falloff over the lid; where it
+  comes little of the way or rises (the source's lids do not fit the
+  head's), the lid near the rim takes the rim's whole motion, blending back
+  to the transferred offsets over the lid, so it moves as one sheet and
+  cannot fold. The eye corners may drop but not rise.
 
 The contours are pairs of head vertex chains (:class:`Contour`) from one
 mouth or eye corner to the other, found on the source (its inner-lip line
@@ -48,11 +51,17 @@ LIP_GAP_MIN = 0.0
 LIP_GAP_MAX = 0.05
 #: Where the lips' gap is outside that window, it is brought to this gap (cm).
 LIP_GAP_GOAL = 0.02
-#: A closed lid's signed gap (cm, upper minus lower rim) is kept in [LID_GAP_MIN, LID_GAP_MAX].
-LID_GAP_MIN = -0.05
+#: A closed lid's signed gap (cm, upper minus lower rim) is kept in [LID_GAP_MIN, LID_GAP_MAX]: no gap left
+#: open, and the upper rim may end past the lower one (it covers it from the front) by up to 3 mm.
+LID_GAP_MIN = -0.3
 LID_GAP_MAX = 0.01
+#: Where a lid's gap is outside that window, the upper rim is brought to this gap (cm).
+LID_GAP_GOAL = -0.02
 #: How far closed lips may overlap: as the source's shape does on the source's own head, or not at all.
 OVERLAP_POLICIES = ("source", "none")
+#: A blink whose rims are, at the median, within this much (cm) of the closed window is left as transferred
+#: (what is left is the sampling of coarse rims: a remeshed head's rim vertices lie off the source's).
+LID_TOLERANCE = 0.05
 #: Lip correction falloff radius, as a share of the mouth's width.
 LIP_RADIUS = 0.3
 #: Lid blend radius, as a share of the eye's width.
@@ -81,6 +90,9 @@ class Contour:
     radius: float
     #: (upper, lower) vertices measured as a pair, as a probe does (the upper one an entry of ``upper``).
     probe: tuple[int, int] | None = None
+    #: For lids, the gaps (cm) the source's own blink leaves along these rims on its own head, as (share of
+    #: the way from the first corner to the last, by X; gap): as much is accepted as closed on the head.
+    own_gaps: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass
@@ -209,19 +221,48 @@ def _lid_correction(points: np.ndarray, offsets: np.ndarray, contour: Contour, n
     goal[[0, -1], 1] = np.minimum(goal[[0, -1], 1], 0.0)
     gaps = _gaps(posed, contour)
     inner = slice(1, -1)
-    meet = _across(posed, contour) + np.array([0.0, 0.5 * (LID_GAP_MIN + LID_GAP_MAX), 0.0])
+    low, high, target = _lid_window(points, contour)
+    meet = _across(posed, contour)
+    meet[:, 1] += target
     meet[:, 0] = posed[upper[inner], 0]  # straight down onto the lower rim, not along it
     meet -= points[upper[inner]]
-    outside = (gaps < LID_GAP_MIN) | (gaps > LID_GAP_MAX)
+    outside = (gaps < low) | (gaps > high)
+    if abs(float(np.median(gaps - np.clip(gaps, low, high)))) <= LID_TOLERANCE:
+        outside[:] = False  # on the whole the lid closes as it should: what is left is the rims' sampling
     goal[inner] = np.where(outside[:, None], meet, offsets[upper[inner]])
     if not outside.any() and np.allclose(goal[[0, -1]], offsets[upper[[0, -1]]]):
         return np.zeros_like(points)
+    # How far the transferred rim comes down of the way to the lower rim: most of it (a lid that fits),
+    # the correction is added, falling off over the lid; little or none (or it rises), the lid is replaced
+    # by the rim's motion near the rim, blending back to the transferred offsets over the lid.
+    opening = points[upper[inner], 1] - _across(points, contour)[:, 1]
+    share = float(np.sum(-offsets[upper[inner], 1]) / max(float(np.sum(opening)), 1e-6))
+    rigid = float(np.clip(2.0 - 2.0 * share, 0.0, 1.0))
     vertices = near.vertices[near.upper]
-    rim = _interpolate(goal, near.parameter[near.upper])
+    rim_goal = _interpolate(goal, near.parameter[near.upper])
+    rim_now = _interpolate(offsets[upper], near.parameter[near.upper])
     weight = _falloff(near.distance[near.upper], contour.radius)[:, None]
     correction = np.zeros_like(points)
-    correction[vertices] = weight * (rim - offsets[vertices])
+    correction[vertices] = weight * ((rim_goal - rim_now) + rigid * (rim_now - offsets[vertices]))
     return correction
+
+
+def along(points: np.ndarray, chain: np.ndarray) -> np.ndarray:
+    """Share of the way (by X) from the chain's first entry to its last, of each inner entry."""
+    x = points[chain, 0]
+    return (x[1:-1] - x[0]) / (x[-1] - x[0]) if abs(x[-1] - x[0]) > 1e-9 else np.full(chain.size - 2, 0.5)
+
+
+def _lid_window(points: np.ndarray, contour: Contour) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(low, high, goal) of a closed lid's gap (cm) at each inner upper sample of this contour."""
+    count = contour.upper.size - 2
+    low, high = np.full(count, LID_GAP_MIN), np.full(count, LID_GAP_MAX)
+    if contour.own_gaps is not None:
+        shares, gaps = contour.own_gaps
+        order = np.argsort(shares)
+        own = np.interp(along(points, contour.upper), shares[order], gaps[order])
+        low, high = np.minimum(low, own), np.maximum(high, own)
+    return low, high, np.clip(LID_GAP_GOAL, low, high)
 
 
 def _dense(target: FaceTarget, count: int) -> np.ndarray:
@@ -302,7 +343,8 @@ def close(
         low = LIP_GAP_MIN
         if kind == "lips" and overlap == "source" and shape in source_gaps:
             low = min(LIP_GAP_MIN, source_gaps[shape])
-        before, worst_before = probe_gap(offsets, contour), 10.0 * _worst(_gaps(points + offsets, contour), kind, low)
+        window = (low, LIP_GAP_MAX) if kind == "lips" else _lid_window(points, contour)[:2]
+        before, worst_before = probe_gap(offsets, contour), 10.0 * _worst(_gaps(points + offsets, contour), window)
         total = np.zeros((count, 3))
         for _ in range(PASSES):
             if kind == "lips":
@@ -312,7 +354,7 @@ def close(
             if not np.abs(step).max() > 1e-7:
                 break
             total += step
-        after, worst_after = probe_gap(offsets + total, contour), 10.0 * _worst(_gaps(points + offsets + total, contour), kind, low)
+        after, worst_after = probe_gap(offsets + total, contour), 10.0 * _worst(_gaps(points + offsets + total, contour), window)
         report.shapes[label] = {"what": "lip" if kind == "lips" else "lid", "before": before, "after": after,
                                 "worst_before": worst_before, "worst_after": worst_after}
         if not np.abs(total).max() > 1e-7:
@@ -353,8 +395,8 @@ def close(
     return tuple(by_name[target.name] for target in targets), report
 
 
-def _worst(gaps: np.ndarray, kind: str, low: float = LIP_GAP_MIN) -> float:
-    """The contour gap farthest outside the closed window (the largest gap when none is outside)."""
-    low, high = (low, LIP_GAP_MAX) if kind == "lips" else (LID_GAP_MIN, LID_GAP_MAX)
+def _worst(gaps: np.ndarray, window: tuple[float, float]) -> float:
+    """The contour gap farthest outside the closed window (the one nearest its edge when none is outside)."""
+    low, high = window
     outside = np.maximum(gaps - high, low - gaps)
     return float(gaps[np.argmax(outside)]) if gaps.size else 0.0
