@@ -219,6 +219,57 @@ def test_ict_closes_lips_and_lids_of_a_head_resting_open(ict_dir: Path, tmp_path
         adapt(head, source, marks, overlap="sometimes")
 
 
+def _synthetic_mouth(shared: bool):
+    """A flat mouth: corners at x = ±1, upper and lower lip lines 4 mm apart at rest (or one line), skin above and below."""
+    from usdface.face.closure import Contour
+
+    x = np.linspace(-1.0, 1.0, 7)
+    bow = np.zeros(7) if shared else 0.2 * (1.0 - x**2)  # the lips part most at the middle
+    upper = np.c_[x, bow, np.zeros(7)]
+    lower = np.c_[x, -bow, np.zeros(7)]
+    points = np.concatenate([upper, lower[1:-1], upper + [0, 0.5, 0], lower - [0, 0.5, 0]])
+    up = np.arange(7)
+    low = up.copy() if shared else np.r_[0, 7 + np.arange(5), 6]
+    return points, Contour("lips", up, low, 0.6)
+
+
+def test_closure_closes_and_scales_like_the_shape() -> None:
+    from usdface.face.closure import close
+    from usdface.face.model import FaceTarget, Inbetween
+
+    points, lips = _synthetic_mouth(shared=False)
+    count = points.shape[0]
+    nudge = np.zeros((count, 3))
+    nudge[lips.upper[1:-1], 1] = -0.05  # the carried MBP moves the upper lip 0.5 mm down
+    target = FaceTarget("MBP", np.arange(count), nudge, (Inbetween(0.5, 0.5 * nudge),))
+    (closed,), report = close(points, (target,), count, lips, {}, probe=(3, 9))
+    offsets, inbetween = np.zeros((count, 3)), np.zeros((count, 3))
+    offsets[closed.indices], inbetween[closed.indices] = closed.offsets, closed.inbetweens[0].offsets
+    posed = points + offsets
+    gaps = posed[lips.upper[1:-1], 1] - posed[lips.lower[1:-1], 1]
+    assert np.all((gaps >= 0.0) & (gaps <= 0.05)), gaps
+    assert report.shapes["MBP"]["before"] == pytest.approx(3.5) and report.shapes["MBP"]["after"] == pytest.approx(0.2)
+    # The inbetween carries half the correction: at half weight the lips are about half closed.
+    half = points + inbetween
+    assert half[3, 1] - half[9, 1] == pytest.approx(0.5 * 0.4 + 0.5 * 0.02, abs=1e-6)
+    # The correction falls off smoothly: the skin 5 mm above the middle of the lip line moves less than the line.
+    assert 0.0 < -offsets[15, 1] < -offsets[3, 1] - 0.05
+
+
+def test_closure_leaves_lips_that_are_one_surface() -> None:
+    """A head without an inner mouth (the lips one surface: the same vertices above and below) is not corrected."""
+    from usdface.face.closure import close
+    from usdface.face.model import FaceTarget
+
+    points, lips = _synthetic_mouth(shared=True)
+    offsets = np.zeros((points.shape[0], 3))
+    offsets[:7, 1] = 0.1
+    target = FaceTarget("MBP", np.arange(points.shape[0]), offsets)
+    (kept,), report = close(points, (target,), points.shape[0], lips, {})
+    assert np.array_equal(kept.offsets, target.offsets)
+    assert "one surface" in report.shapes["MBP"]["note"] and "one surface" in report.summary()
+
+
 def test_landmark_files(tmp_path: Path) -> None:
     good = tmp_path / "good.json"
     good.write_text(json.dumps({"noseTip": 12, "chin": [0, -1.5, 2]}), encoding="utf-8")
