@@ -11,7 +11,12 @@ from pathlib import Path
 import pytest
 
 from usdface.face import builtin_face, write_face_asset
-from usdface.face.builtin_asset import SUFFIX, asset_key, builtin_face_asset, place_builtin_face
+from usdface.face.builtin_asset import (
+    SUFFIX,
+    asset_key,
+    builtin_face_asset,
+    place_builtin_face,
+)
 from usdface.face.cache import file_entry
 from usdface.pipeline import face_asset
 from usdface.speech import g2p
@@ -41,14 +46,14 @@ def _shot(folder: Path) -> ShotPaths:
     return ShotPaths(folder)
 
 
-def test_shots_share_one_face_with_the_bytes_of_a_freshly_authored_one(cache, fresh, tmp_path):
+def test_shots_get_copies_of_one_cached_face_with_the_bytes_of_a_freshly_authored_one(cache, fresh, tmp_path):
     first, second = _shot(tmp_path / "one"), _shot(tmp_path / "two")
     assert face_asset(first, "builtin") == first.builtin_face
     assert face_asset(second, "builtin:0") == second.builtin_face
     assert first.builtin_face.read_bytes() == second.builtin_face.read_bytes() == fresh
     cached = file_entry(asset_key(0), SUFFIX)
     assert cached is not None and cached.parent == cache
-    assert os.path.samefile(first.builtin_face, cached) and os.path.samefile(second.builtin_face, cached)
+    assert not os.path.samefile(first.builtin_face, cached) and not os.path.samefile(second.builtin_face, cached)
     info = inspect_face_asset(first.builtin_face)
     assert str(info.root) == "/Face" and info.path == first.builtin_face
 
@@ -62,7 +67,18 @@ def test_writing_one_shots_face_changes_neither_the_cache_nor_another_shot(cache
     assert second.builtin_face.read_bytes() == fresh
     assert file_entry(asset_key(0), SUFFIX).read_bytes() == fresh
     face_asset(first, "builtin")  # and the shot gets the shared face back
-    assert os.path.samefile(first.builtin_face, second.builtin_face)
+    assert first.builtin_face.read_bytes() == fresh
+
+
+def test_saving_one_shots_face_in_place_changes_neither_the_cache_nor_another_shot(cache, fresh, tmp_path):
+    first, second = _shot(tmp_path / "one"), _shot(tmp_path / "two")
+    face_asset(first, "builtin")
+    face_asset(second, "builtin")
+    with open(first.builtin_face, "r+b") as handle:  # as a tool appending to a .usdc it saves would
+        handle.seek(1000)
+        handle.write(b"\0" * 64)
+    assert second.builtin_face.read_bytes() == fresh
+    assert file_entry(asset_key(0), SUFFIX).read_bytes() == fresh
 
 
 def test_variants_are_cached_apart(cache, tmp_path):
@@ -76,7 +92,7 @@ def test_an_entry_changed_in_place_is_authored_again(cache, fresh, tmp_path):
     cached = builtin_face_asset(0)
     linked = _shot(tmp_path / "old")
     place_builtin_face(0, linked.builtin_face)
-    with open(cached, "r+b") as handle:  # damage it in place, as a tool saving through a link would
+    with open(cached, "r+b") as handle:  # damage it in place
         handle.seek(1000)
         handle.write(b"\0" * 64)
     assert file_entry(asset_key(0), SUFFIX) is None

@@ -21,7 +21,7 @@ Rows run in worker processes (:class:`~concurrent.futures.ProcessPoolExecutor`)
 whose initializer loads the speech decoder once, so it stays warm between
 rows; a Dask scheduler address runs them on a cluster instead (each worker
 warms itself on its first row). The built-in face is put once into
-``<out>/faces/`` (linked from the user cache) and shared by the shots that use it. Each finished row is
+``<out>/faces/`` (copied from the user cache) and shared by the shots that use it. Each finished row is
 reported to a callback (the CLI's progress bar and ``--jsonl`` lines), and
 ``<out>/batch_summary.csv`` lists every row's outcome.
 """
@@ -235,7 +235,7 @@ def run_row(row: BatchRow, shared_face: str | None = None) -> RowResult:
 
 
 def _shared_builtin_face(out: Path, rows: Sequence[BatchRow]) -> str | None:
-    """Put the built-in face (linked from the cache, so it is current) where every row that uses it finds it; its path."""
+    """Put the built-in face (copied from the cache, so it is current) where every row that uses it finds it; its path."""
     from .pipeline import BUILTIN
 
     if not any(dict(r.options).get("face", BUILTIN) == BUILTIN for r in rows):

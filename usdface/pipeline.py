@@ -2,7 +2,7 @@
 
 Both produce a shot folder (see :mod:`usdface.usd.shot`): they write the
 generated layers (``track.usda``, ``anim.usdc``, ``shot.usda`` when it
-changes, the built-in ``face.usdc``, linked from the user cache where it is
+changes, the built-in ``face.usdc``, copied from the user cache where it is
 authored once) and never the person's ``edits.usda``,
 so running them again on the same folder keeps every edit whose marker
 still exists (and reports the others as orphans).
@@ -101,7 +101,7 @@ def builtin_variant_count() -> int:
 
 
 def face_asset(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
-    """The face asset the shot references: the built-in one is put into the shot (linked from the cache)."""
+    """The face asset the shot references: the built-in one is put into the shot (copied from the cache)."""
     parsed = parse_face(face)
     if isinstance(parsed, int):
         from .face.builtin_asset import place_builtin_face

@@ -1,15 +1,14 @@
-"""The built-in face asset, authored once per installation and shared by hard links.
+"""The built-in face asset, authored once per installation and copied into each shot.
 
 Each built-in variant's face asset (:func:`~usdface.face.builtin.builtin_face`
 written by :func:`~usdface.face.authoring.write_face_asset`) is kept in the
 user cache folder under a key that changes with everything its bytes depend
 on: the code and data the head is generated and authored from, and the
-numpy and USD versions. :func:`place_builtin_face` puts it into a shot as a
-hard link (a copy across file systems), so a shot stays self-contained while
-its face costs neither time nor disk. Every usdface writer replaces files by
-renaming a new one over them, so writing one shot never changes another's
-face or the cache; a cache entry that was changed in place anyway is noticed
-by its stamp and authored again.
+numpy and USD versions. :func:`place_builtin_face` copies it into a shot
+(a few milliseconds, where authoring takes most of a second), so a shot stays
+self-contained and whatever saves one shot's face changes no other shot nor
+the cache; a cache entry that was changed in place anyway is noticed by its
+stamp and authored again.
 """
 
 from __future__ import annotations
@@ -66,7 +65,7 @@ def builtin_face_asset(variant: int) -> Path | None:
 
 
 def place_builtin_face(variant: int, target: str | os.PathLike[str]) -> Path:
-    """Put built-in ``variant``'s face asset at ``target`` (linked from the cache); returns ``target``.
+    """Put built-in ``variant``'s face asset at ``target`` (copied from the cache); returns ``target``.
 
     Where the cache cannot be written the asset is authored at ``target``
     directly. Either way ``target`` appears atomically.

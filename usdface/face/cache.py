@@ -10,7 +10,6 @@ one changed in place after it was stored is not used again.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import logging
@@ -122,19 +121,13 @@ def store_file(key: str, suffix: str, write: Callable[[Path], object]) -> Path |
 
 
 def place_file(source: Path, target: str | os.PathLike[str]) -> Path:
-    """Put ``source`` at ``target`` as a hard link (a copy where linking fails), atomically.
+    """Put a copy of ``source`` at ``target``, atomically (a rename over whatever was there).
 
-    ``target`` is replaced by a rename, so whatever it linked to before is
-    left as it was; it is left alone when it already is ``source``.
+    A copy rather than a link: a tool that saves the target in place (USD can
+    append to a ``.usdc`` it saves) changes that file only. Copying the
+    built-in face costs a few milliseconds.
     """
     target = Path(target)
-    with contextlib.suppress(OSError):
-        if os.path.samefile(source, target):
-            return target
     with atomic_path(target) as temporary:
-        temporary.unlink()
-        try:
-            os.link(source, temporary)
-        except OSError:
-            shutil.copyfile(source, temporary)
+        shutil.copyfile(source, temporary)
     return target
