@@ -31,8 +31,6 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from num2words import num2words
-
 from ..errors import InputLimitError, TextError
 
 log = logging.getLogger(__name__)
@@ -70,15 +68,22 @@ def _tables() -> dict[str, Any]:
         return tomllib.load(handle)
 
 
+def _number_words(number: float | int, **options: str) -> str:
+    """``number`` in English words (num2words, imported only for text that has numbers)."""
+    from num2words import num2words
+
+    return num2words(number, lang="en", **options)
+
+
 def _spell(number: float | int, **options: str) -> str:
     if isinstance(number, int) and len(str(abs(number))) > MAX_SPOKEN_DIGITS:
         return ("minus " if number < 0 else "") + _digits(str(abs(number)))
-    return num2words(number, lang="en", **options).replace("-", " ").replace(",", "")
+    return _number_words(number, **options).replace("-", " ").replace(",", "")
 
 
 def _digits(text: str) -> str:
     """Each digit of ``text`` as a word: ``"42"`` is ``"four two"``."""
-    return " ".join(num2words(int(d), lang="en") for d in text if d.isdigit())
+    return " ".join(_number_words(int(d)) for d in text if d.isdigit())
 
 
 def _date(year: str, month: str, day: str) -> str:
