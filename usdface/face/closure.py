@@ -9,28 +9,37 @@ with the modifier M of eq. 7.3 like the rest of the offset:
 
 - **Lips** (:func:`lip_closing_shapes`: the closed viseme of each viseme set,
   ``MBP`` in fd16, and ``smileClosed``; on an ARKit face the ``MBP`` recipe).
-  The signed vertical gap between the head's upper and lower inner-lip
-  contours (what :class:`usdface.face.landmarks.FaceProbe` measures at the
-  midline, here at every contour sample) is brought into
-  [:data:`LIP_GAP_MIN`, :data:`LIP_GAP_MAX`]: upper and lower lip each move
-  half the excess, vertically, with a falloff over the lip region by
-  distance from the contour. The ARKit recipe's correction goes onto the
-  recipe's shapes that no other viseme uses (``mouthPress``), shared between
-  them as they move each vertex.
-- **Lids** (``blink``, ``eyeBlink_L``/``_R``, either spelling). The upper-lid
-  rim is taken straight down onto the lower rim, and the lid above it
-  follows. Where the transferred rim already comes most of the way down,
-  the rim's correction is added with a falloff over the lid; where it
-  comes little of the way or rises (the source's lids do not fit the
-  head's), the lid near the rim takes the rim's whole motion, blending back
-  to the transferred offsets over the lid, so it moves as one sheet and
-  cannot fold. The eye corners may drop but not rise.
+  The signed vertical gap between the head's upper and lower inner-lip line
+  (what :class:`usdface.face.landmarks.FaceProbe` measures at the midline,
+  here at every vertex of the upper line against the lower line straight
+  below it) is brought to at most :data:`LIP_GAP_MAX`: upper and lower lip
+  each move half the excess, vertically, with a falloff over the lip region
+  by distance from the line. Lips pressed past each other are allowed as
+  far as the source's shape presses them on its own head (ICT-FaceKit's MBP
+  recipe: 5.1 mm) with ``overlap="source"``, not at all with ``"none"``. The
+  ARKit recipe's correction goes onto the recipe's main shapes that no other
+  viseme uses (``mouthPress_L``/``_R``), shared between them as they move
+  each vertex.
+- **Lids** (``blink``, ``eyeBlink_L``/``_R``, either spelling). Where the
+  upper rim stays open (more than :data:`LID_GAP_MAX`, or more than the
+  source's own blink leaves there on its own head) or ends more than
+  :data:`LID_GAP_MIN` past the lower one, it is taken straight down onto the
+  lower rim, and the lid above it follows. Where the transferred rim
+  already comes most of the way down, the rim's correction is added with a
+  falloff over the lid; where it comes little of the way or rises (the
+  source's lids do not fit the head's), the lid near the rim takes the
+  rim's whole motion, blending back to the transferred offsets over the lid,
+  so it moves as one sheet and cannot fold. The eye corners may drop but
+  not rise.
 
-The contours are pairs of head vertex chains (:class:`Contour`) from one
-mouth or eye corner to the other, found on the source (its inner-lip line
-and its eye openings) and carried onto the head. A head whose lips are one
-closed surface (no inner mouth: the upper and lower contour are the same
-vertices) gets no lip correction: its lips stretch as transferred.
+The contours (:class:`Contour`) are chains of head vertices from one mouth or
+eye corner to the other; :func:`usdface.face.adapt.adapt` finds them (the
+inner-lip line through the lip centres carried from the source; the lid
+rims from the head's eye holes, or carried from the source's rims). A head
+whose lips are one closed surface (no inner mouth: the upper and lower line
+are the same vertices) gets no lip correction: its lips stretch as
+transferred. A head whose mouth is filled (triangles across the opening)
+is closed like an open one: the filling stretches shut.
 """
 
 from __future__ import annotations
@@ -97,26 +106,29 @@ class Contour:
 
 @dataclass
 class ClosureReport:
-    """What :func:`close` did: per shape, the signed gap (mm) at the probe pair and the worst along the contour."""
+    """What :func:`close` did: per shape, the signed gap (mm) at the probe pair and its range along the contour."""
 
-    shapes: dict[str, dict[str, float | str]] = field(default_factory=dict)
+    shapes: dict[str, dict[str, float | str | bool]] = field(default_factory=dict)
 
     def summary(self) -> str:
+        """Per shape, joined: ``MBP: lip gap 4.54 -> 0.20 mm (along the contour ...)``, or ``..., kept`` where left as it was."""
         parts = []
         for name, entry in self.shapes.items():
             if "note" in entry:
                 parts.append(f"{name}: {entry['note']}")
+            elif not entry["corrected"]:
+                parts.append(f"{name}: {entry['what']} gap {entry['before']:.2f} mm, kept "
+                             f"(along the contour {entry['low_before']:.2f}..{entry['high_before']:.2f} mm)")
             else:
                 parts.append(f"{name}: {entry['what']} gap {entry['before']:.2f} -> {entry['after']:.2f} mm "
-                             f"(contour {entry['worst_before']:.2f} -> {entry['worst_after']:.2f} mm)")
+                             f"(along the contour {entry['low_before']:.2f}..{entry['high_before']:.2f} -> "
+                             f"{entry['low_after']:.2f}..{entry['high_after']:.2f} mm)")
         return "; ".join(parts)
 
 
 def lip_closing_shapes(names: Sequence[str]) -> list[str]:
     """The shapes among ``names`` whose meaning is "lips closed"."""
-    from .names import FD16_VISEMES
-
-    closed = {FD16_VISEMES[8], *CLOSED_EXPRESSIONS}
+    closed = {"MBP", *CLOSED_EXPRESSIONS}  # fd16's closed viseme
     try:
         from ..visemes.sets import BUILTIN_SETS, viseme_set
 
@@ -170,12 +182,16 @@ class _Field:
 
 
 def _field(points: np.ndarray, contour: Contour) -> _Field:
-    up_d, up_t = _polyline(points, contour.upper, points)
-    lo_d, lo_t = _polyline(points, contour.lower, points)
+    rims = points[np.concatenate([contour.upper, contour.lower])]
+    box = np.all((points > rims.min(axis=0) - contour.radius) & (points < rims.max(axis=0) + contour.radius), axis=1)
+    candidates = np.flatnonzero(box)
+    query = points[candidates]
+    up_d, up_t = _polyline(points, contour.upper, query)
+    lo_d, lo_t = _polyline(points, contour.lower, query)
     upper = up_d <= lo_d
     distance = np.where(upper, up_d, lo_d)
-    vertices = np.flatnonzero(distance < contour.radius)
-    return _Field(vertices, upper[vertices], distance[vertices], np.where(upper, up_t, lo_t)[vertices])
+    near = distance < contour.radius
+    return _Field(candidates[near], upper[near], distance[near], np.where(upper, up_t, lo_t)[near])
 
 
 def _across(posed: np.ndarray, contour: Contour) -> np.ndarray:
@@ -343,8 +359,7 @@ def close(
         low = LIP_GAP_MIN
         if kind == "lips" and overlap == "source" and shape in source_gaps:
             low = min(LIP_GAP_MIN, source_gaps[shape])
-        window = (low, LIP_GAP_MAX) if kind == "lips" else _lid_window(points, contour)[:2]
-        before, worst_before = probe_gap(offsets, contour), 10.0 * _worst(_gaps(points + offsets, contour), window)
+        before, range_before = probe_gap(offsets, contour), _range(_gaps(points + offsets, contour))
         total = np.zeros((count, 3))
         for _ in range(PASSES):
             if kind == "lips":
@@ -354,10 +369,12 @@ def close(
             if not np.abs(step).max() > 1e-7:
                 break
             total += step
-        after, worst_after = probe_gap(offsets + total, contour), 10.0 * _worst(_gaps(points + offsets + total, contour), window)
+        after, range_after = probe_gap(offsets + total, contour), _range(_gaps(points + offsets + total, contour))
         report.shapes[label] = {"what": "lip" if kind == "lips" else "lid", "before": before, "after": after,
-                                "worst_before": worst_before, "worst_after": worst_after}
-        if not np.abs(total).max() > 1e-7:
+                                "low_before": range_before[0], "high_before": range_before[1],
+                                "low_after": range_after[0], "high_after": range_after[1],
+                                "corrected": bool(np.abs(total).max() > 1e-7)}
+        if not report.shapes[label]["corrected"]:
             return
         # Shared between the carrying shapes as each moves the vertex (evenly where none moves it).
         moves = np.stack([np.linalg.norm(head_offsets({name: 1.0}), axis=1) * abs(weight) for name, weight in carriers.items()])
@@ -395,8 +412,6 @@ def close(
     return tuple(by_name[target.name] for target in targets), report
 
 
-def _worst(gaps: np.ndarray, window: tuple[float, float]) -> float:
-    """The contour gap farthest outside the closed window (the one nearest its edge when none is outside)."""
-    low, high = window
-    outside = np.maximum(gaps - high, low - gaps)
-    return float(gaps[np.argmax(outside)]) if gaps.size else 0.0
+def _range(gaps: np.ndarray) -> tuple[float, float]:
+    """(smallest, largest) gap along a contour, mm."""
+    return (10.0 * float(gaps.min()), 10.0 * float(gaps.max())) if gaps.size else (0.0, 0.0)
