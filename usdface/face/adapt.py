@@ -27,13 +27,18 @@ topology. :func:`adapt` removes that limit:
    lashes, and the skin parts a head does not replace (the ICT-FaceKit eye
    sockets: :attr:`SourceFace.surface_parts`), come along, moved by the blended affine transforms, their
    offsets turned by its rotation.
-5. **Closure.** The lip-closing shapes (MBP, smileClosed) and the blinks are
-   measured on the head and corrected so the lips and lids meet
-   (:mod:`usdface.face.closure`); the lip contours are the source's inner-lip
-   line carried onto the head, the lid rims the head's own eye holes. What
-   was corrected (gap before and after, mm) is kept in the metadata
-   ``adaptClosure``. A head with filled eyes (no eye holes) keeps its
-   transferred blinks.
+5. **Closure.** The lip-closing shapes (MBP, smileClosed, or the MBP recipe
+   on an ARKit face) and the blinks are measured on the head and corrected
+   so the lips and lids meet (:mod:`usdface.face.closure`). The inner-lip
+   line is the head's shortest path from mouth corner to mouth corner
+   through the lip centres carried from the source; the lid rims are the
+   head's own eye holes (the two arcs of the border through the eye
+   corners), or, where the source's eye holes are no lid rims (ICT-FaceKit's
+   skin ends inside the socket) or the head's eyes are filled, the source's
+   rims (:attr:`SourceFace.rims`) carried onto the head. A head with filled
+   eyes and a source without rims (the built-in) keeps its transferred
+   blinks. What was measured and corrected (gap before and after, mm) is
+   kept in the metadata ``adaptClosure``.
 
 The head must have an open mouth (a lip slit: the upper and lower lip
 separate surfaces) for the mouth to open; a head whose lips are one
@@ -126,8 +131,8 @@ class SourceFace:
     model: FaceModel
     landmarks: Mapping[str, int]
     surface_parts: tuple[str, ...] = ()
-    #: Lid rims, for closing blinks where the source's skin has no border there to find them by:
-    #: ``{"Left" | "Right": (upper rim, lower rim)}``, each source vertices from the inner to the outer corner.
+    #: Lid rims, carried onto heads whose own eye holes cannot serve (filled eyes, or a source whose eye holes
+    #: are socket borders): ``{"Left" | "Right": (upper rim, lower rim)}``, source vertices inner to outer corner.
     rims: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]] = field(default_factory=dict)
 
     def replaced_parts(self) -> list[FacePart]:
@@ -483,12 +488,17 @@ class _GeodesicMatcher:
         return found if predecessors else distance
 
     def match(self, positions: np.ndarray, limit: float = np.inf) -> np.ndarray:
-        """The head vertex of each source skin position (index into the skin vertices)."""
+        """The head vertex of each source skin position (an index into the replaced parts' vertices)."""
         positions = np.asarray(positions, dtype=np.int64)
         if positions.size == 0:
             return np.zeros(0, dtype=np.int64)
-        distance = self.distances(positions, limit)
-        return np.array([int(np.argmin(np.einsum("qc,qc->q", self.barycentric, row[self.corners]))) for row in distance])
+        found = []
+        for position, row in zip(positions, self.distances(positions, limit)):
+            score = np.einsum("qc,qc->q", self.barycentric, row[self.corners])
+            if score.min() > 1e8 and np.isfinite(limit):  # no head vertex lands within the limit: search the whole skin
+                score = np.einsum("qc,qc->q", self.barycentric, self.distances([position])[0][self.corners])
+            found.append(int(np.argmin(score)))
+        return np.array(found, dtype=np.int64)
 
 
 def _labels(
