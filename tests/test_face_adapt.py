@@ -151,7 +151,12 @@ def test_builtin_source_onto_a_remeshed_variant(tmp_path: Path, run_cli) -> None
     table = {name: (nearest[name] if number % 2 else [float(v) for v in positions[name]]) for number, name in enumerate(LANDMARK_NAMES)}
     marks = tmp_path / "landmarks.json"
     marks.write_text(json.dumps(table), encoding="utf-8")
-    result = run_cli("face", "adapt", str(obj), "--source", "builtin", "--landmarks", str(marks), "-o", str(tmp_path / "face.usdc"))
+    refused = run_cli("face", "adapt", str(obj), "--landmarks", str(marks), "--overlap", "sometimes", "-o", str(tmp_path / "x.usdc"), check=False)
+    assert refused.returncode == 65 and "overlap must be one of source, none" in refused.stderr
+    assert not (tmp_path / "x.usdc").exists()
+    result = run_cli("face", "adapt", str(obj), "--source", "builtin", "--landmarks", str(marks), "--overlap", "none", "-o", str(tmp_path / "face.usdc"))
+    assert Path(result.stdout.strip()) == tmp_path / "face.usdc"  # the path alone on stdout
+    assert "closure: " in result.stderr and "MBP: lip gap" in result.stderr  # what closure did, on stderr
     asset = Path(result.stdout.strip().splitlines()[-1])
     stage = assert_stage_valid(asset)
     evaluator = FaceEvaluator.from_stage(open_stage(asset))

@@ -83,14 +83,23 @@ def adapt(
     ict_dir: Path | None = typer.Option(None, "--ict-dir", help="The ICT-FaceKit FaceXModel folder (with --source ict)."),
     units: float | None = typer.Option(None, "--units", help="Centimetres per unit of the head file, when the file does not say (default: guessed from its size)."),
     modifier: float = typer.Option(1.0, "--modifier", help="Articulation modifier M of eq. 7.3 (scales every target)."),
+    overlap: str = typer.Option("source", "--overlap", help="How far closed lips may press past each other: 'source', as far as the source's own shape does on its head, or 'none'."),
 ) -> None:
-    """Adapt the source face's targets onto a head of any topology and write it as a face asset."""
+    """Adapt the source face's targets onto a head of any topology and write it as a face asset.
+
+    Prints the asset's path; what the closure step measured and corrected
+    (lip gaps, lids) goes to standard error.
+    """
     from ..face import write_face_asset
     from ..face.adapt import AUTO
     from ..face.adapt import adapt as adapt_head
 
-    model = adapt_head(head, source, AUTO if landmarks == AUTO else Path(landmarks), ict_dir=ict_dir, units=units)
-    typer.echo(str(write_face_asset(model, output, modifier=modifier)))
+    model = adapt_head(head, source, AUTO if landmarks == AUTO else Path(landmarks), ict_dir=ict_dir, units=units, overlap=overlap)
+    written = write_face_asset(model, output, modifier=modifier)
+    closure = model.metadata.get("adaptClosure")
+    if closure:
+        typer.echo(f"closure: {closure}", err=True)
+    typer.echo(str(written))
 
 
 @face_app.command("fit-photo")

@@ -128,13 +128,9 @@ class ClosureReport:
 
 def lip_closing_shapes(names: Sequence[str]) -> list[str]:
     """The shapes among ``names`` whose meaning is "lips closed"."""
-    closed = {"MBP", *CLOSED_EXPRESSIONS}  # fd16's closed viseme
-    try:
-        from ..visemes.sets import BUILTIN_SETS, viseme_set
+    from ..visemes.sets import BUILTIN_SETS, viseme_set
 
-        closed.update(viseme_set(name).closed for name in BUILTIN_SETS)
-    except Exception:  # pragma: no cover - a broken viseme registry leaves fd16's MBP
-        log.debug("viseme sets unavailable; closing MBP only", exc_info=True)
+    closed = {"MBP", *CLOSED_EXPRESSIONS, *(viseme_set(name).closed for name in BUILTIN_SETS)}
     return [name for name in names if name in closed]
 
 
