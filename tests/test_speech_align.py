@@ -342,3 +342,25 @@ def test_prefix_passes_at_half_the_frame_rate_count_as_the_full_rate(spoken):
         sphinx._decoders.prefix = kept
     assert fast == full and fast[0] == len(said) and 0 < fast[1] < len(said)
     assert fast_mean == full_mean
+
+
+def _align_in_daemon(path: str, transcript: str, results) -> None:  # type: ignore[no-untyped-def]
+    try:
+        results.put(align(path, transcript).source)
+    except Exception as exc:  # noqa: BLE001 - reported to the test
+        results.put(repr(exc))
+
+
+def test_alignment_runs_in_a_daemonic_process(spoken):
+    """A pool's or a cluster's worker may not start processes: it decodes serially."""
+    import multiprocessing
+
+    truth, _ = spoken
+    context = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
+    results = context.Queue()
+    process = context.Process(target=_align_in_daemon, args=(str(truth.audio), SENTENCE, results), daemon=True)
+    process.start()
+    try:
+        assert results.get(timeout=120) == "alignment"
+    finally:
+        process.join(timeout=30)

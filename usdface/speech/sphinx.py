@@ -378,12 +378,12 @@ def _start_worker(words: tuple[str, ...]) -> None:
 
 @contextmanager
 def decoder_pool(workers: int, words: Sequence[str]) -> Iterator[Executor]:
-    """An executor for decoding tasks: ``workers`` processes that know ``words``, or this process when ``workers`` is 0.
+    """An executor for decoding tasks: ``workers`` processes that know ``words``, or this process when ``workers`` is 0 (or this process is a daemon).
 
     Tasks that pass their ``cmn`` give the same results either way.
     """
-    if workers <= 0:
-        yield InlineExecutor()
+    if workers <= 0 or multiprocessing.current_process().daemon:
+        yield InlineExecutor()  # a daemonic process (a pool's or a cluster's worker) may not start processes
         return
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
