@@ -710,8 +710,8 @@ def _pipeline_track(take: Take) -> PhonemeTrack:
     import importlib
 
     align, calibration, chunking = (importlib.import_module(f"usdface.speech.{m}") for m in ("align", "calibration", "chunking"))
-    key = _source_key(align, sphinx, chunking, calibration)
-    key = hashlib.sha1(f"{key}|{DATA_FILE.read_bytes()!r}|{take.wav.name}".encode()).hexdigest()[:16]
+    key = _source_key(align, sphinx, chunking, calibration, refine)
+    key = hashlib.sha1(f"{key}|{DATA_FILE.read_bytes()!r}|{refine.DATA_FILE.read_bytes()!r}|{take.wav.name}".encode()).hexdigest()[:16]
     path = take.wav.parent / f"track-{key}.json"
     if path.is_file():
         return PhonemeTrack.from_json(path.read_text())
@@ -721,22 +721,18 @@ def _pipeline_track(take: Take) -> PhonemeTrack:
 
 
 def pipeline_rows(takes: list[Take]) -> list[Row]:
-    """align_audio as shipped, alone and followed by refine_segments with the shipped models, on every voice's lists 2, 4.
+    """align_audio as shipped (start correction and refinement included) on every voice's lists 2, 4.
 
     The shipped models were fitted on every voice's lists 1, 3, 5, so these
-    voices are not held out: the rows check that the hook works through the
-    real pipeline (pieces, offsets, silence merging), not generalisation.
+    voices are not held out: the rows check the real pipeline (pieces,
+    offsets, silence merging, the refinement hook), not generalisation.
     """
     rows = []
     for speaker in dict.fromkeys(t.speaker for t in takes):
         test = [t for t in takes if t.speaker == speaker and not t.train]
-        aligned = {id(t): list(_pipeline_track(t).segments) for t in test}
-        refined = {id(t): refine.refine_segments(*t.samples(), aligned[id(t)]) for t in test}
-        metrics = {}
-        for name, segments in (("align_audio", aligned), ("refined", refined)):
-            summary = _summary(test, segments)
-            metrics.update({f"{name}_{k}": v for k, v in summary.items() if k != "boundaries"})
-        rows.append(Row("speech_accuracy", f"align_audio + refine_segments, {speaker} ({len(test)} sentences)", metrics=metrics,
+        summary = _summary(test, {id(t): list(_pipeline_track(t).segments) for t in test})
+        metrics = {f"align_audio_{k}": v for k, v in summary.items() if k != "boundaries"}
+        rows.append(Row("speech_accuracy", f"align_audio, {speaker} ({len(test)} sentences)", metrics=metrics,
                         note="shipped calibration and refinement; voices seen in fitting, sentences not"))
     return rows
 

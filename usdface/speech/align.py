@@ -22,7 +22,8 @@ speech, widens the gap of a right transcript too), below the calibrated
 limit means the transcript does not match, and the result falls back to
 recognition with a warning (for a sampled piece, or for the whole audio when
 the samples together fail). Phone starts are corrected by the measured
-per-class bias (:mod:`usdface.speech.calibration`).
+per-class bias (:mod:`usdface.speech.calibration`), then each boundary is
+refined against the audio (:mod:`usdface.speech.refine`).
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ from .audio import Audio, load_audio
 from .calibration import calibration, corrected_times
 from .chunking import HOP_S, Chunk, has_speech, silent_frames, speech_chunks
 from .recognize import engine_name, finish, recognition_segments, silent_track
+from .refine import refine_segments
 
 log = logging.getLogger(__name__)
 
@@ -190,7 +192,8 @@ def _track(audio: Audio, pieces: Sequence[_Piece], words: Sequence[str], spoken:
         end = piece.chunk.end / audio.sample_rate
         warnings.append(f"the transcript did not match the audio from {piece.chunk.offset:.2f} s to {end:.2f} s; "
                         "phones there were recognised without it")
-    return PhonemeTrack(finish(segments, audio), audio.duration, "alignment", engine_name("alignment"),
+    refined = refine_segments(audio.samples, audio.sample_rate, finish(segments, audio))
+    return PhonemeTrack(refined, audio.duration, "alignment", engine_name("alignment"),
                         spoken, audio.path, tuple(warnings))
 
 
