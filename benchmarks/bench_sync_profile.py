@@ -1,0 +1,93 @@
+"""Where a `usdface sync` process spends its time: imports, dictionary, decoders, each decoding pass, the transcript check, USD writing and the bake.
+
+On the sync benchmark's 5 s and 60 s clips (``bench_sync.make_clip``), two
+fresh processes per clip run the ``usdface`` command line's entry point:
+
+- one under ``python -X importtime``: ``imports_s`` is the sum of the
+  top-level import times it reports (every module the run imports, lazy
+  imports included);
+- one under :mod:`cProfile`, with every decode in that one process (the
+  decoder pool is told there is one core, since a profiler sees only its own
+  process): each stage is the cumulative time of the function that does it.
+  Feature extraction happens inside pocketsphinx's decoding calls and is
+  part of each pass. The profiler slows Python code more than the C
+  decoder, so the shares are indicative; ``profiled_s`` is that run's wall.
+
+``wall_s`` is the whole ``usdface sync`` process without a profiler (the
+median of 3, all cores).
+"""
+
+from __future__ import annotations
+
+import pstats
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from .bench_sync import make_clip
+from .harness import Row, median_run, run_child, usdface_command
+
+# stage -> the (file name, function name) whose cumulative time it is
+STAGES = {
+    "audio_load_s": ("audio.py", "load_audio"),
+    "decoder_build_s": ("sphinx.py", "_build"),
+    "prefix_passes_s": ("sphinx.py", "count_prefix_words"),
+    "alignment_passes_s": ("sphinx.py", "align_phones"),
+    "transcript_check_s": ("sphinx.py", "recognize_phones"),
+    "stress_lookup_s": ("align.py", "_stresses"),
+    "refinement_s": ("refine.py", "refine_segments"),
+    "face_asset_s": ("pipeline.py", "face_asset"),
+    "track_layer_s": ("track_prims.py", "write_track_layer"),
+    "shot_layers_s": ("shot.py", "write_shot_layers"),
+    "bake_s": ("bake.py", "bake"),
+}
+
+# argv: the profile to write, then the usdface arguments
+_PROFILED = """\
+import cProfile, os, sys
+os.cpu_count = lambda: 1  # every decode in this process, where the profiler sees it
+from usdface.cli import run
+profiler = cProfile.Profile()
+status = profiler.runcall(run, sys.argv[2:])
+profiler.dump_stats(sys.argv[1])
+sys.exit(status)
+"""
+
+
+def run(quick: bool) -> list[Row]:
+    rows = []
+    for name, seconds in (("5 s", 5.0),) if quick else (("5 s", 5.0), ("60 s", 60.0)):
+        clip = make_clip(seconds)
+        with tempfile.TemporaryDirectory() as tmp:
+            args = ["sync", str(clip.wav), "--transcript", str(clip.transcript), "--out"]
+            wall = median_run([run_child([str(usdface_command()), *args, f"{tmp}/plain{k}"]) for k in range(3)])
+            metrics = {"audio_s": seconds, "wall_s": wall.wall_s, "cpu_s": wall.cpu_s,
+                       "imports_s": _import_seconds([*args, f"{tmp}/imports"])}
+            metrics |= _profiled_stages([*args, f"{tmp}/profiled"], Path(tmp) / "sync.prof")
+        rows.append(Row("sync_profile", f"usdface sync, {name} clip (espeak-ng speech, with transcript)", metrics, {},
+                        "imports from -X importtime; stages are cumulative times under cProfile with the decodes in one process"))
+    return rows
+
+
+def _import_seconds(args: list[str]) -> float:
+    """Sum of the top-level import times ``-X importtime`` reports for ``usdface ARGS``."""
+    code = "import sys; from usdface.cli import run; sys.exit(run(sys.argv[1:]))"
+    done = subprocess.run([sys.executable, "-X", "importtime", "-c", code, *args], capture_output=True, text=True, check=True)
+    total_us = 0
+    for line in done.stderr.splitlines():
+        fields = line.split("|")
+        # "import time: self | cumulative | name", the name indented one space more per level of nesting
+        if line.startswith("import time:") and len(fields) == 3 and fields[1].strip().isdigit() and not fields[2].startswith("  "):
+            total_us += int(fields[1])
+    return total_us / 1e6
+
+
+def _profiled_stages(args: list[str], out: Path) -> dict[str, float]:
+    """The profiled run's wall time and each stage's cumulative seconds."""
+    child = run_child([sys.executable, "-c", _PROFILED, str(out), *args])
+    stats = pstats.Stats(str(out)).stats  # type: ignore[attr-defined]
+    stages = {"profiled_s": child.wall_s}
+    for stage, (file_name, function) in STAGES.items():
+        stages[stage] = sum(entry[3] for (path, _, name), entry in stats.items() if name == function and Path(path).name == file_name)
+    return stages
