@@ -7,20 +7,24 @@ at its event's ``sample`` and ends where the next one starts, so the
 durations sum exactly to the audio. Stress is not in the events: it comes
 from ``espeak_TextToPhonemes`` for the same text, matched phoneme by phoneme.
 
-The library is process-global state. Synthesis runs in a fresh worker
-process per call (the library's internal state would otherwise carry from
-one call to the next and change the result); text-to-phonemes and the voice
-list use the library in this process, serialised by :data:`_LOCK`.
+The library is process-global state. Synthesis runs in a process forked for
+each call from a fork server this process starts once (the library's
+internal state would otherwise carry from one call to the next and change
+the result); text-to-phonemes and the voice list use the library in this
+process, serialised by :data:`_LOCK`.
 """
 
 from __future__ import annotations
 
+import atexit
 import json
 import logging
 import os
+import select
 import subprocess
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -84,22 +88,82 @@ def library() -> espeak_native.Library:
     return _library
 
 
+class _SynthesisServer:
+    """This process's espeak-ng fork server (``espeak_native.py --serve``), started on first use.
+
+    A process forked from one that had a server starts its own: the
+    inherited pipes belong to the parent.
+    """
+
+    def __init__(self) -> None:
+        self.process: subprocess.Popen | None = None
+        self.owner = 0
+        self.lock = threading.Lock()
+
+    def request(self, request: dict, timeout: float) -> tuple[dict, bytes]:
+        """Send one request; its reply header and PCM (SpeechEngineError when the server fails)."""
+        with self.lock:
+            if self.process is None or self.owner != os.getpid() or self.process.poll() is not None:
+                self._start()
+            assert self.process is not None and self.process.stdin is not None and self.process.stdout is not None
+            try:
+                self.process.stdin.write(json.dumps(request).encode("utf-8") + b"\n")
+                self.process.stdin.flush()
+                return _read_reply(self.process.stdout.fileno(), time.monotonic() + timeout)
+            except (OSError, ValueError, TimeoutError) as exc:
+                self.process.kill()
+                self.process.wait()
+                self.process = None
+                raise SpeechEngineError(f"the espeak-ng worker failed: {exc}") from exc
+
+    def close(self) -> None:
+        """Let this process's server finish (it exits when its input closes)."""
+        with self.lock:
+            if self.process is not None and self.owner == os.getpid():
+                assert self.process.stdin is not None
+                self.process.stdin.close()
+                try:
+                    self.process.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    self.process.kill()
+                    self.process.wait()
+            self.process = None
+
+    def _start(self) -> None:
+        try:
+            self.process = subprocess.Popen([sys.executable, "-I", espeak_native.__file__, "--serve"], bufsize=0,
+                                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+        except OSError as exc:
+            raise SpeechEngineError(f"the espeak-ng worker did not run: {exc}") from exc
+        self.owner = os.getpid()
+
+
+def _read_reply(fd: int, deadline: float) -> tuple[dict, bytes]:
+    """A JSON header line and the ``bytes`` of PCM it announces, read from ``fd`` before ``deadline``."""
+    data = bytearray()
+    header: dict | None = None
+    while header is None or len(data) < header.get("bytes", 0):
+        remaining = deadline - time.monotonic()
+        if remaining <= 0 or not select.select([fd], [], [], remaining)[0]:
+            raise TimeoutError("no reply in time")
+        chunk = os.read(fd, 1 << 20)
+        if not chunk:
+            raise OSError("the worker closed its output")
+        data += chunk
+        if header is None and b"\n" in data:
+            head, _, rest = bytes(data).partition(b"\n")
+            header, data = json.loads(head), bytearray(rest)
+    return header, bytes(data)
+
+
+_server = _SynthesisServer()
+atexit.register(_server.close)
+
+
 def raw_synthesis(text: str, voice: str, ssml: bool = False, **parameters: float | None) -> RawSynthesis:
-    """Synthesise ``text`` in a fresh worker process: PCM and events, reproducibly."""
+    """Synthesise ``text`` in a child of this process's fork server: PCM and events, reproducibly."""
     request = {"text": text, "voice": voice, "ssml": ssml, "parameters": parameters}
-    try:
-        result = subprocess.run(
-            [sys.executable, "-I", espeak_native.__file__],
-            input=json.dumps(request).encode("utf-8"), capture_output=True, timeout=_WORKER_TIMEOUT_S,
-        )
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        raise SpeechEngineError(f"the espeak-ng worker did not run: {exc}") from exc
-    head, _, pcm = result.stdout.partition(b"\n")
-    try:
-        header = json.loads(head)
-    except ValueError:
-        detail = result.stderr.decode("utf-8", "replace").strip()[-300:]
-        raise SpeechEngineError(f"the espeak-ng worker failed ({result.returncode}): {detail}") from None
+    header, pcm = _server.request(request, _WORKER_TIMEOUT_S)
     if "error" in header:
         raise _typed(espeak_native.NativeError(header["error"], header["kind"]))
     if len(pcm) != header["bytes"]:

@@ -9,14 +9,19 @@ carry from one synthesis to the next, so the same text comes out slightly
 differently on every call in one process. Run as a script, this module is a
 one-shot worker: it reads a JSON request on stdin, synthesises it in a fresh
 process and writes a JSON header line plus the raw PCM to stdout, so every
-synthesis starts from the same state and is reproducible. It imports nothing
-outside the standard library, so it starts quickly.
+synthesis starts from the same state and is reproducible. With ``--serve`` it
+is a fork server instead (:func:`fork_server`): one request per line, each
+synthesised in a child forked from the initialised, never-used library, so
+the result is the same and a process that synthesises many lines starts
+Python and the library once. It imports nothing outside the standard
+library, so it starts quickly.
 """
 
 from __future__ import annotations
 
 import ctypes
 import json
+import os
 import sys
 
 LIBRARY = "libespeak-ng.so.1"
@@ -203,10 +208,10 @@ class Library:
         return words
 
 
-def serve(request: dict) -> tuple[dict, bytes]:
-    """Carry out one synthesis request: (header, PCM bytes)."""
+def serve(request: dict, library: Library | None = None) -> tuple[dict, bytes]:
+    """Carry out one synthesis request with ``library`` (a new one when None): (header, PCM bytes)."""
     try:
-        library = Library()
+        library = library or Library()
         library.set_voice(request["voice"])
         library.set_parameters(request.get("parameters", {}))
         pcm, events = library.synthesize(request["text"], bool(request.get("ssml")))
@@ -216,13 +221,44 @@ def serve(request: dict) -> tuple[dict, bytes]:
     return header, pcm
 
 
-def main() -> int:
-    header, pcm = serve(json.loads(sys.stdin.buffer.read().decode("utf-8")))
+def _reply(header: dict, pcm: bytes) -> None:
     sys.stdout.buffer.write(json.dumps(header).encode("utf-8") + b"\n")
     sys.stdout.buffer.write(pcm)
     sys.stdout.buffer.flush()
+
+
+def main() -> int:
+    """One request on stdin, its reply on stdout."""
+    _reply(*serve(json.loads(sys.stdin.buffer.read().decode("utf-8"))))
+    return 0
+
+
+def fork_server() -> int:
+    """Requests as JSON lines on stdin, replies on stdout, until stdin closes.
+
+    The library is loaded and initialised once; each request is synthesised
+    in a child forked from this process, which has never synthesised, so
+    every child starts from the same library state, as a fresh worker would.
+    """
+    try:
+        library: Library | None = Library()
+    except NativeError:
+        library = None  # every request then reports the error itself
+    for line in sys.stdin.buffer:
+        sys.stdout.buffer.flush()
+        child = os.fork()
+        if child == 0:
+            status = 1
+            try:
+                _reply(*serve(json.loads(line.decode("utf-8")), library))
+                status = 0
+            finally:
+                os._exit(status)
+        _, status = os.waitpid(child, 0)
+        if status != 0:
+            _reply({"error": f"the espeak-ng synthesis process ended with status {status}", "kind": "engine"}, b"")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(fork_server() if sys.argv[1:] == ["--serve"] else main())
