@@ -76,7 +76,8 @@ def test_failing_rows_are_reported_and_the_rest_go_on(tmp_path, recordings):
     assert [(s["name"], s["status"]) for s in summary] == [("said", "done"), ("broken", "failed"), ("synced", "done"), ("badfps", "failed")]
     assert float(summary[0]["audio_seconds"]) > 0.3
     # an unchanged row is skipped; a changed one is redone
-    rows = list(csv.DictReader(manifest.open()))
+    with manifest.open() as handle:
+        rows = list(csv.DictReader(handle))
     rows[0]["text"] = "Go away."
     _manifest(manifest, rows)
     again = run_batch(manifest, tmp_path / "out", workers=1)
