@@ -151,3 +151,38 @@ def test_silence_segments_have_no_words(espeak_track):
     for segment in espeak_track:
         if segment.phoneme == SILENCE:
             assert segment.word == "" and segment.word_index == -1
+
+
+def _synthesise_in_forked_child(queue) -> None:  # type: ignore[no-untyped-def]
+    import os
+
+    from usdface.speech import espeak
+
+    inherited = espeak._server.process
+    pcm = espeak.raw_synthesis(SENTENCE, "en-us").pcm.tobytes()
+    queue.put((pcm, espeak._server.owner == os.getpid() and espeak._server.process is not inherited))
+
+
+def test_espeak_fork_server_gives_what_a_fresh_worker_gives():
+    import json
+    import multiprocessing
+    import subprocess
+    import sys
+
+    from usdface.speech import espeak_native
+    from usdface.speech.espeak import raw_synthesis
+
+    request = {"text": SENTENCE, "voice": "en-us", "ssml": False, "parameters": {}}
+    fresh = subprocess.run([sys.executable, "-I", espeak_native.__file__], input=json.dumps(request).encode(),
+                           capture_output=True, check=True).stdout.partition(b"\n")[2]
+    served = [raw_synthesis(SENTENCE, "en-us").pcm.tobytes() for _ in range(3)]
+    assert served == [fresh] * 3
+    # a process forked from this one starts its own server rather than sharing this one's pipes
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_synthesise_in_forked_child, args=(queue,))
+    child.start()
+    assert queue.get(timeout=60) == (fresh, True)
+    child.join(timeout=60)
+    assert child.exitcode == 0
+    assert raw_synthesis(SENTENCE, "en-us").pcm.tobytes() == fresh

@@ -20,7 +20,7 @@ import atexit
 import json
 import logging
 import os
-import select
+import selectors
 import subprocess
 import sys
 import threading
@@ -142,17 +142,19 @@ def _read_reply(fd: int, deadline: float) -> tuple[dict, bytes]:
     """A JSON header line and the ``bytes`` of PCM it announces, read from ``fd`` before ``deadline``."""
     data = bytearray()
     header: dict | None = None
-    while header is None or len(data) < header.get("bytes", 0):
-        remaining = deadline - time.monotonic()
-        if remaining <= 0 or not select.select([fd], [], [], remaining)[0]:
-            raise TimeoutError("no reply in time")
-        chunk = os.read(fd, 1 << 20)
-        if not chunk:
-            raise OSError("the worker closed its output")
-        data += chunk
-        if header is None and b"\n" in data:
-            head, _, rest = bytes(data).partition(b"\n")
-            header, data = json.loads(head), bytearray(rest)
+    with selectors.DefaultSelector() as selector:
+        selector.register(fd, selectors.EVENT_READ)
+        while header is None or len(data) < header.get("bytes", 0):
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or not selector.select(remaining):
+                raise TimeoutError("no reply in time")
+            chunk = os.read(fd, 1 << 20)
+            if not chunk:
+                raise OSError("the worker closed its output")
+            data += chunk
+            if header is None and b"\n" in data:
+                head, _, rest = bytes(data).partition(b"\n")
+                header, data = json.loads(head), bytearray(rest)
     return header, bytes(data)
 
 
