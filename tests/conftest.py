@@ -17,6 +17,19 @@ SHARED = REPO.parent / "shared"
 ICT_FACEXMODEL = SHARED / "assets" / "ict-facekit" / "FaceXModel"
 
 
+@pytest.fixture(scope="module")
+def user_cache(tmp_path_factory):
+    """A fresh usdface user cache folder (``USDFACE_CACHE_DIR``) for the tests of one module."""
+    folder = tmp_path_factory.mktemp("usdface-cache")
+    previous = os.environ.get("USDFACE_CACHE_DIR")
+    os.environ["USDFACE_CACHE_DIR"] = str(folder)
+    yield folder
+    if previous is None:
+        del os.environ["USDFACE_CACHE_DIR"]
+    else:
+        os.environ["USDFACE_CACHE_DIR"] = previous
+
+
 @pytest.fixture(scope="session")
 def ict_dir() -> Path:
     """The ICT-FaceKit FaceXModel folder from ../shared; skips when it is absent."""

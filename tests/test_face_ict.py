@@ -20,19 +20,7 @@ from usdface.testing import assert_stage_valid
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("usdface-cache")
-    previous = os.environ.get("USDFACE_CACHE_DIR")
-    os.environ["USDFACE_CACHE_DIR"] = str(folder)
-    yield folder
-    if previous is None:
-        del os.environ["USDFACE_CACHE_DIR"]
-    else:
-        os.environ["USDFACE_CACHE_DIR"] = previous
-
-
-@pytest.fixture(scope="module")
-def generic(ict_dir, cache):
+def generic(ict_dir, user_cache):
     return import_ict(ict_dir)
 
 
@@ -41,7 +29,7 @@ def identity3(ict_dir, generic):
     return import_ict(ict_dir, identity=3)
 
 
-def test_generic_model_parts_and_targets(ict_dir, generic, cache):
+def test_generic_model_parts_and_targets(ict_dir, generic, user_cache):
     names = json.loads((ict_dir / "vertex_indices.json").read_text())["expressions"]
     assert generic.target_names == tuple(names) and len(names) == 53
     assert {part.kind for part in generic.parts} == {"skin", "mouth", "tongue", "teeth", "eyes", "other", "lashes"}
@@ -49,8 +37,8 @@ def test_generic_model_parts_and_targets(ict_dir, generic, cache):
     assert np.allclose(generic.points[:26_719], read_obj_points(ict_dir / "generic_neutral_mesh.obj"))
     assert abs(generic.lip_gap(generic.points)) < 0.2
     assert generic.lip_gap(generic.target_points("jawOpen")) > 1.0
-    assert list(cache.glob("ict-*.npz")), "the parsed model is cached in USDFACE_CACHE_DIR"
-    assert cache_dir() == cache
+    assert list(user_cache.glob("ict-*.npz")), "the parsed model is cached in USDFACE_CACHE_DIR"
+    assert cache_dir() == user_cache
 
 
 def test_eyes_are_split_into_cornea_iris_and_pupil(generic):
@@ -178,8 +166,8 @@ def test_ict_evaluator_equals_bake(ict_asset):
     assert max(np.abs(baked[path] - ours[path]).max() for path in baked) <= 1e-5 * size
 
 
-def test_cli_import_ict(run_cli, ict_dir, cache, tmp_path):
-    env = {**os.environ, "USDFACE_CACHE_DIR": str(cache)}
+def test_cli_import_ict(run_cli, ict_dir, user_cache, tmp_path):
+    env = {**os.environ, "USDFACE_CACHE_DIR": str(user_cache)}
     out = tmp_path / "ict.usdc"
     run_cli("face", "import-ict", str(ict_dir), "-o", str(out), "--identity", "3", "--visemes", "blendshapes", env=env)
     info = json.loads(run_cli("face", "info", str(out), "--format", "json", env=env).stdout)
