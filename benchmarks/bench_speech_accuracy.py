@@ -208,22 +208,26 @@ def _fit(clips: list[Clip], mode: str) -> dict[str, StartModel]:
     for clip in clips:
         for name, features, error in _matches(clip.truth, clip.aligned if mode == "alignment" else clip.recognised, None, mode):
             samples[name].append((features, error))
-    models = {}
-    for phone_class in CLASSES:
-        rows = samples.get(phone_class, [])
-        if len(rows) < 5:
-            models[phone_class] = StartModel()
-            continue
-        target = -np.array([e for _, e in rows])
-        if mode == "recognition" or len(rows) < 30:
-            models[phone_class] = StartModel(round(float(np.median(target)), 4))
-            continue
-        design = np.array([(1.0, *f) for f, _ in rows])
-        weights = np.linalg.lstsq(design, target, rcond=None)[0]
-        keep = np.abs(design @ weights - target) < 0.05
-        weights = np.linalg.lstsq(design[keep], target[keep], rcond=None)[0]
-        models[phone_class] = StartModel(*(round(float(w), 5) for w in weights))
-    return models
+    return {phone_class: _start_model(samples.get(phone_class, []), linear=mode == "alignment") for phone_class in CLASSES}
+
+
+def _start_model(rows: list[tuple[tuple, float]], linear: bool = True) -> StartModel:
+    """One class's start model from (features, start error) rows.
+
+    No correction below 5 rows; the median correction below 30 or when not
+    ``linear``; else least squares, refitted without the rows it misses by
+    more than 50 ms.
+    """
+    if len(rows) < 5:
+        return StartModel()
+    target = -np.array([e for _, e in rows])
+    if not linear or len(rows) < 30:
+        return StartModel(round(float(np.median(target)), 4))
+    design = np.array([(1.0, *f) for f, _ in rows])
+    weights = np.linalg.lstsq(design, target, rcond=None)[0]
+    keep = np.abs(design @ weights - target) < 0.05
+    weights = np.linalg.lstsq(design[keep], target[keep], rcond=None)[0]
+    return StartModel(*(round(float(w), 5) for w in weights))
 
 
 def _phone_error_rate(truth: PhonemeTrack, recognised: list) -> tuple[float, float]:
@@ -553,22 +557,7 @@ def fit_start_models(takes: list[Take]) -> dict[str, StartModel]:
             phone = take.phones[index]
             samples[phonemes.phoneme_class(phone.phoneme).value].append(
                 (StartModel.features(take.phones[index - 1], phone), phone.start * sphinx.FRAME_S - true_start))
-    models = {}
-    for phone_class in CLASSES:
-        rows = samples.get(phone_class, [])
-        if len(rows) < 5:
-            models[phone_class] = StartModel()
-            continue
-        target = -np.array([e for _, e in rows])
-        if len(rows) < 30:
-            models[phone_class] = StartModel(round(float(np.median(target)), 4))
-            continue
-        design = np.array([(1.0, *f) for f, _ in rows])
-        weights = np.linalg.lstsq(design, target, rcond=None)[0]
-        keep = np.abs(design @ weights - target) < 0.05
-        weights = np.linalg.lstsq(design[keep], target[keep], rcond=None)[0]
-        models[phone_class] = StartModel(*(round(float(w), 5) for w in weights))
-    return models
+    return {phone_class: _start_model(samples.get(phone_class, [])) for phone_class in CLASSES}
 
 
 @dataclass
