@@ -1,4 +1,4 @@
-"""Speech front end accuracy: pocketsphinx alignment boundaries vs flite/espeak ground truth, raw and bias-corrected, per held-out voice; allphone phone error rate; transcript-match scores.
+"""Speech front end accuracy: forced-alignment boundaries vs flite/espeak ground truth, raw and bias-corrected, per held-out voice; allphone phone error rate; transcript-match scores.
 
 Ground truth is the TTS engines' own phone timing. The per-class start
 corrections and the match threshold are fitted on one half of the sentences
@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import hashlib
+import inspect
 import json
 import sys
 import tempfile
@@ -48,12 +49,26 @@ import numpy as np
 
 from usdface import phonemes
 from usdface.errors import UsdFaceError
-from usdface.speech import refine, sphinx, synthesize
+from usdface.speech import (
+    acoustic_model,
+    adaptation,
+    refine,
+    sphinx,
+    synthesize,
+    viterbi,
+)
+from usdface.speech import features as front_end
 from usdface.speech import text as text_module
-from usdface.speech.align import scaled_gap, score_gap, transcript_match_sums
+from usdface.speech.align import (
+    align_phones,
+    recognise_phones,
+    scaled_gap,
+    score_gap,
+    transcript_match_sums,
+)
 from usdface.speech.audio import load_audio
 from usdface.speech.calibration import DATA_FILE, StartModel, corrected_times
-from usdface.speech.sphinx import align_phones, ensure_pronunciations, recognize_phones
+from usdface.speech.sphinx import recognize_phones
 from usdface.track import SILENCE, PhonemeSegment, PhonemeTrack
 from usdface.visemes import viseme_set
 
@@ -126,18 +141,18 @@ def _sums(aligned: list, recognised: list) -> Sums:
 def _decode(engine: str, voice: str, sentence: str, wrong: str, folder: Path) -> Clip:
     path = folder / f"{engine}-{voice}-{abs(hash(sentence))}.wav"
     truth = synthesize(sentence, path, engine=engine, voice=voice)
-    pcm = load_audio(path).pcm16()
+    audio = load_audio(path)
     words = text_module.words(sentence)
-    ensure_pronunciations(words + text_module.words(wrong))
-    aligned = align_phones(pcm, words)
-    recognised = recognize_phones(pcm)
+    found = align_phones(audio, words)
+    reference = recognise_phones(audio)  # the match test's free recognition
     try:
-        misaligned = align_phones(pcm, text_module.words(wrong))
-        gap_wrong, sums_wrong = score_gap(misaligned, recognised), _sums(misaligned, recognised)
+        misaligned = list(align_phones(audio, text_module.words(wrong)).scored)
+        gap_wrong, sums_wrong = score_gap(misaligned, reference), _sums(misaligned, reference)
     except Exception:  # noqa: BLE001 - a failed wrong alignment is as far from matching as it gets
         gap_wrong, sums_wrong = -np.inf, None
-    return Clip(voice, sentence, truth, aligned, recognised, score_gap(aligned, recognised), gap_wrong,
-                _sums(aligned, recognised), sums_wrong)
+    recognised = recognize_phones(audio.pcm16())  # pocketsphinx's phone recognition, as usdface recognises without a transcript
+    return Clip(voice, sentence, truth, list(found.phones), recognised, score_gap(found.scored, reference), gap_wrong,
+                _sums(list(found.scored), reference), sums_wrong)
 
 
 def _long_sums(sentences: list[str], folder: Path) -> tuple[list[Sums], list[Sums]]:
@@ -253,14 +268,13 @@ def _human_scores() -> tuple[list[tuple[float, Sums]], list[tuple[float, Sums]]]
         items.append((TESTDATA / f"{name.strip(') ')}.wav", body.strip()))
     right, wrong = [], []
     for index, (path, transcript) in enumerate(items):
-        pcm = load_audio(path).pcm16()
-        recognised = recognize_phones(pcm)
+        audio = load_audio(path)
+        recognised = recognise_phones(audio)
         other = items[(index + 1) % len(items)][1]
-        ensure_pronunciations(transcript.split() + other.split())
-        aligned = align_phones(pcm, transcript.split())
+        aligned = list(align_phones(audio, transcript.split()).scored)
         right.append((score_gap(aligned, recognised), _sums(aligned, recognised)))
         try:
-            misaligned = align_phones(pcm, other.split())
+            misaligned = list(align_phones(audio, other.split()).scored)
             wrong.append((score_gap(misaligned, recognised), _sums(misaligned, recognised)))
         except Exception:  # noqa: BLE001
             wrong.append((-np.inf, None))
@@ -329,14 +343,14 @@ def measure(quick: bool) -> tuple[list[Row], dict]:
     # Per-phone confidence: score gaps of flite and human speech.
     right_all = [c.gap_right for c in train_clips] + [g for g, _ in human_right]
     wrong_all = [w for w in [c.gap_wrong for c in train_clips] + [g for g, _ in human_wrong] if np.isfinite(w)]
-    threshold = round((min(right_all) + max(wrong_all)) / 2, 1) if wrong_all else round(min(right_all) - 10, 1)
+    threshold = round((min(right_all) + max(wrong_all)) / 2, 2) if wrong_all else round(min(right_all) - 1, 2)
     typical = float(np.median(right_all))
     # The match test: scaled score gaps of flite, espeak-ng (short and long) and human speech.
     sums_right = [c.sums_right for c in train_clips + espeak_train] + long_train_right + [m for _, m in human_right]
     sums_wrong = [c.sums_wrong for c in train_clips + espeak_train] + long_train_wrong + [m for _, m in human_wrong]
     power = MATCH_POWER
     right_scores, wrong_scores = _scores(sums_right, power), [w for w in _scores(sums_wrong, power) if np.isfinite(w)]
-    limit = round((min(right_scores) + max(wrong_scores)) / 2, 1) if wrong_scores else round(min(right_scores) * 2, 1)
+    limit = round((min(right_scores) + max(wrong_scores)) / 2, 2) if wrong_scores else round(min(right_scores) * 2, 2)
     held = {"flite": [c for g in test_clips.values() for c in g], "espeak": espeak_clips}
     metrics = {"power": power, "right_min": min(right_scores), "right_median": float(np.median(right_scores)),
                "wrong_max": max(wrong_scores) if wrong_scores else float("nan"), "threshold": limit}
@@ -363,7 +377,7 @@ def measure(quick: bool) -> tuple[list[Row], dict]:
         "min_match_score": limit,
         "min_score_gap": threshold,
         "confidence_centre": threshold,
-        "confidence_width": round(max(1.0, (typical - threshold) / 4), 1),
+        "confidence_width": round(max(0.05, (typical - threshold) / 4), 2),
         "recognition_confidence": round(recognition_accuracy, 2),
     }
     return rows, calibration
@@ -447,11 +461,12 @@ def _source_key(*modules) -> str:
 
 
 def _take(engine: str, voice: str, sentence: str, train: bool) -> Take | None:
-    """A take from the cache, synthesised and aligned (from the model's initial cepstral mean, as align_audio does) when absent.
+    """A take from the cache, synthesised and aligned (one piece, as align_audio aligns a short line) when absent.
 
-    None when pocketsphinx finds no alignment.
+    None when no alignment fits.
     """
-    key = hashlib.sha1(f"{engine}|{voice}|{sentence}|{sphinx.version()}|{_source_key(sphinx)}".encode()).hexdigest()[:16]
+    source = _source_key(sphinx, inspect.getmodule(align_phones), viterbi, acoustic_model, adaptation, front_end)
+    key = hashlib.sha1(f"{engine}|{voice}|{sentence}|{sphinx.version()}|{source}".encode()).hexdigest()[:16]
     folder = CACHE / f"{engine}-{voice}"
     folder.mkdir(parents=True, exist_ok=True)
     wav, meta = folder / f"{key}.wav", folder / f"{key}.json"
@@ -460,9 +475,8 @@ def _take(engine: str, voice: str, sentence: str, train: bool) -> Take | None:
     else:
         truth = synthesize(sentence, wav, engine=engine, voice=voice)
         words = text_module.words(sentence)
-        ensure_pronunciations(words)
         try:
-            phones = [asdict(p) for p in align_phones(load_audio(wav).pcm16(), words, sphinx.initial_cepstral_mean())]
+            phones = [asdict(p) for p in align_phones(load_audio(wav), words).phones]
         except UsdFaceError:
             phones = None
         data = {"truth": truth.to_json(None), "phones": phones}
@@ -780,7 +794,7 @@ def write_calibration(calibration: dict, path: Path = DATA_FILE) -> None:
     table = _start_table
 
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d")
-    atomic_write_text(path, f"""# Calibration of the pocketsphinx front end (usdface.speech.calibration).
+    atomic_write_text(path, f"""# Calibration of forced alignment and phone recognition (usdface.speech.calibration).
 #
 # Measured {stamp} with
 #     .venv/bin/python -m benchmarks.bench_speech_accuracy --write-calibration
@@ -796,8 +810,8 @@ def write_calibration(calibration: dict, path: Path = DATA_FILE) -> None:
 {table(calibration["recognition"])}
 
 # Transcript match test (usdface.speech.align.match_score): the score gap per
-# 10 ms frame between the forced alignment and free phone recognition over the
-# sampled frames, divided by recognition's own score per frame (magnitude) to
+# 10 ms frame (natural log) between the alignment's first pass and free
+# recognition by the phone loop over the sampled frames, divided by recognition's own score per frame (magnitude) to
 # recognition_scale_power: speech the acoustic model fits badly (espeak-ng)
 # widens the gap of right transcripts too. With power 0 (the plain gap) right
 # long espeak-ng pieces fall to the limit, with 0.5 and more wrong espeak-ng
@@ -809,18 +823,18 @@ def write_calibration(calibration: dict, path: Path = DATA_FILE) -> None:
 # shifted transcripts.
 [match]
 recognition_scale_power = {calibration["recognition_scale_power"]}
-min_match_score = {calibration["min_match_score"]:.1f}
-# The mean score per 10 ms frame of the alignment minus that of free
-# recognition (pocketsphinx log units), midway between the lowest right and the
+min_match_score = {calibration["min_match_score"]:.2f}
+# The mean score per 10 ms frame of the alignment's first pass minus that of
+# free recognition by the phone loop (natural log), midway between the lowest right and the
 # highest wrong gap of the flite sentences and the librivox recordings.
-min_score_gap = {calibration["min_score_gap"]:.1f}
+min_score_gap = {calibration["min_score_gap"]:.2f}
 # Per-phone confidence: a logistic of the phone's own score gap, 0.5 at the
 # limit, a quarter of the way to the typical right score per width.
-confidence_centre = {calibration["confidence_centre"]:.1f}
-confidence_width = {calibration["confidence_width"]:.1f}
+confidence_centre = {calibration["confidence_centre"]:.2f}
+confidence_width = {calibration["confidence_width"]:.2f}
 
 # Confidence given to recognised phones: the fraction of the true phones that
-# allphone recognition finds (training sentences).
+# pocketsphinx's allphone recognition finds (training sentences).
 [recognition]
 confidence = {calibration["recognition_confidence"]:.2f}
 """)
@@ -835,8 +849,9 @@ def _start_table(models: dict[str, StartModel]) -> str:
     return "\n".join(lines)
 
 
-START_HEADER = """# Per phone class, the model of seconds added to a phone's start as
-# pocketsphinx reports it (weights per frame; see usdface.speech.calibration):
+START_HEADER = """# Per phone class, the model of seconds added to a phone's start as the
+# aligner (alignment) or pocketsphinx (recognition) reports it (weights per
+# frame; see usdface.speech.calibration):
 # a least-squares fit of minus the start error for alignment, the median for
 # recognition. The boundary between two phones moves with the second's start.
 # The alignment models are fitted on all the voices of the leave-one-voice-out

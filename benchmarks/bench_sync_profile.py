@@ -1,4 +1,4 @@
-"""Where a `usdface sync` process spends its time: imports, dictionary, decoders, each decoding pass, the transcript check, USD writing and the bake.
+"""Where a `usdface sync` process spends its time: imports, features, acoustic scores, the searches, adaptation, the transcript check, USD writing and the bake.
 
 On the sync benchmark's 5 s and 60 s clips (``bench_sync.make_clip``), two
 fresh processes per clip run the ``usdface`` command line's entry point:
@@ -6,12 +6,12 @@ fresh processes per clip run the ``usdface`` command line's entry point:
 - one under ``python -X importtime``: ``imports_s`` is the sum of the
   top-level import times it reports (every module the run imports, lazy
   imports included);
-- one under :mod:`cProfile`, with every decode in that one process (the
-  decoder pool is told there is one core, since a profiler sees only its own
-  process): each stage is the cumulative time of the function that does it.
-  Feature extraction happens inside pocketsphinx's decoding calls and is
-  part of each pass. The profiler slows Python code more than the C
-  decoder, so the shares are indicative; ``profiled_s`` is that run's wall.
+- one under :mod:`cProfile`: each stage is the cumulative time of the
+  function that does it (acoustic scoring's threads are waited for inside
+  ``senone_scores``). Acoustic scores and searches happen inside the
+  alignment passes and the transcript check and are counted in those too.
+  The profiler slows Python code more than numpy's, so the shares are
+  indicative; ``profiled_s`` is that run's wall.
 
 ``wall_s`` is the whole ``usdface sync`` process without a profiler (the
 median of 3, all cores).
@@ -31,10 +31,13 @@ from .harness import Row, median_run, run_child, usdface_command
 # stage -> the (file name, function name) whose cumulative time it is
 STAGES = {
     "audio_load_s": ("audio.py", "load_audio"),
-    "decoder_build_s": ("sphinx.py", "_build"),
-    "prefix_passes_s": ("sphinx.py", "count_prefix_words"),
-    "alignment_passes_s": ("sphinx.py", "align_phones"),
-    "transcript_check_s": ("sphinx.py", "recognize_phones"),
+    "model_load_s": ("acoustic_model.py", "load_model"),
+    "features_s": ("features.py", "cepstra"),
+    "alignment_passes_s": ("align.py", "_align_piece"),
+    "acoustic_scores_s": ("acoustic_model.py", "senone_scores"),
+    "searches_s": ("viterbi.py", "search"),
+    "adaptation_s": ("adaptation.py", "adapt"),
+    "transcript_check_s": ("align.py", "_recognise"),
     "stress_lookup_s": ("align.py", "_stresses"),
     "refinement_s": ("refine.py", "refine_segments"),
     "face_asset_s": ("pipeline.py", "face_asset"),
@@ -45,8 +48,7 @@ STAGES = {
 
 # argv: the profile to write, then the usdface arguments
 _PROFILED = """\
-import cProfile, os, sys
-os.cpu_count = lambda: 1  # every decode in this process, where the profiler sees it
+import cProfile, sys
 from usdface.cli import run
 profiler = cProfile.Profile()
 status = profiler.runcall(run, sys.argv[2:])

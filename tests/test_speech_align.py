@@ -292,56 +292,54 @@ def test_long_espeak_speech_with_a_wrong_transcript_falls_back(long_espeak_audio
 
 def test_decoding_does_not_depend_on_what_was_decoded_before(spoken):
     from usdface.speech import sphinx
+    from usdface.speech.align import align_phones
     from usdface.speech.text import words
 
     truth, _ = spoken
-    pcm = load_audio(truth.audio).pcm16()
+    audio = load_audio(truth.audio)
+    pcm = audio.pcm16()
     said = words(SENTENCE)
-    sphinx.ensure_pronunciations(said)
-    aligned, recognised = sphinx.align_phones(pcm, said), sphinx.recognize_phones(pcm)
-    # other audio through every search in between: prefix pass, recognition, alignment
+    aligned, recognised = align_phones(audio, said), sphinx.recognize_phones(pcm)
+    # other audio through recognition and alignment in between
     other = pcm[len(pcm) // 3:]
-    sphinx.count_prefix_words(other, said[3:])
     sphinx.recognize_phones(other[::-1])
     with contextlib.suppress(SpeechEngineError):
-        sphinx.align_phones(other, said)  # fails, or not: either leaves its own state
+        align_phones(load_audio(truth.audio), said[3:])
     assert sphinx.recognize_phones(pcm) == recognised
-    assert sphinx.align_phones(pcm, said) == aligned
+    assert align_phones(audio, said) == aligned
 
 
-def test_the_decoder_dictionary_takes_the_pronouncing_dictionarys_entries():
+def test_pronunciations_come_from_the_pronouncing_dictionary_else_g2p():
     from usdface.speech import sphinx
 
     assert sphinx._dictionary_lines("the") == [b"the DH AH", b"the(2) DH IY"]
     assert sphinx._dictionary_lines("'bout") == [b"'bout B AW T"]  # the first entry
     assert sphinx._dictionary_lines("zyuganov")[0].startswith(b"zyuganov ")
     assert sphinx._dictionary_lines("quibberfloops") == []
-    sphinx.ensure_pronunciations(["read", "quibberfloops"])
-    decoder = sphinx._decoder()
-    assert decoder.lookup_word("read") == "R EH D" and decoder.lookup_word("read(2)") == "R IY D"
-    assert decoder.lookup_word("quibberfloops")  # from G2P
+    assert sphinx.pronunciations("read") == (("R", "EH", "D"), ("R", "IY", "D"))
+    assert len(sphinx.pronunciations("quibberfloops")) == 1 and len(sphinx.pronunciations("quibberfloops")[0]) >= 6
 
 
-def test_prefix_passes_at_half_the_frame_rate_count_as_the_full_rate(spoken):
-    from usdface.speech import sphinx
+def test_the_prefix_search_takes_the_words_the_audio_holds(spoken):
+    from usdface.speech import sphinx, viterbi
+    from usdface.speech.acoustic_model import load_model
+    from usdface.speech.features import cepstra, model_features
     from usdface.speech.text import words
 
     truth, _ = spoken
-    pcm = load_audio(truth.audio).pcm16()
+    samples = np.frombuffer(load_audio(truth.audio).pcm16(), dtype=np.int16)
     said = words(SENTENCE)
     offered = said + words("and the boy was there when the sun rose")
-    sphinx.ensure_pronunciations(offered)
-    fast = [sphinx.count_prefix_words(pcm, offered), sphinx.count_prefix_words(pcm[: len(pcm) // 2], said)]
-    fast_mean = sphinx.cepstral_mean()
-    kept = sphinx._decoders.prefix
-    sphinx._decoders.prefix = sphinx._build(sphinx.ALIGNMENT_OPTIONS)
-    try:
-        full = [sphinx.count_prefix_words(pcm, offered), sphinx.count_prefix_words(pcm[: len(pcm) // 2], said)]
-        full_mean = sphinx.cepstral_mean()
-    finally:
-        sphinx._decoders.prefix = kept
-    assert fast == full and fast[0] == len(said) and 0 < fast[1] < len(said)
-    assert fast_mean == full_mean
+    model = load_model()
+
+    def taken(part: np.ndarray, offered: list[str]) -> int:
+        graph = viterbi.transcript_graph([sphinx.pronunciations(w) for w in offered], offered, prefix=True, model=model)
+        features = model_features(cepstra(part))
+        path, _ = viterbi.search(graph, viterbi.state_scores(graph, features, model))
+        return viterbi.words_said(graph, path)
+
+    assert taken(samples, offered) == len(said)
+    assert 0 < taken(samples[: samples.size // 2], said) < len(said)
 
 
 def _align_in_daemon(path: str, transcript: str, results) -> None:  # type: ignore[no-untyped-def]

@@ -202,12 +202,12 @@ _warm = False
 
 
 def warm_worker() -> None:
-    """Load the speech decoder once per worker process; later rows reuse it."""
+    """Load the acoustic model once per worker process; later rows reuse it."""
     global _warm
     if not _warm:
-        from .speech import sphinx
+        from .speech.acoustic_model import load_model
 
-        sphinx.initial_cepstral_mean()
+        load_model()
         _warm = True
 
 

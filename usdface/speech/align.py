@@ -1,29 +1,30 @@
-"""Forced alignment of recorded speech with its transcript (pocketsphinx 5).
+"""Forced alignment of recorded speech with its transcript.
 
 The transcript is normalised to dictionary words; words the pocketsphinx
-dictionary lacks get a G2P pronunciation. Long audio is cut at pauses
-(:mod:`usdface.speech.chunking`); each piece takes the transcript words it
-holds, found with a prefix grammar, and is aligned on its own, so time and
-memory grow linearly with the audio; a piece that takes no words is silence.
-The prefix passes run one after another in this process (each piece starts
-where the last one stopped), which then aligns the last piece; the other
-pieces' alignments and the sample's recognitions run on a pool of one
-process per core, each decode from the cepstral mean its prefix pass left,
-so the result is the same however many cores decode.
+dictionary lacks get a G2P pronunciation. The audio's features are computed
+once by pocketsphinx's own front end (:mod:`usdface.speech.features`), and
+every search scores them with the pocketsphinx en-us acoustic model in numpy
+(:mod:`usdface.speech.acoustic_model`, :mod:`usdface.speech.viterbi`). Long
+audio is cut at pauses (:mod:`usdface.speech.chunking`); each piece takes the
+transcript words it holds, found by a prefix search (any number of the
+offered words, from the first), so time and memory grow linearly with the
+audio; a piece that takes no words is silence. Each piece is aligned twice:
+the second pass runs on features adapted to the speaker by the first
+(:mod:`usdface.speech.adaptation`).
 
 Whether the transcript matches is checked on a sample: all the audio up to
 9 s, else three 3 s windows centred on the speech (at its 1/6, 1/2 and 5/6
-points) are decoded by free phone recognition (the costliest decode per
-second of audio, so the sample is kept small). The alignment's acoustic
-score per frame over exactly those frames minus recognition's, scaled down
-by a calibrated power of recognition's own score per frame
-(:func:`match_score`: audio the acoustic model fits badly, such as espeak-ng
-speech, widens the gap of a right transcript too), below the calibrated
-limit means the transcript does not match, and the result falls back to
-recognition with a warning (for a sampled piece, or for the whole audio when
-the samples together fail). Phone starts are corrected by the measured
-per-class bias (:mod:`usdface.speech.calibration`), then each boundary is
-refined against the audio (:mod:`usdface.speech.refine`).
+points) are decoded by free phone recognition (a loop of the
+context-independent phones). The first pass's acoustic score per frame over
+exactly those frames minus recognition's, scaled down by a calibrated power
+of recognition's own score per frame (:func:`match_score`: audio the
+acoustic model fits badly, such as espeak-ng speech, widens the gap of a
+right transcript too), below the calibrated limit means the transcript does
+not match, and the result falls back to pocketsphinx's phone recognition
+with a warning (for a sampled piece, or for the whole audio when the samples
+together fail). Phone starts are corrected by the measured per-class bias
+(:mod:`usdface.speech.calibration`), then each boundary is refined against
+the audio (:mod:`usdface.speech.refine`).
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ import logging
 import math
 import os
 from collections.abc import Sequence
-from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,11 +41,13 @@ from .. import phonemes
 from ..errors import SpeechEngineError
 from ..progress import advance, stage
 from ..track import NO_STRESS, SILENCE, PhonemeSegment, PhonemeTrack
-from . import g2p, sphinx
+from . import adaptation, g2p, sphinx, viterbi
 from . import text as text_module
+from .acoustic_model import AcousticModel, load_model
 from .audio import Audio, load_audio
 from .calibration import calibration, corrected_times
 from .chunking import HOP_S, Chunk, has_speech, silent_frames, speech_chunks
+from .features import cepstra, model_features
 from .recognize import engine_name, finish, recognition_segments, silent_track
 from .refine import refine_segments
 
@@ -59,7 +61,6 @@ _WINDOW_MARGIN = 10
 SAMPLE_S = 9.0
 SAMPLE_WINDOWS = 3
 _BYTES_PER_FRAME = 2 * 160  # 16-bit samples, 10 ms at 16 kHz
-_INLINE = sphinx.InlineExecutor()
 
 
 @dataclass(frozen=True)
@@ -77,9 +78,10 @@ class _Piece:
     chunk: Chunk
     words: tuple[str, ...]
     first_word: int
-    aligned: tuple[sphinx.Phone, ...] | None
+    aligned: tuple[sphinx.Phone, ...] | None  # timing: the second pass, on adapted features
     sampled: tuple[tuple[_Window, tuple[sphinx.Phone, ...]], ...]  # recognised phones in piece frames
     error: str = ""
+    scored: tuple[sphinx.Phone, ...] = ()  # scores: the first pass, comparable with recognition's
 
     @property
     def frames(self) -> int:
@@ -94,12 +96,12 @@ class _Piece:
 
     def score_sums(self) -> tuple[float, float, int] | None:
         """(alignment score, recognition score, frames) over the sampled frames; None when unsampled or unaligned."""
-        if not self.aligned or not self.sampled:
+        if not self.scored or not self.sampled:
             return None
         whole = self.whole_recognition
         if whole is not None:
-            return sum(p.score for p in self.aligned), sum(p.score for p in whole), max(self.aligned[-1].end, 1)
-        curve = sphinx.frame_scores(self.aligned, self.frames)
+            return sum(p.score for p in self.scored), sum(p.score for p in whole), max(self.scored[-1].end, 1)
+        curve = sphinx.frame_scores(self.scored, self.frames)
         aligned, recognised, frames = 0.0, 0.0, 0
         for window, phones in self.sampled:
             aligned += float(curve[window.start:window.end].sum())
@@ -121,35 +123,19 @@ def align(audio_path: str | os.PathLike[str], transcript: str) -> PhonemeTrack:
 def align_audio(audio: Audio, transcript: str, workers: int | None = None) -> PhonemeTrack:
     """Align loaded audio with its transcript; see the module docstring.
 
-    ``workers`` processes decode the pieces of long audio (default: one per
-    core); the result does not depend on it.
+    ``workers`` processes recognise pieces whose transcript does not match
+    (default: one per core); the result does not depend on it.
     """
     words = text_module.words(transcript)
     spoken = " ".join(words)
     silent = silent_frames(audio)
     if not has_speech(audio, silent):
         return silent_track(audio, "alignment", spoken)
-    sphinx.ensure_pronunciations(words)
-    chunks = speech_chunks(audio, silent=silent)
-    workers = (os.cpu_count() or 1) if workers is None else workers
-    with sphinx.decoder_pool(_processes(workers, chunks, silent), words) as pool:
-        pieces = _decode_pieces(audio, chunks, words, silent, pool)
-        return _track(audio, pieces, words, spoken, pool)
+    pieces = _decode_pieces(audio, speech_chunks(audio, silent=silent), words, silent)
+    return _track(audio, pieces, words, spoken, (os.cpu_count() or 1) if workers is None else workers)
 
 
-def _processes(workers: int, chunks: Sequence[Chunk], silent: np.ndarray) -> int:
-    """Worker processes for ``workers`` cores: none when serial, else one per pool task up to ``workers``.
-
-    The pool takes each piece's alignment but the last one's (this process
-    aligns that) and every sample window's recognition, so even one piece is
-    aligned here while a worker recognises it.
-    """
-    if workers <= 1:
-        return 0
-    return min(workers, len(chunks) - 1 + sum(len(w) for w in sample_windows(chunks, silent)))
-
-
-def transcript_match_sums(audio: Audio, transcript: str, workers: int = 1) -> tuple[float, float, int] | None:
+def transcript_match_sums(audio: Audio, transcript: str) -> tuple[float, float, int] | None:
     """(alignment score, recognition score, frames) over the match test's sample of ``audio``; None when nothing aligns.
 
     :func:`align_audio` keeps the alignment when their :func:`scaled_gap`
@@ -157,17 +143,14 @@ def transcript_match_sums(audio: Audio, transcript: str, workers: int = 1) -> tu
     """
     words = text_module.words(transcript)
     silent = silent_frames(audio)
-    sphinx.ensure_pronunciations(words)
-    chunks = speech_chunks(audio, silent=silent)
-    with sphinx.decoder_pool(_processes(workers, chunks, silent), words) as pool:
-        pieces = _decode_pieces(audio, chunks, words, silent, pool)
+    pieces = _decode_pieces(audio, speech_chunks(audio, silent=silent), words, silent)
     sums = [s for s in (p.score_sums() for p in pieces) if s is not None]
     if not sums:
         return None
     return sum(a for a, _, _ in sums), sum(r for _, r, _ in sums), sum(f for _, _, f in sums)
 
 
-def _track(audio: Audio, pieces: Sequence[_Piece], words: Sequence[str], spoken: str, pool: Executor) -> PhonemeTrack:
+def _track(audio: Audio, pieces: Sequence[_Piece], words: Sequence[str], spoken: str, workers: int) -> PhonemeTrack:
     limit = calibration().min_match_score
     total = _total_match_score(pieces)
     failed_samples = sum(p.chunk.end - p.chunk.start for p in pieces if p.error)
@@ -175,11 +158,11 @@ def _track(audio: Audio, pieces: Sequence[_Piece], words: Sequence[str], spoken:
         reason = next((p.error for p in pieces if p.error), "")
         if not reason:
             reason = (f"the transcript does not match the audio (its alignment's match score against free phone "
-                      f"recognition is {total:.1f}; the limit is {limit:.1f})")
-        return _recognition_fallback(audio, pieces, spoken, reason, pool)
+                      f"recognition is {total:.2f}; the limit is {limit:.2f})")
+        return _recognition_fallback(audio, pieces, spoken, reason, workers)
     reference = _reference_score(pieces)
     rejected = [p for p in pieces if p.words and not _accepted(p, limit)]
-    recognised = dict(zip(map(id, rejected), _recognise_whole(audio, rejected, pool)))
+    recognised = dict(zip(map(id, rejected), _recognise_whole(audio, rejected, workers)))
     segments: list[PhonemeSegment] = []
     warnings: list[str] = []
     for piece in pieces:
@@ -205,17 +188,6 @@ def _accepted(piece: _Piece, limit: float) -> bool:
     return score is None or score >= limit
 
 
-def _align_task(pcm: bytes, words: tuple[str, ...], cmn: str) -> tuple[tuple[sphinx.Phone, ...] | None, str]:
-    try:
-        return tuple(sphinx.align_phones(pcm, words, cmn)), ""
-    except SpeechEngineError as exc:
-        return None, str(exc)
-
-
-def _recognise_task(pcm: bytes) -> tuple[sphinx.Phone, ...]:
-    return tuple(sphinx.recognize_phones(pcm))
-
-
 def sample_windows(chunks: Sequence[Chunk], silent: np.ndarray) -> list[list[_Window]]:
     """For each piece, the windows the match test recognises (see the module docstring)."""
     per_frame = _BYTES_PER_FRAME // 2
@@ -234,55 +206,108 @@ def sample_windows(chunks: Sequence[Chunk], silent: np.ndarray) -> list[list[_Wi
     return windows
 
 
-def _decode_pieces(audio: Audio, chunks: Sequence[Chunk], words: Sequence[str], silent: np.ndarray,
-                   pool: Executor) -> list[_Piece]:
-    frames_per_chunk = [silent[int(c.start / audio.sample_rate / HOP_S): int(c.end / audio.sample_rate / HOP_S)] for c in chunks]
+def _decode_pieces(audio: Audio, chunks: Sequence[Chunk], words: Sequence[str], silent: np.ndarray) -> list[_Piece]:
+    """Each piece's alignment (the words it holds, found by a prefix search unless it is the last) and sample recognitions."""
+    model = load_model()
+    features = model_features(cepstra(np.frombuffer(audio.pcm16(), dtype=np.int16)))
+    lexicon = [sphinx.pronunciations(word) for word in words]
+    per_frame = _BYTES_PER_FRAME // 2
+    frames_per_chunk = [silent[c.start // per_frame: c.end // per_frame] for c in chunks]
     speech_seconds = [float(np.count_nonzero(~f)) * HOP_S for f in frames_per_chunk]
     words_per_second = len(words) / max(sum(speech_seconds), HOP_S)
     windows = sample_windows(chunks, silent)
-    pending: list[tuple[Chunk, tuple[str, ...], int, Future | None, list[tuple[_Window, Future]]]] = []
-    cursor = 0
-    cmn = sphinx.initial_cepstral_mean()
-    for index, chunk in enumerate(chunks):
-        pcm = chunk.pcm16(audio)
-        remaining = words[cursor:]
-        align_cmn = cmn
-        if index == len(chunks) - 1:
-            taken = tuple(remaining)
-        else:
-            window = math.ceil(speech_seconds[index] * words_per_second * _WINDOW_FACTOR) + _WINDOW_MARGIN
-            taken = tuple(remaining[: sphinx.count_prefix_words(pcm, remaining[:window], cmn)])
-            cmn = align_cmn = sphinx.cepstral_mean()  # read before any inline task moves it
-        recognitions = [(w, pool.submit(_recognise_task, _window_pcm(pcm, w))) for w in windows[index]]
-        # the last piece is aligned here, beside the pool's queue, as soon as its words are known
-        aligner = _INLINE if index == len(chunks) - 1 else pool
-        alignment = aligner.submit(_align_task, pcm, taken, align_cmn) if taken else None
-        pending.append((chunk, taken, cursor, alignment, recognitions))
-        cursor += len(taken)
+    loop = viterbi.phone_loop(model)
     pieces = []
-    with stage(f"aligning {len(pending)} pieces of {audio.duration:,.1f} s of audio", total=len(pending)):
-        for index, entry in enumerate(pending):
-            pieces.append(_piece(index, *entry))
+    cursor = 0
+    with stage(f"aligning {len(chunks)} pieces of {audio.duration:,.1f} s of audio", total=len(chunks)):
+        for index, chunk in enumerate(chunks):
+            piece_features = features[chunk.start // per_frame: chunk.end // per_frame]
+            last = index == len(chunks) - 1
+            offered = list(words[cursor:])
+            if not last:
+                offered = offered[: math.ceil(speech_seconds[index] * words_per_second * _WINDOW_FACTOR) + _WINDOW_MARGIN]
+            found, error = _align_piece(model, piece_features, offered, lexicon[cursor: cursor + len(offered)], prefix=not last)
+            taken = found.words if found else (() if not last else tuple(offered))
+            if error:
+                error = f"alignment failed from {chunk.offset:.2f} s: {error}"
+            sampled = tuple((w, tuple(_shifted(p, w.start) for p in _recognise(model, loop, piece_features[w.start:w.end])))
+                            for w in windows[index])
+            piece = _Piece(chunk, tuple(taken), cursor, found.phones if found else None, sampled, error,
+                           found.scored if found else ())
+            log.debug("piece %d at %.2f s: %d words, match score %s", index, chunk.offset, len(taken), piece.match_score)
+            pieces.append(piece)
+            cursor += len(taken)
             advance(index + 1)
     return pieces
 
 
-def _piece(index: int, chunk: Chunk, taken: tuple[str, ...], first_word: int, alignment: Future | None,
-           recognitions: list[tuple[_Window, Future]]) -> _Piece:
-    """One decoded piece, once its alignment and recognitions are done."""
-    aligned, error = alignment.result() if alignment is not None else (None, "")
-    if error:
-        error = f"alignment failed from {chunk.offset:.2f} s: {error}"
-    sampled = tuple((w, tuple(_shifted(p, w.start) for p in future.result())) for w, future in recognitions)
-    piece = _Piece(chunk, taken, first_word, aligned, sampled, error)
-    log.debug("piece %d at %.2f s: %d words, match score %s", index, chunk.offset, len(taken), piece.match_score)
-    return piece
+@dataclass(frozen=True)
+class Alignment:
+    """One piece's alignment: its phones in time, and the first pass's, whose scores compare with recognition's."""
+
+    phones: tuple[sphinx.Phone, ...]
+    scored: tuple[sphinx.Phone, ...]
+    words: tuple[str, ...]
 
 
-def _window_pcm(pcm: bytes, window: _Window) -> bytes:
-    """The window's part of a piece's PCM (to the very end for a window that reaches the last frame)."""
-    last = window.end * _BYTES_PER_FRAME
-    return pcm[window.start * _BYTES_PER_FRAME: last if last + _BYTES_PER_FRAME <= len(pcm) else None]
+def align_phones(audio: Audio, words: Sequence[str]) -> Alignment:
+    """Phone-level forced alignment of ``words`` to all of ``audio`` as one piece (no match test).
+
+    Raises :class:`SpeechEngineError` when no alignment fits.
+    """
+    model = load_model()
+    features = model_features(cepstra(np.frombuffer(audio.pcm16(), dtype=np.int16)))
+    found, error = _align_piece(model, features, words, [sphinx.pronunciations(w) for w in words], prefix=False)
+    if found is None:
+        raise SpeechEngineError(error or "no alignment")
+    return found
+
+
+def recognise_phones(audio: Audio) -> list[sphinx.Phone]:
+    """Free phone recognition of all of ``audio`` by the phone loop (the match test's reference)."""
+    model = load_model()
+    features = model_features(cepstra(np.frombuffer(audio.pcm16(), dtype=np.int16)))
+    return _recognise(model, viterbi.phone_loop(model), features)
+
+
+def _align_piece(model: AcousticModel, features: np.ndarray, offered: Sequence[str], lexicon: Sequence[Sequence[Sequence[str]]],
+                 prefix: bool) -> tuple[Alignment | None, str]:
+    """One piece's alignment (None when it takes no words or none fits), and an error or "".
+
+    A first pass finds the words (with ``prefix``, as many of ``offered`` as
+    the audio holds) and the senone of every frame; the features are
+    adapted to those (:mod:`usdface.speech.adaptation`) and a second pass
+    aligns the words found on them. The first pass's scores are kept for
+    comparison with free recognition: adaptation fits any transcript, a
+    wrong one too.
+    """
+    if not offered:
+        return None, ""
+    graph = viterbi.transcript_graph(lexicon, offered, prefix=prefix, model=model)
+    scores = viterbi.state_scores(graph, features, model)
+    try:
+        path, _ = viterbi.search(graph, scores)
+    except SpeechEngineError as exc:
+        return None, str(exc)
+    said = viterbi.words_said(graph, path)
+    if not said:
+        return None, ""
+    scored = tuple(viterbi.phones_of_path(graph, path, scores))
+    adapted, log_jacobian = adaptation.adapt(features, graph.senones[path], model)
+    if said < len(offered):
+        graph = viterbi.transcript_graph(lexicon[:said], offered[:said], model=model)
+    scores = viterbi.state_scores(graph, adapted, model) + np.float32(log_jacobian)
+    path, _ = viterbi.search(graph, scores)
+    return Alignment(tuple(viterbi.phones_of_path(graph, path, scores)), scored, tuple(offered[:said])), ""
+
+
+def _recognise(model: AcousticModel, loop: viterbi.Graph, features: np.ndarray) -> list[sphinx.Phone]:
+    """Free phone recognition of some frames (the match test's reference)."""
+    if not len(features):
+        return []
+    scores = viterbi.state_scores(loop, features, model)
+    path, _ = viterbi.search(loop, scores)
+    return viterbi.phones_of_path(loop, path, scores)
 
 
 def _shifted(phone: sphinx.Phone, frames: int) -> sphinx.Phone:
@@ -338,16 +363,23 @@ def _reference_score(pieces: Sequence[_Piece]) -> float:
     return total / max(frames, 1)
 
 
-def _recognise_whole(audio: Audio, pieces: Sequence[_Piece], pool: Executor) -> list[tuple[sphinx.Phone, ...]]:
-    """Every piece's phones by free recognition (reusing a sample that covers the whole piece)."""
-    futures = [None if p.whole_recognition is not None else pool.submit(_recognise_task, p.chunk.pcm16(audio)) for p in pieces]
-    return [p.whole_recognition if f is None else f.result() for p, f in zip(pieces, futures)]  # type: ignore[misc]
+def _recognise_task(pcm: bytes) -> tuple[sphinx.Phone, ...]:
+    return tuple(sphinx.recognize_phones(pcm))
 
 
-def _recognition_fallback(audio: Audio, pieces: Sequence[_Piece], transcript: str, reason: str, pool: Executor) -> PhonemeTrack:
+def _recognise_whole(audio: Audio, pieces: Sequence[_Piece], workers: int) -> list[tuple[sphinx.Phone, ...]]:
+    """Every piece's phones by pocketsphinx's phone recognition, on ``workers`` processes."""
+    if not pieces:
+        return []
+    with sphinx.decoder_pool(min(workers, len(pieces)) if workers > 1 else 0) as pool:
+        futures = [pool.submit(_recognise_task, p.chunk.pcm16(audio)) for p in pieces]
+        return [f.result() for f in futures]
+
+
+def _recognition_fallback(audio: Audio, pieces: Sequence[_Piece], transcript: str, reason: str, workers: int) -> PhonemeTrack:
     log.info("alignment fell back to phone recognition: %s", reason)
     segments: list[PhonemeSegment] = []
-    for piece, phones in zip(pieces, _recognise_whole(audio, pieces, pool)):
+    for piece, phones in zip(pieces, _recognise_whole(audio, pieces, workers)):
         segments.extend(recognition_segments(phones, piece.chunk.offset))
     warning = f"{reason}; phones were recognised without the transcript"
     return PhonemeTrack(finish(segments, audio), audio.duration, "recognition", engine_name("allphone"),
@@ -364,6 +396,7 @@ def _reference_curve(piece: _Piece, frames: int, default: float) -> np.ndarray:
 
 def _aligned_segments(piece: _Piece, words: Sequence[str], default_reference: float) -> list[PhonemeSegment]:
     aligned = piece.aligned or ()
+    scores = sphinx.frame_scores(piece.scored, max(aligned[-1].end, piece.scored[-1].end))
     whole = piece.whole_recognition
     if whole is not None:
         reference = sphinx.frame_scores(whole, max(aligned[-1].end, whole[-1].end if whole else 0))
@@ -376,7 +409,7 @@ def _aligned_segments(piece: _Piece, words: Sequence[str], default_reference: fl
         if phone.phoneme == SILENCE:
             segments.append(PhonemeSegment(SILENCE, start, end))
             continue
-        gap = (phone.score - float(reference[phone.start:phone.end].sum())) / max(phone.frames, 1)
+        gap = float(scores[phone.start:phone.end].sum() - reference[phone.start:phone.end].sum()) / max(phone.frames, 1)
         index = piece.first_word + phone.word_slot
         segments.append(PhonemeSegment(phone.phoneme, start, end, words[index], index, stress, round(cal.phone_confidence(gap), 4)))
     return segments

@@ -1,21 +1,18 @@
-"""pocketsphinx 5 decoders for forced alignment and phone recognition.
+"""pocketsphinx 5: phone recognition, the pronouncing dictionary, and the phones both aligners report.
 
 The acoustic model, dictionary and phone language model ship inside the
-pocketsphinx wheel. Alignment uses ``bestpath=False`` with very wide beams
-(``beam=1e-100, wbeam=1e-80, pbeam=1e-100``); the defaults fail on some
-clips. Each thread keeps one decoder (the acoustic model and dictionary load
-once): its grammar and alignment searches and an allphone search for phone
-recognition, made with its own options. Times here are in 10 ms frames of
-the piece of audio decoded.
+pocketsphinx wheel. Recognition without a transcript is pocketsphinx's
+allphone search over triphones with its phone language model; forced
+alignment is :mod:`usdface.speech.align`'s own search on the same acoustic
+model. Each thread keeps one decoder (the acoustic model loads once). Times
+here are in 10 ms frames of the piece of audio decoded.
 
 A decoder's cepstral mean and its front end's noise estimate carry over from
 one utterance to the next, so a result would depend on what the decoder
-decoded before. Every first pass over a piece therefore starts from ``cmn``,
-a mean as :func:`cepstral_mean` returns it (default: the model's initial
-one), with a fresh noise estimate; the state-alignment pass that follows it
-continues from where it left. Decoding the same audio from the same mean so
-gives the same result in any process and in any order, which lets pieces of
-long audio be decoded in parallel.
+decoded before. Every decode therefore starts from ``cmn``, a mean as
+:func:`cepstral_mean` returns it (default: the model's initial one), with a
+fresh noise estimate. Decoding the same audio from the same mean so gives the
+same result in any process and in any order.
 """
 
 from __future__ import annotations
@@ -24,7 +21,6 @@ import functools
 import logging
 import multiprocessing
 import os
-import re
 import tempfile
 import threading
 import warnings
@@ -37,20 +33,14 @@ import numpy as np
 import pocketsphinx
 
 from .. import phonemes
-from ..errors import SpeechEngineError
-from ..track import SILENCE
 from . import g2p
 
 log = logging.getLogger(__name__)
 
 FRAME_S = 0.01
-ALIGNMENT_OPTIONS = {"bestpath": False, "beam": 1e-100, "wbeam": 1e-80, "pbeam": 1e-100}
-# Prefix passes only count words: scoring every other frame finds the same
-# words (and leaves the same cepstral mean, which the front end computes) in
-# two thirds of the time.
-PREFIX_OPTIONS = {"ds": 2}
+# The decoder's options; the allphone search is made with ALLPHONE_OPTIONS.
+DECODER_OPTIONS = {"bestpath": False, "beam": 1e-100, "wbeam": 1e-80, "pbeam": 1e-100}
 ALLPHONE_OPTIONS = {"lw": 2.0, "pip": 0.3, "beam": 1e-200, "pbeam": 1e-20}
-_ALTERNATE = re.compile(r"\(\d+\)$")
 
 
 @dataclass(frozen=True)
@@ -91,47 +81,26 @@ def _is_filler(word: str) -> bool:
 
 class _Decoders(threading.local):
     decoder: pocketsphinx.Decoder | None = None
-    prefix: pocketsphinx.Decoder | None = None
-    last: pocketsphinx.Decoder | None = None  # the one that decoded last
     initial_mean: str = ""
     allphone_ready: bool = False
-
-    def __init__(self) -> None:
-        self.entries: dict[str, list[tuple[str, str]]] = {}  # word -> its (name, phones) pronunciations
 
 
 _decoders = _Decoders()
 
 _ALLPHONE_SEARCH = "allphone"
-_PREFIX_SEARCH = "prefix"
 
 
-def _build(options: dict[str, object]) -> pocketsphinx.Decoder:
-    """A decoder whose dictionary holds just the words given so far (loading the whole one would cost most of its start)."""
-    with tempfile.TemporaryDirectory(prefix="usdface-dict-") as folder:
-        path = os.path.join(folder, "words.dict")
-        with open(path, "w", encoding="utf-8") as handle:
-            handle.writelines(f"{name} {phones}\n" for entries in _decoders.entries.values() for name, phones in entries)
-        return pocketsphinx.Decoder(lm=None, dict=path, loglevel="FATAL", **options)
-
-
-def _decoder(words: Sequence[str] = ()) -> pocketsphinx.Decoder:
-    """This thread's decoder: one acoustic model for alignment and recognition (made knowing ``words``)."""
+def _decoder() -> pocketsphinx.Decoder:
+    """This thread's decoder, with an empty word dictionary (phone recognition needs none; the whole one would cost most of its start)."""
     if _decoders.decoder is None:
-        _learn(words)
-        decoder = _build(ALIGNMENT_OPTIONS)
+        with tempfile.TemporaryDirectory(prefix="usdface-dict-") as folder:
+            path = os.path.join(folder, "words.dict")
+            open(path, "w", encoding="utf-8").close()
+            decoder = pocketsphinx.Decoder(lm=None, dict=path, loglevel="FATAL", **DECODER_OPTIONS)
         _decoders.initial_mean = decoder.get_cmn(False)
         _decoders.decoder = decoder
         _decoders.allphone_ready = False
     return _decoders.decoder
-
-
-def _prefix_decoder() -> pocketsphinx.Decoder:
-    """This thread's decoder for prefix passes: the alignment options, scoring every other frame (:data:`PREFIX_OPTIONS`)."""
-    if _decoders.prefix is None:
-        _decoder()
-        _decoders.prefix = _build({**ALIGNMENT_OPTIONS, **PREFIX_OPTIONS})
-    return _decoders.prefix
 
 
 def _pronunciations(word: str) -> list[tuple[str, str]]:
@@ -144,14 +113,14 @@ def _pronunciations(word: str) -> list[tuple[str, str]]:
     return [(word, phones)]
 
 
-def _learn(words: Sequence[str]) -> list[tuple[str, str]]:
-    """Record the pronunciations of the words not known yet; the new ones."""
-    new = []
-    for word in dict.fromkeys(words):
-        if word not in _decoders.entries:
-            _decoders.entries[word] = _pronunciations(word)
-            new.extend(_decoders.entries[word])
-    return new
+@functools.lru_cache(maxsize=65536)
+def pronunciations(word: str) -> tuple[tuple[str, ...], ...]:
+    """Each pronunciation of a dictionary word as pocketsphinx phones: the pronouncing dictionary's, else G2P's.
+
+    >>> pronunciations("the")
+    (('DH', 'AH'), ('DH', 'IY'))
+    """
+    return tuple(tuple(phones.split()) for _, phones in _pronunciations(word))
 
 
 @functools.cache
@@ -224,7 +193,7 @@ def initial_cepstral_mean() -> str:
 
 def cepstral_mean() -> str:
     """The cepstral mean after the last utterance this thread decoded (a ``cmn`` to start from)."""
-    return (_decoders.last or _decoder()).get_cmn(False)
+    return _decoder().get_cmn(False)
 
 
 def _reset_noise(decoder: pocketsphinx.Decoder) -> None:
@@ -243,7 +212,6 @@ def _decode(decoder: pocketsphinx.Decoder, pcm: bytes, cmn: str | None = None) -
     decoder.start_utt()
     decoder.process_raw(pcm, full_utt=True)
     decoder.end_utt()
-    _decoders.last = decoder
 
 
 def recognize_phones(pcm: bytes, cmn: str | None = None) -> list[Phone]:
@@ -274,92 +242,6 @@ def frame_scores(phones: Sequence[Phone], frames: int) -> np.ndarray:
     return curve
 
 
-def ensure_pronunciations(words: Sequence[str]) -> None:
-    """Give the decoders every word: the pronouncing dictionary's pronunciations, else a G2P one."""
-    if _decoders.decoder is None:
-        _decoder(words)
-        return
-    new = _learn(words)
-    for decoder in (_decoders.decoder, _decoders.prefix):
-        if decoder is None:
-            continue
-        for index, (name, phones) in enumerate(new):
-            # searches made before now learn of new words only on update; do it once, last
-            decoder.add_word(name, phones, index == len(new) - 1)
-
-
-def count_prefix_words(pcm: bytes, words: Sequence[str], cmn: str | None = None) -> int:
-    """How many of ``words``, from the first, the audio most likely holds.
-
-    Decodes with a grammar that accepts any prefix of ``words`` (a chain with
-    an exit after every word), so a piece cut from long audio takes just the
-    words it contains. Starts from cepstral mean ``cmn`` (default: the
-    model's initial one); decodes with :data:`PREFIX_OPTIONS`.
-    """
-    if not words:
-        return 0
-    decoder = _prefix_decoder()
-    grammar = pocketsphinx.FsgModel(_PREFIX_SEARCH, decoder.get_logmath(), 1.0, len(words) + 2)
-    final = len(words) + 1
-    grammar.set_start_state(0)
-    grammar.set_final_state(final)
-    grammar.null_trans_add(0, final, 0)
-    for index, word in enumerate(words):
-        grammar.trans_add(index, index + 1, 0, grammar.word_add(word))
-        grammar.null_trans_add(index + 1, final, 0)
-    decoder.add_fsg(_PREFIX_SEARCH, grammar)
-    decoder.activate_search(_PREFIX_SEARCH)
-    _decode(decoder, pcm, initial_cepstral_mean() if cmn is None else cmn)
-    hypothesis = decoder.hyp()
-    if hypothesis is None:
-        return 0
-    return len([w for w in hypothesis.hypstr.split() if not _is_filler(w)])
-
-
-def align_phones(pcm: bytes, words: Sequence[str], cmn: str | None = None) -> list[Phone]:
-    """Phone-level forced alignment of ``words`` to the audio, starting from cepstral mean ``cmn``.
-
-    ``cmn`` defaults to the model's initial mean. Raises
-    :class:`SpeechEngineError` when pocketsphinx finds no alignment.
-    """
-    decoder = _decoder()
-    try:
-        decoder.set_align_text(" ".join(words))
-        _decode(decoder, pcm, initial_cepstral_mean() if cmn is None else cmn)
-        if decoder.hyp() is None:
-            raise SpeechEngineError("pocketsphinx found no alignment")
-        return _state_alignment(decoder, pcm, words)
-    except RuntimeError as exc:
-        raise SpeechEngineError(f"pocketsphinx alignment failed: {exc}") from exc
-
-
-def _state_alignment(decoder: pocketsphinx.Decoder, pcm: bytes, words: Sequence[str]) -> list[Phone]:
-    """Phones of the words in the decoder's last hypothesis, by the state-alignment pass over the same audio."""
-    decoder.set_alignment()
-    _decode(decoder, pcm)  # continues from the first pass's mean and noise estimate
-    alignment = decoder.get_alignment()
-    if alignment is None:
-        raise SpeechEngineError("pocketsphinx produced no phone alignment")
-    phones: list[Phone] = []
-    slot = -1
-    for entry in alignment:
-        name = _ALTERNATE.sub("", entry.name)
-        filler = _is_filler(name)
-        if not filler:
-            slot += 1
-        for phone in entry:
-            phoneme = SILENCE if filler else phonemes.from_pocketsphinx(phone.name)
-            states = [state.duration for state in phone]
-            phones.append(
-                Phone(phoneme, phone.start, phone.start + phone.duration, float(phone.score),
-                      "" if filler else name, -1 if filler else slot,
-                      states[0] if states else 0, states[-1] if states else 0)
-            )
-    if slot + 1 != len(words):
-        raise SpeechEngineError(f"pocketsphinx aligned {slot + 1} of {len(words)} words")
-    return phones
-
-
 class InlineExecutor(Executor):
     """Runs each task at once in this process (the serial path)."""
 
@@ -372,13 +254,9 @@ class InlineExecutor(Executor):
         return future
 
 
-def _start_worker(words: tuple[str, ...]) -> None:
-    ensure_pronunciations(words)
-
-
 @contextmanager
-def decoder_pool(workers: int, words: Sequence[str]) -> Iterator[Executor]:
-    """An executor for decoding tasks: ``workers`` processes that know ``words``, or this process when ``workers`` is 0 (or this process is a daemon).
+def decoder_pool(workers: int) -> Iterator[Executor]:
+    """An executor for decoding tasks: ``workers`` processes, or this process when ``workers`` is 0 (or this process is a daemon).
 
     Tasks that pass their ``cmn`` give the same results either way.
     """
@@ -387,5 +265,5 @@ def decoder_pool(workers: int, words: Sequence[str]) -> Iterator[Executor]:
         return
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker, initargs=(tuple(words),)) as pool:
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
         yield pool
