@@ -304,6 +304,10 @@ def _pool():
     return ThreadPoolExecutor(max_workers=_workers(), thread_name_prefix="senone-scores")
 
 
+# A forked process has none of its parent's threads: it makes its own pool.
+os.register_at_fork(after_in_child=_pool.cache_clear)
+
+
 @functools.cache
 def _weight_table() -> np.ndarray:
     """Linear weight of each sendump byte value."""
