@@ -68,7 +68,7 @@ def run(quick: bool) -> list[Row]:
                        "imports_s": _import_seconds([*args, f"{tmp}/imports"])}
             metrics |= _profiled_stages([*args, f"{tmp}/profiled"], Path(tmp) / "sync.prof")
         rows.append(Row("sync_profile", f"usdface sync, {name} clip (espeak-ng speech, with transcript)", metrics, {},
-                        "imports from -X importtime; stages are cumulative times under cProfile with the decodes in one process"))
+                        "imports from -X importtime; stages are cumulative times under cProfile (scoring threads waited for inside acoustic_scores)"))
     return rows
 
 
