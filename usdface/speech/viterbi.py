@@ -3,8 +3,8 @@
 The transcript becomes one left-to-right graph of triphone HMMs (the
 pocketsphinx en-us model's, :mod:`usdface.speech.acoustic_model`): each
 word's pronunciations side by side, an optional silence before, between and
-after the words. Every frame's senone scores are computed once, vectorised,
-for the senones the graph uses; the search then keeps one score per state
+after the words. Every frame's senone scores are computed once per search,
+vectorised, for the senones the graph uses; the search then keeps one score per state
 and frame (arcs sorted by their target, so a frame is a gather, an add and a
 segmented maximum) and walks back the best path. With ``prefix`` the path may
 end after any word, so a piece cut from long audio takes just the words it
@@ -12,8 +12,8 @@ holds.
 
 The same search over a loop of the context-independent phones is free phone
 recognition (:func:`phone_loop`), the reference that tells whether a
-transcript fits the audio. Times are in frames of :data:`FRAME_S`; scores are
-natural-log likelihoods.
+transcript fits the audio. Times are in 10 ms frames; scores are natural-log
+likelihoods.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from ..errors import SpeechEngineError
 from .acoustic_model import AcousticModel, load_model
 from .sphinx import Phone
 
-FRAME_S = 0.01
 _SILENCE_PHONE = "SIL"
 _LAST_STATE = 2  # the model's HMMs have three emitting states
 # Log penalty of an optional silence between words, and of each phone in the
@@ -81,7 +80,7 @@ class _Builder:
         self.arcs.extend((source, state, lp + penalty) for source, lp in frontier)
 
     def chain(self, phones: Sequence[str], left: str, right: str, word: str, slot: int,
-              frontier: Sequence[tuple[int, float]], penalty: float = 0.0) -> list[tuple[int, float]]:
+              frontier: Sequence[tuple[int, float]]) -> list[tuple[int, float]]:
         """A word's HMMs one after another, entered from ``frontier``; returns the last one's exits."""
         exits = list(frontier)
         for index, phone in enumerate(phones):
@@ -90,7 +89,7 @@ class _Builder:
             after = phones[index + 1] if index + 1 < len(phones) else right
             first = len(self.senones)
             new_exits = self.hmm(phone, before, after, position, word, slot)
-            self.enter(exits, first, penalty if index == 0 else 0.0)
+            self.enter(exits, first)
             exits = new_exits
         return exits
 
