@@ -25,7 +25,6 @@ sizes and modification times.
 
 from __future__ import annotations
 
-import ctypes
 import functools
 import os
 import threading
@@ -253,48 +252,30 @@ def _workers() -> int:
     return max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)))
 
 
-@functools.cache
-def _openblas_threads() -> tuple | None:
-    """(get, set) of the thread count of the OpenBLAS numpy uses, or None where it cannot be found."""
-    try:
-        maps = Path("/proc/self/maps").read_text()
-    except OSError:
-        return None
-    paths = sorted({line.split()[-1] for line in maps.splitlines() if "openblas" in line.rsplit("/", 1)[-1].lower()})
-    for path in paths:
-        try:
-            library = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for prefix, suffix in (("scipy_openblas", "64_"), ("scipy_openblas", ""), ("openblas", "64_"), ("openblas", "")):
-            get = getattr(library, f"{prefix}_get_num_threads{suffix}", None)
-            put = getattr(library, f"{prefix}_set_num_threads{suffix}", None)
-            if get is not None and put is not None:
-                return get, put
-    return None
-
-
 _BLAS_LOCK = threading.Lock()
+
+
+@functools.cache
+def _blas():
+    """threadpoolctl's view of the BLAS libraries loaded (numpy's), or None when there is none."""
+    from threadpoolctl import ThreadpoolController
+
+    blas = ThreadpoolController().select(user_api="blas")
+    return blas if blas.lib_controllers else None
 
 
 @contextmanager
 def _single_threaded_blas(wanted: bool) -> Iterator[bool]:
-    """While scoring in threads, OpenBLAS's own threads would spin on the same cores: use one.
+    """While scoring in threads, the BLAS's own threads would spin on the same cores: use one.
 
     Yields whether that was done (then the caller may use its own threads).
     """
-    functions = _openblas_threads() if wanted else None
-    if functions is None:
+    blas = _blas() if wanted else None
+    if blas is None:
         yield False
         return
-    get, put = functions
-    with _BLAS_LOCK:
-        before = int(get())
-        put(1)
-        try:
-            yield True
-        finally:
-            put(before)
+    with _BLAS_LOCK, blas.limit(limits=1):
+        yield True
 
 
 @functools.cache
