@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import SpeechEngineError
+
 SAMPLE_RATE = 16_000
 CEPSTRA = 13
 
@@ -84,7 +86,11 @@ def _library() -> ctypes.CDLL:
         "fe_end_utt": (ctypes.c_int32, [void_p, void_p, _c_int32_p]),
     }
     for name, (restype, argtypes) in signatures.items():
-        function = getattr(lib, name)
+        try:
+            function = getattr(lib, name)
+        except AttributeError:
+            raise SpeechEngineError(f"this pocketsphinx build ({_pocketsphinx.__file__}) does not export its front end's "
+                                    f"{name}; usdface needs a pocketsphinx 5 wheel that does") from None
         function.restype = restype
         function.argtypes = argtypes
     return lib
