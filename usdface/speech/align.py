@@ -209,7 +209,7 @@ def sample_windows(chunks: Sequence[Chunk], silent: np.ndarray) -> list[list[_Wi
 def _decode_pieces(audio: Audio, chunks: Sequence[Chunk], words: Sequence[str], silent: np.ndarray) -> list[_Piece]:
     """Each piece's alignment (the words it holds, found by a prefix search unless it is the last) and sample recognitions."""
     model = load_model()
-    features = model_features(cepstra(np.frombuffer(audio.pcm16(), dtype=np.int16)))
+    features = _features(audio)
     lexicon = [sphinx.pronunciations(word) for word in words]
     per_frame = _BYTES_PER_FRAME // 2
     frames_per_chunk = [silent[c.start // per_frame: c.end // per_frame] for c in chunks]
@@ -256,7 +256,7 @@ def align_phones(audio: Audio, words: Sequence[str]) -> Alignment:
     Raises :class:`SpeechEngineError` when no alignment fits.
     """
     model = load_model()
-    features = model_features(cepstra(np.frombuffer(audio.pcm16(), dtype=np.int16)))
+    features = _features(audio)
     found, error = _align_piece(model, features, words, [sphinx.pronunciations(w) for w in words], prefix=False)
     if found is None:
         raise SpeechEngineError(error or "no alignment")
@@ -266,8 +266,12 @@ def align_phones(audio: Audio, words: Sequence[str]) -> Alignment:
 def recognise_phones(audio: Audio) -> list[sphinx.Phone]:
     """Free phone recognition of all of ``audio`` by the phone loop (the match test's reference)."""
     model = load_model()
-    features = model_features(cepstra(np.frombuffer(audio.pcm16(), dtype=np.int16)))
-    return _recognise(model, viterbi.phone_loop(model), features)
+    return _recognise(model, viterbi.phone_loop(model), _features(audio))
+
+
+def _features(audio: Audio) -> np.ndarray:
+    """The acoustic model's features of all of ``audio`` (its dithered 16-bit samples, as pocketsphinx reads them)."""
+    return model_features(cepstra(np.frombuffer(audio.pcm16(), dtype=np.int16)))
 
 
 def _align_piece(model: AcousticModel, features: np.ndarray, offered: Sequence[str], lexicon: Sequence[Sequence[Sequence[str]]],

@@ -103,16 +103,6 @@ def _decoder() -> pocketsphinx.Decoder:
     return _decoders.decoder
 
 
-def _pronunciations(word: str) -> list[tuple[str, str]]:
-    """(name, phones) of each pronunciation of ``word``: the pronouncing dictionary's, else G2P's."""
-    entries = [tuple(line.decode("utf-8").split(None, 1)) for line in _dictionary_lines(word)]
-    if entries:
-        return entries  # type: ignore[return-value]
-    phones = " ".join(p for p, _ in g2p.pronounce(word))
-    log.info("adding %r to the alignment dictionary as %s", word, phones)
-    return [(word, phones)]
-
-
 @functools.lru_cache(maxsize=65536)
 def pronunciations(word: str) -> tuple[tuple[str, ...], ...]:
     """Each pronunciation of a dictionary word as pocketsphinx phones: the pronouncing dictionary's, else G2P's.
@@ -120,7 +110,12 @@ def pronunciations(word: str) -> tuple[tuple[str, ...], ...]:
     >>> pronunciations("the")
     (('DH', 'AH'), ('DH', 'IY'))
     """
-    return tuple(tuple(phones.split()) for _, phones in _pronunciations(word))
+    lines = _dictionary_lines(word)
+    if lines:
+        return tuple(tuple(line.decode("utf-8").split()[1:]) for line in lines)
+    phones = tuple(p for p, _ in g2p.pronounce(word))
+    log.info("pronouncing %r by G2P as %s", word, " ".join(phones))
+    return (phones,)
 
 
 @functools.cache
