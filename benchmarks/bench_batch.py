@@ -7,10 +7,10 @@ row (recording + transcript -> shot) on the shared built-in face, so both
 sides do the same work per line:
 
 - ``per_process``: ``python -m usdface sync take.wav --transcript ... -o shot``
-  once per line, one after the other (interpreter start, imports, decoder
-  loading and the built-in face written into each shot, every time);
+  once per line, one after the other (interpreter start, imports, acoustic
+  model loading and the built-in face written into each shot, every time);
 - ``batch_wN``: one ``python -m usdface batch manifest.csv -o out --workers N``
-  process (workers keep the decoder warm; the built-in face is written once).
+  process (workers keep the acoustic model loaded; the built-in face is written once).
 
 ``audio_per_wall`` is seconds of dialogue per second of wall time (higher is
 faster); ``speedup`` is the per-process wall time over the batch's, measured

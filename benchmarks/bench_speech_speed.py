@@ -1,8 +1,8 @@
 """Speech front end speed: real-time factors of TTS (espeak-ng, flite), forced alignment and phone recognition on 5 s to 10 min of speech, and their memory peaks.
 
 Each alignment and recognition runs in a fresh process, so its peak resident
-memory is its own and the time includes loading the decoders (the cost a
-one-shot command pays). "x" numbers are times faster than real time.
+memory is its own and the time includes loading the acoustic model and
+decoders (the cost a one-shot command pays). "x" numbers are times faster than real time.
 """
 
 from __future__ import annotations

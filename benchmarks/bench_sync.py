@@ -23,7 +23,7 @@ after the other, and the median run of each is kept:
 ``*_x_realtime`` is audio seconds / process wall seconds (higher is
 faster); ``rhubarb/ours`` is Rhubarb's process wall time over ours (the goal
 is >= 10). ``*_cpu_s`` is the child's user + system CPU time (Rhubarb
-decodes on several threads, ours on one), peak memory its maximum resident
+decodes on several threads, ours scores on two), peak memory its maximum resident
 set, both from ``os.wait4``.
 ``quick=True`` runs only the 5 s clip.
 """

@@ -64,7 +64,7 @@ def _emit(record: dict) -> None:
 def batch(
     manifest: Path = typer.Argument(..., help="CSV with columns name, text or audio, transcript, and optional per-row options."),
     out: Path = typer.Option(..., "-o", "--out", callback=params.output_folder, help="Folder for one shot folder per row and batch_summary.csv."),
-    workers: int = typer.Option(max(1, min(4, os.cpu_count() or 1)), "--workers", help="Worker processes (each keeps its speech decoder warm)."),
+    workers: int = typer.Option(max(1, min(4, os.cpu_count() or 1)), "--workers", help="Worker processes (each keeps the acoustic model loaded)."),
     scheduler: str | None = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:8786) to run rows on a cluster."),
     force: bool = typer.Option(False, "--force", help="Redo rows whose shot is up to date."),
     jsonl: bool = typer.Option(False, "--jsonl", help="Print one JSON object per finished row (and a summary) on stdout."),
