@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
-# Install the Debian packages usdface needs at run time, only those missing.
+# Install the Debian packages usdface needs (at run time, and a C compiler to
+# build its two compiled loops), only those missing.
 # Idempotent: a second run installs nothing. Without apt-get or root it names
 # the missing packages and exits non-zero so the caller can stop early.
 set -euo pipefail
 
-packages=(espeak-ng libespeak-ng1 flite libllvm19 ffmpeg pocketsphinx-testdata chromium)
+packages=(espeak-ng libespeak-ng1 flite libllvm19 ffmpeg pocketsphinx-testdata chromium gcc libc6-dev)
 
 missing=()
 for pkg in "${packages[@]}"; do

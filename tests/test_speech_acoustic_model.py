@@ -279,3 +279,22 @@ def test_the_bundled_binary_model_needs_no_cache(model, user_cache):
     again = am.load_model()
     assert set(Path(user_cache).glob("*")) == before
     assert again.hmm("K", "AE", "T", "i") == model.hmm("K", "AE", "T", "i")
+
+
+def test_exp_below_peak_is_numpys_exp_of_each_row_less_its_largest_down_to_minus_87():
+    from usdface.speech import _scoring
+
+    rng = np.random.default_rng(4)
+    values = (rng.standard_normal((5, 7, 128)) * 30).astype(np.float32)
+    peak_expected = values.max(axis=2)
+    expected = np.exp(np.maximum(values - peak_expected[:, :, None], -87.0))
+    peak = np.empty((5, 7), dtype=np.float32)
+    _scoring.exp_below_peak(values, peak)
+    assert np.array_equal(peak, peak_expected)
+    assert np.allclose(values, expected, rtol=1e-6, atol=1e-30)
+    with pytest.raises(TypeError):
+        _scoring.exp_below_peak(values.astype(np.float64), peak)
+    with pytest.raises(ValueError):
+        _scoring.exp_below_peak(values, np.empty(3, dtype=np.float32))
+    with pytest.raises((BufferError, ValueError)):
+        _scoring.exp_below_peak(values[:, :, ::2], np.empty((5, 7), dtype=np.float32))

@@ -60,3 +60,55 @@ def test_search_refuses_too_few_frames():
         viterbi.search(_chain_graph(4), np.zeros((3, 4), dtype=np.float32))
     with pytest.raises(SpeechEngineError):
         viterbi.search(_chain_graph(4), np.zeros((0, 4), dtype=np.float32))
+
+
+@pytest.fixture(scope="module")
+def spoken(tmp_path_factory):
+    """espeak-ng speech of a sentence long enough for several score blocks: its features, words and their pronunciations."""
+    from usdface.speech import sphinx, synthesize
+    from usdface.speech.acoustic_model import load_model
+    from usdface.speech.audio import load_audio
+    from usdface.speech.features import cepstra, model_features
+    from usdface.speech.text import words
+
+    sentence = "The birch canoe slid on the smooth planks, and the box was thrown beside the parked truck."
+    path = tmp_path_factory.mktemp("viterbi") / "line.wav"
+    synthesize(sentence, path, engine="espeak-ng")
+    features = model_features(cepstra(np.frombuffer(load_audio(path).pcm16(), dtype=np.int16)))
+    said = words(sentence)
+    return features, said, [sphinx.pronunciations(w) for w in said], load_model()
+
+
+def test_lazy_scores_are_the_dense_scores(spoken):
+    features, said, lexicon, model = spoken
+    graph = viterbi.transcript_graph(lexicon, said, model=model)
+    assert features.shape[0] > 2 * viterbi.SCORE_BLOCK
+    used, index = np.unique(graph.senones, return_inverse=True)
+    dense = model.senone_scores(features, used)[:, index] + np.float32(0.5)
+    lazy = viterbi.state_scores(graph, features, model, offset=0.5)
+    rng = np.random.default_rng(0)
+    states = graph.senones.size
+    for frame in rng.integers(0, features.shape[0], size=40):  # asked in any order, widened either way
+        first = int(rng.integers(0, states - 1))
+        last = int(rng.integers(first + 1, states + 1))
+        block, first_frame, low = lazy.block(int(frame), first, last)
+        row = block[frame - first_frame, first - low:last - low]
+        assert np.allclose(row, dense[frame, first:last], rtol=1e-6, atol=1e-4)
+    frames = np.arange(features.shape[0])
+    chosen = rng.integers(0, states, size=frames.size)
+    assert np.allclose(lazy.at(frames, chosen), dense[frames, chosen], rtol=1e-6, atol=1e-4)
+    assert np.allclose(lazy.dense(), dense, rtol=1e-6, atol=1e-4)
+
+
+def test_the_banded_search_on_lazy_scores_is_the_full_search(spoken):
+    """A prefix search offered the words twice over (as a piece of long audio is): only the band is scored."""
+    features, said, lexicon, model = spoken
+    graph = viterbi.transcript_graph(lexicon * 2, said * 2, prefix=True, model=model)
+    lazy = viterbi.state_scores(graph, features, model)
+    path, total = viterbi.search(graph, lazy)
+    dense_path, dense_total = viterbi.search(graph, viterbi.state_scores(graph, features, model).dense(), beam=np.inf)
+    assert np.array_equal(path, dense_path)
+    assert total == pytest.approx(dense_total, rel=1e-5)
+    assert viterbi.words_said(graph, path) == len(said)
+    scored = sum(block.size for block in lazy._blocks if block is not None)
+    assert scored < 0.5 * features.shape[0] * graph.senones.size  # the band, not the whole graph

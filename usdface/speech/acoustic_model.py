@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpeechEngineError
+from . import _scoring
 
 #: Word positions of a triphone, in the mdef's order.
 POSITIONS = "ibes"
@@ -47,6 +48,7 @@ TRANSITION_FLOOR = 1e-4
 MODEL_FILES = ("mdef", "means", "variances", "sendump", "transition_matrices")
 CACHE_VERSION = "1"
 _BLOCK_FRAMES = 512
+_MIN_SPLIT_FRAMES = 32  # fewer frames than twice this are scored on one thread
 _S3_MAGIC = 0x11223344
 _BINARY_MDEF_MAGIC = (b"BMDF", b"FDMB")
 
@@ -67,12 +69,14 @@ class AcousticModel:
     means: np.ndarray = field(repr=False)  # (n_cb, 3, 128, 13) float32
     variances: np.ndarray = field(repr=False)  # (n_cb, 3, 128, 13) float32, floored
     _gauss: tuple[np.ndarray, ...] = field(init=False, repr=False)
+    _mixture: np.ndarray = field(init=False, repr=False)  # (n_streams, n_sen, n_densities) float32 linear weights
     _ci_index: dict[str, int] = field(init=False, repr=False)
     _memo: dict = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_ci_index", {name: i for i, name in enumerate(self.ci_phones)})
         object.__setattr__(self, "_gauss", tuple(_gaussian_matrix(self.means[:, f], self.variances[:, f]) for f in range(self.n_streams)))
+        object.__setattr__(self, "_mixture", np.ascontiguousarray(_weight_table()[self.weights].transpose(0, 2, 1)))
 
     @property
     def n_senones(self) -> int:
@@ -182,26 +186,24 @@ class AcousticModel:
         books = self.senone_codebook[unique]
         order = np.argsort(books, kind="stable")
         sorted_senones = unique[order]
-        present, starts, counts = np.unique(books[order], return_index=True, return_counts=True)
+        present, counts = np.unique(books[order], return_counts=True)
+        columns = (present[:, None] * self.n_densities + np.arange(self.n_densities)).reshape(-1)
         plan = _ScoringPlan(
-            columns=(present[:, None] * self.n_densities + np.arange(self.n_densities)).reshape(-1),
-            bounds=[*starts.tolist(), sorted_senones.size],
-            column_book=np.repeat(np.arange(present.size), counts),
+            senone_books=np.repeat(np.arange(present.size, dtype=np.int32), counts),
+            senone_rows=sorted_senones.astype(np.int32),
             n_books=present.size,
             n_densities=self.n_densities,
             streams=[],
         )
-        table = _weight_table()
         offset = 0
         for f, size in enumerate(self.stream_sizes):
-            params = np.ascontiguousarray(self._gauss[f][:, plan.columns])
-            weights = [table[self.weights[f][:, sorted_senones[a:b]]] for a, b in zip(plan.bounds[:-1], plan.bounds[1:])]
-            plan.streams.append((offset, size, params, weights))
+            plan.streams.append((offset, size, np.ascontiguousarray(self._gauss[f][:, columns]), self._mixture[f]))
             offset += size
         scores = np.empty((x.shape[0], sorted_senones.size), dtype=np.float32)
-        blocks = [(start, min(start + _BLOCK_FRAMES, x.shape[0])) for start in range(0, x.shape[0], _BLOCK_FRAMES)]
-        with _single_threaded_blas(len(blocks) > 1 and _workers() > 1) as parallel:
-            if parallel:  # frame blocks in threads, each with a one-thread BLAS
+        size = min(_BLOCK_FRAMES, max(_MIN_SPLIT_FRAMES, -(-x.shape[0] // _workers())))
+        blocks = [(start, min(start + size, x.shape[0])) for start in range(0, x.shape[0], size)]
+        with _single_threaded_blas() as limited:
+            if limited and len(blocks) > 1:  # frame blocks in threads, each with a one-thread BLAS
                 list(_pool().map(lambda span: plan.score(x[span[0] : span[1]], scores[span[0] : span[1]]), blocks))
             else:
                 for a, b in blocks:
@@ -216,12 +218,11 @@ class AcousticModel:
 class _ScoringPlan:
     """What :meth:`AcousticModel.senone_scores` needs per frame block: senones grouped by codebook."""
 
-    columns: np.ndarray  # density columns of the codebooks present
-    bounds: list[int]  # senone column range of each codebook present
-    column_book: np.ndarray  # index among the present codebooks of each senone column
+    senone_books: np.ndarray  # (n,) int32 index among the codebooks present of each senone column
+    senone_rows: np.ndarray  # (n,) int32 senone id of each column (its row of the stream's weights)
     n_books: int
     n_densities: int
-    streams: list  # (first feature, size, Gaussian matrix, per-codebook linear weights)
+    streams: list  # (first feature, size, Gaussian matrix of the codebooks present, linear weights (n_sen, 128))
 
     def score(self, block: np.ndarray, out: np.ndarray) -> None:
         """Write the senone scores of ``block`` (frames, features) into ``out`` (frames, senones)."""
@@ -229,22 +230,16 @@ class _ScoringPlan:
         peak_total = np.zeros((frames, self.n_books), dtype=np.float32)
         # The product over streams of each weighted sum stays above the smallest
         # weight cubed (~1e-34 > float32's smallest normal): one log at the end.
-        product = out
         for index, (offset, size, params, weights) in enumerate(self.streams):
             part = block[:, offset : offset + size]
             augmented = np.concatenate([part * part, part, np.ones((frames, 1), np.float32)], axis=1)
             dens = (augmented @ params).reshape(frames, self.n_books, self.n_densities)
-            peak = dens.max(axis=2)
-            dens -= peak[:, :, None]
-            np.exp(dens, out=dens)
+            peak = np.empty((frames, self.n_books), dtype=np.float32)
+            _scoring.exp_below_peak(dens, peak)  # dens -> exp(dens - peak), peak: each codebook's largest
             peak_total += peak
-            for j, (a, b) in enumerate(zip(self.bounds[:-1], self.bounds[1:])):
-                if index == 0:
-                    np.matmul(dens[:, j, :], weights[j], out=product[:, a:b])
-                else:
-                    product[:, a:b] *= dens[:, j, :] @ weights[j]
-        np.log(product, out=product)
-        product += np.take(peak_total, self.column_book, axis=1)
+            _scoring.mix(dens, self.senone_books, self.senone_rows, weights, out, index > 0)
+        np.log(out, out=out)
+        out += np.take(peak_total, self.senone_books, axis=1)
 
 
 @functools.cache
@@ -265,12 +260,12 @@ def _blas():
 
 
 @contextmanager
-def _single_threaded_blas(wanted: bool) -> Iterator[bool]:
-    """While scoring in threads, the BLAS's own threads would spin on the same cores: use one.
+def _single_threaded_blas() -> Iterator[bool]:
+    """Scoring's products are small: the BLAS's own threads would spin on the cores scoring uses. Use one.
 
     Yields whether that was done (then the caller may use its own threads).
     """
-    blas = _blas() if wanted else None
+    blas = _blas() if _workers() > 1 else None
     if blas is None:
         yield False
         return

@@ -300,7 +300,7 @@ def _align_piece(model: AcousticModel, features: np.ndarray, offered: Sequence[s
     adapted, log_jacobian = adaptation.adapt(features, graph.senones[path], model)
     if said < len(offered):
         graph = viterbi.transcript_graph(lexicon[:said], offered[:said], model=model)
-    scores = viterbi.state_scores(graph, adapted, model) + np.float32(log_jacobian)
+    scores = viterbi.state_scores(graph, adapted, model, offset=log_jacobian)
     path, _ = viterbi.search(graph, scores)
     return Alignment(tuple(viterbi.phones_of_path(graph, path, scores)), scored, tuple(offered[:said])), ""
 

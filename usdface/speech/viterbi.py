@@ -3,12 +3,13 @@
 The transcript becomes one left-to-right graph of triphone HMMs (the
 pocketsphinx en-us model's, :mod:`usdface.speech.acoustic_model`): each
 word's pronunciations side by side, an optional silence before, between and
-after the words. Every frame's senone scores are computed once per search,
-vectorised, for the senones the graph uses; the search then keeps one score per state
-and frame (arcs sorted by their target, so a frame is a gather, an add and a
-segmented maximum) and walks back the best path. With ``prefix`` the path may
-end after any word, so a piece cut from long audio takes just the words it
-holds.
+after the words. Senone scores are computed once per search, vectorised,
+for the states the search reaches (:class:`StateScores`: a block of frames at
+a time, the band of states within the beam). The frame loop is compiled
+(``_viterbi.c``, arcs sorted by their target): each frame updates that band
+and keeps it, and the best path is walked back from the end. With ``prefix``
+the path may end after any word, so a piece cut from long audio takes just
+the words it holds.
 
 The same search over a loop of the context-independent phones is free phone
 recognition (:func:`phone_loop`), the reference that tells whether a
@@ -25,6 +26,7 @@ import numpy as np
 
 from .. import phonemes
 from ..errors import SpeechEngineError
+from . import _viterbi
 from .acoustic_model import AcousticModel, load_model
 from .sphinx import Phone
 
@@ -36,6 +38,10 @@ SILENCE_PENALTY = -20.0
 PHONE_PENALTY = -8.0
 # States further than this below the best (natural log) drop out of the search.
 BEAM = 500.0
+# State scores are computed per block of this many frames, for the states
+# the block's first frame asks for and this many beyond.
+SCORE_BLOCK = 128
+SCORE_MARGIN = 96
 
 
 @dataclass(frozen=True)
@@ -185,79 +191,133 @@ def phone_loop(model: AcousticModel | None = None) -> Graph:
     return Graph.build(builder, [(f, 0.0) for f in firsts], [(s, lp, 0) for s, lp in exits])
 
 
-def search(graph: Graph, scores: np.ndarray, beam: float = BEAM) -> tuple[np.ndarray, float]:
+def search(graph: Graph, scores: StateScores | np.ndarray, beam: float = BEAM) -> tuple[np.ndarray, float]:
     """The best state per frame through ``graph`` given ``scores`` (T, S) per state, and the path's total.
 
     On a graph whose arcs all go forward, a frame updates only the states
     from the first within ``beam`` of the best to the last such plus the
     longest arc (states behind cannot come back, none further can be
-    reached). Raises :class:`SpeechEngineError` when no path fits the frames
-    (fewer frames than the graph's shortest path).
+    reached). The frame loop is compiled (``_viterbi.c``); it asks ``scores``
+    for the states it reaches a block at a time. Raises
+    :class:`SpeechEngineError` when no path fits the frames (fewer frames
+    than the graph's shortest path).
     """
+    scores = as_state_scores(scores)
     frames, states = scores.shape
     if frames == 0:
         raise SpeechEngineError("no frames to align")
-    sources, log_probs, starts = graph.sources, graph.log_probs, graph.segment_starts
-    arc_ends = np.append(starts[1:], sources.size)
-    forward = bool(np.all(graph.targets >= sources))
-    reach = int(np.max(graph.targets - sources)) + 1 if forward else states
-    # each frame's scores less their best (the sum of those is added back), so float32 keeps them exact enough
-    table = np.full(scores.shape, -np.inf, dtype=np.float32)
-    delta = graph.initial + scores[0]
-    offset = float(delta.max())
-    delta -= offset
-    table[0] = delta
-    low, high = _alive(delta, 0, beam, forward)
-    for t in range(1, frames):
-        first, last = low, min(high + reach, states)
-        arcs = slice(starts[first], arc_ends[last - 1])
-        window = np.maximum.reduceat(delta[sources[arcs]] + log_probs[arcs], starts[first:last] - starts[first])
-        window += scores[t, first:last]
-        best = float(window.max())
-        if not np.isfinite(best):
-            raise SpeechEngineError("no alignment fits the audio (too short for the words)")
-        window -= best
-        offset += best
-        delta[:first] = -np.inf
-        delta[first:last] = window
-        delta[last:] = -np.inf
-        table[t, first:last] = window
-        low, high = _alive(window, first, beam, forward)
-    ending = delta + graph.final
-    state = int(np.argmax(ending))
-    total = float(ending[state]) + offset
+    if not np.isfinite(graph.initial).any():
+        raise SpeechEngineError("search graph has no start")
+    forward = bool(np.all(graph.targets >= graph.sources))
+    reach = int(np.max(graph.targets - graph.sources)) + 1 if forward else states
+    bounds = np.append(graph.segment_starts, graph.sources.size).astype(np.int64)
+    path = np.empty(frames, dtype=np.int64)
+    total = _viterbi.viterbi(np.ascontiguousarray(graph.sources, dtype=np.int64),
+                             np.ascontiguousarray(graph.log_probs, dtype=np.float64), bounds,
+                             np.ascontiguousarray(graph.initial, dtype=np.float64),
+                             np.ascontiguousarray(graph.final, dtype=np.float64),
+                             frames, float(beam), forward, reach, scores.block, path)
     if not np.isfinite(total):
         raise SpeechEngineError("no alignment fits the audio (too short for the words)")
-    path = np.empty(frames, dtype=np.int64)
-    path[-1] = state
-    for t in range(frames - 1, 0, -1):
-        lo, hi = starts[state], arc_ends[state]
-        state = int(sources[lo + int(np.argmax(table[t - 1, sources[lo:hi]] + log_probs[lo:hi]))])
-        path[t - 1] = state
-    return path, total
+    return path, float(total)
 
 
-def _alive(window: np.ndarray, first: int, beam: float, forward: bool) -> tuple[int, int]:
-    """The span of states (from ``first``) within ``beam`` of the best; every state when the graph is not forward."""
-    if not forward:
-        return 0, first + window.size
-    alive = np.flatnonzero(window > -beam)
-    return first + int(alive[0]), first + int(alive[-1]) + 1
+class StateScores:
+    """(T, S) acoustic scores of a graph's states, computed when a search first asks for them.
+
+    Each block of :data:`SCORE_BLOCK` frames is scored for the states its
+    first frame asks for and :data:`SCORE_MARGIN` beyond, widened when a
+    later frame asks for more; a search banded by its beam so costs what the
+    band holds rather than the whole graph (a piece's words, or the words a
+    prefix search is offered). ``offset`` is added to every score (an adapted
+    feature transform's log Jacobian).
+    """
+
+    def __init__(self, graph: Graph, features: np.ndarray, model: AcousticModel | None = None, offset: float = 0.0) -> None:
+        self._senones = graph.senones
+        self._features = features
+        self._model = model or load_model()
+        self._offset = np.float32(offset)
+        self.shape = (int(features.shape[0]), int(graph.senones.size))
+        blocks = -(-self.shape[0] // SCORE_BLOCK)
+        self._blocks: list[np.ndarray | None] = [None] * blocks
+        self._spans = np.zeros((blocks, 2), dtype=np.int64)  # states scored in each block: [first, last)
+
+    def block(self, frame: int, first: int, last: int) -> tuple[np.ndarray, int, int]:
+        """The scored block holding states ``first`` to ``last`` at ``frame``: (scores, its first frame, its first state)."""
+        index = frame // SCORE_BLOCK
+        block, low = self._widen(index, first, last)
+        return block, index * SCORE_BLOCK, low
+
+    def at(self, frames: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """Scores of each (frame, state) pair."""
+        out = np.empty(frames.size, dtype=np.float32)
+        index = frames // SCORE_BLOCK
+        for b in np.unique(index):
+            chosen = np.flatnonzero(index == b)
+            block, low = self._widen(int(b), int(states[chosen].min()), int(states[chosen].max()) + 1)
+            out[chosen] = block[frames[chosen] - b * SCORE_BLOCK, states[chosen] - low]
+        return out
+
+    def dense(self) -> np.ndarray:
+        """Every score, as a (T, S) array."""
+        if not self.shape[0]:
+            return np.empty(self.shape, dtype=np.float32)
+        return np.concatenate([self._widen(b, 0, self.shape[1])[0] for b in range(len(self._blocks))])
+
+    def _widen(self, index: int, first: int, last: int) -> tuple[np.ndarray, int]:
+        """Block ``index`` scored for at least states ``first`` to ``last``: (its scores, its first state)."""
+        block = self._blocks[index]
+        low, high = (int(v) for v in self._spans[index])
+        if block is not None and low <= first and last <= high:
+            return block, low
+        if block is None:
+            low, high = first, first
+            block = np.empty((min(SCORE_BLOCK, self.shape[0] - index * SCORE_BLOCK), 0), dtype=np.float32)
+        new_low, new_high = min(low, first), max(high, min(last + SCORE_MARGIN, self.shape[1]))
+        block = np.concatenate([self._score(index, new_low, low), block, self._score(index, high, new_high)], axis=1)
+        self._blocks[index] = block
+        self._spans[index] = new_low, new_high
+        return block, new_low
+
+    def _score(self, index: int, first: int, last: int) -> np.ndarray:
+        frames = self._features[index * SCORE_BLOCK:(index + 1) * SCORE_BLOCK]
+        used, inverse = np.unique(self._senones[first:last], return_inverse=True)
+        scores = self._model.senone_scores(frames, used)[:, inverse]
+        scores += self._offset
+        return scores
 
 
-def state_scores(graph: Graph, features: np.ndarray, model: AcousticModel | None = None) -> np.ndarray:
-    """(T, S) acoustic scores of the graph's states for the model features."""
-    model = model or load_model()
-    used, index = np.unique(graph.senones, return_inverse=True)
-    return model.senone_scores(features, used)[:, index]
+class _DenseScores:
+    """Scores given as a (T, S) array, read through :class:`StateScores`'s interface."""
+
+    def __init__(self, scores: np.ndarray) -> None:
+        self._scores = np.ascontiguousarray(scores, dtype=np.float32)
+        self.shape = self._scores.shape
+
+    def block(self, frame: int, first: int, last: int) -> tuple[np.ndarray, int, int]:
+        return self._scores, 0, 0
+
+    def at(self, frames: np.ndarray, states: np.ndarray) -> np.ndarray:
+        return self._scores[frames, states]
 
 
-def phones_of_path(graph: Graph, path: np.ndarray, scores: np.ndarray) -> list[Phone]:
+def as_state_scores(scores: StateScores | np.ndarray) -> StateScores | _DenseScores:
+    """``scores`` as something a search reads rows of: a (T, S) array is wrapped."""
+    return scores if isinstance(scores, (StateScores, _DenseScores)) else _DenseScores(scores)
+
+
+def state_scores(graph: Graph, features: np.ndarray, model: AcousticModel | None = None, offset: float = 0.0) -> StateScores:
+    """The graph's state scores for the model features, computed as a search asks (:class:`StateScores`)."""
+    return StateScores(graph, features, model, offset)
+
+
+def phones_of_path(graph: Graph, path: np.ndarray, scores: StateScores | np.ndarray) -> list[Phone]:
     """The path as phones: frames, acoustic score, word, and the frames of the first and last states."""
     units = graph.state_unit[path]
     changes = np.flatnonzero(np.diff(units)) + 1
     bounds = np.concatenate(([0], changes, [path.size]))
-    frame_scores = scores[np.arange(path.size), path]
+    frame_scores = as_state_scores(scores).at(np.arange(path.size), path)
     phones = []
     for start, end in zip(bounds[:-1], bounds[1:]):
         unit = graph.units[units[start]]
