@@ -104,7 +104,7 @@ def features(samples: np.ndarray, sample_rate: int = SAMPLE_RATE, start_s: float
     Levels are relative to the part's loudest hop, so they do not depend on
     the recording level (the detectors take differences, so nor on the part).
     """
-    samples = np.asarray(samples, dtype=np.float64).reshape(-1)
+    samples = np.asarray(samples).reshape(-1)  # only the part's samples are copied (to float64) below
     hop = max(int(round(HOP_S * sample_rate)), 1)
     width = max(int(round(WINDOW_S * sample_rate)), 8)
     duration = samples.size / sample_rate
