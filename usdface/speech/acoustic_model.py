@@ -197,7 +197,7 @@ class AcousticModel:
         )
         offset = 0
         for f, size in enumerate(self.stream_sizes):
-            plan.streams.append((offset, size, np.ascontiguousarray(self._gauss[f][:, columns]), self._mixture[f]))
+            plan.streams.append((offset, size, np.take(self._gauss[f], columns, axis=0), self._mixture[f]))
             offset += size
         scores = np.empty((x.shape[0], sorted_senones.size), dtype=np.float32)
         size = min(_BLOCK_FRAMES, max(_MIN_SPLIT_FRAMES, -(-x.shape[0] // _workers())))
@@ -222,7 +222,7 @@ class _ScoringPlan:
     senone_rows: np.ndarray  # (n,) int32 senone id of each column (its row of the stream's weights)
     n_books: int
     n_densities: int
-    streams: list  # (first feature, size, Gaussian matrix of the codebooks present, linear weights (n_sen, 128))
+    streams: list  # (first feature, size, Gaussian rows of the codebooks present, linear weights (n_sen, 128))
 
     def score(self, block: np.ndarray, out: np.ndarray) -> None:
         """Write the senone scores of ``block`` (frames, features) into ``out`` (frames, senones)."""
@@ -233,7 +233,7 @@ class _ScoringPlan:
         for index, (offset, size, params, weights) in enumerate(self.streams):
             part = block[:, offset : offset + size]
             augmented = np.concatenate([part * part, part, np.ones((frames, 1), np.float32)], axis=1)
-            dens = (augmented @ params).reshape(frames, self.n_books, self.n_densities)
+            dens = (augmented @ params.T).reshape(frames, self.n_books, self.n_densities)
             peak = np.empty((frames, self.n_books), dtype=np.float32)
             _scoring.exp_below_peak(dens, peak)  # dens -> exp(dens - peak), peak: each codebook's largest
             peak_total += peak
@@ -291,11 +291,14 @@ def _weight_table() -> np.ndarray:
 
 
 def _gaussian_matrix(means: np.ndarray, variances: np.ndarray) -> np.ndarray:
-    """(2 d + 1, n_cb * n_dens) float32: log N(x) = [x², x, 1] @ this, for every density of one stream."""
+    """(n_cb * n_dens, 2 d + 1) float32: log N(x) = [x², x, 1] @ this.T, for every density of one stream.
+
+    One row per density, so the codebooks a block needs are gathered as whole rows.
+    """
     mean = means.reshape(-1, means.shape[-1]).astype(np.float64)
     var = variances.reshape(-1, variances.shape[-1]).astype(np.float64)
     constant = -0.5 * (np.sum(mean * mean / var, axis=1) + np.sum(np.log(2.0 * np.pi * var), axis=1))
-    return np.concatenate([-0.5 / var, mean / var, constant[:, None]], axis=1).T.astype(np.float32)
+    return np.concatenate([-0.5 / var, mean / var, constant[:, None]], axis=1).astype(np.float32)
 
 
 def default_model_dir() -> Path:
