@@ -6,8 +6,9 @@ with short pauses and padded with silence to the exact length; they are
 cached under ``benchmarks/.cache/sync/`` (keyed by what makes them) with
 their transcripts.
 
-Both sides run as whole processes on the same clip in the same run, one
-after the other, and the median run of each is kept:
+Both sides run as whole processes on the same clip in the same run, taking
+turns (ours, Rhubarb, ours, ...) so that a machine whose speed drifts slows
+both alike, and the median run of each is kept:
 
 - ours: the ``usdface sync CLIP --transcript TEXT --out SHOT`` command of
   this interpreter's environment (else of the project's ``.venv``), start-up
@@ -87,7 +88,13 @@ def run(quick: bool) -> list[Row]:
     rows = []
     for name, seconds, repeat in CLIPS[:1] if quick else CLIPS:
         clip = make_clip(seconds)
-        ours = median_run([_run_ours(clip) for _ in range(repeat)])
+        # the two tools take turns, so a machine whose speed drifts (a shared host) slows both alike
+        ours_runs, their_runs = [], []
+        for _ in range(repeat):
+            ours_runs.append(_run_ours(clip))
+            if rhubarb is not None:
+                their_runs.append(_run_rhubarb(rhubarb, clip))
+        ours = median_run(ours_runs)
         metrics = {
             "audio_s": clip.seconds,
             "ours_s": ours.wall_s,
@@ -97,7 +104,7 @@ def run(quick: bool) -> list[Row]:
         }
         ratios = {}
         if rhubarb is not None:
-            theirs = median_run([_run_rhubarb(rhubarb, clip) for _ in range(repeat)])
+            theirs = median_run(their_runs)
             metrics |= {
                 "rhubarb_s": theirs.wall_s,
                 "rhubarb_x_realtime": clip.seconds / theirs.wall_s,
