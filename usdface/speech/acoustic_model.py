@@ -17,7 +17,9 @@ SphinxTrain model folder:
   ``[stream][density][senone]``.
 
 Scores here are exact (every density of a codebook, not pocketsphinx's top 4)
-natural-log likelihoods, in float32. A binary mdef is read with numpy in about
+natural-log likelihoods, in float32: the densities' products in numpy (BLAS),
+their exps and the per-senone mixture sums in C (``_scoring.c``), on two
+threads over blocks of frames. A binary mdef is read with numpy in about
 30 ms; the arrays parsed from a text mdef (most of a second) are kept in the
 user cache (:mod:`usdface.face.cache`), keyed by the model files' names,
 sizes and modification times.
