@@ -63,6 +63,7 @@ class _Builder:
         self.state_unit: list[int] = []
         self.units: list[_Unit] = []
         self.arcs: list[tuple[int, int, float]] = []
+        self._topologies: dict[int, tuple[list[tuple[int, int, float]], list[tuple[int, float]]]] = {}
 
     def hmm(self, phone: str, left: str, right: str, position: str, word: str, slot: int) -> list[tuple[int, float]]:
         """Add one HMM; returns its exits (state, log probability of leaving)."""
@@ -72,15 +73,19 @@ class _Builder:
         self.units.append(_Unit(phone, word, slot, first))
         self.senones.extend(senones)
         self.state_unit.extend([unit] * len(senones))
-        table = self.model.transitions[tmat]
-        exits = []
-        for i in range(len(senones)):
-            for j in range(i, len(senones)):
-                if np.isfinite(table[i, j]):
-                    self.arcs.append((first + i, first + j, float(table[i, j])))
-            if np.isfinite(table[i, len(senones)]):
-                exits.append((first + i, float(table[i, len(senones)])))
-        return exits
+        arcs, exits = self._topology(tmat, len(senones))
+        self.arcs.extend((first + i, first + j, lp) for i, j, lp in arcs)
+        return [(first + i, lp) for i, lp in exits]
+
+    def _topology(self, tmat: int, states: int) -> tuple[list[tuple[int, int, float]], list[tuple[int, float]]]:
+        """A transition matrix's arcs (from, to, log probability) and exits (from, log probability), once per matrix."""
+        found = self._topologies.get(tmat)
+        if found is None:
+            table = self.model.transitions[tmat]
+            arcs = [(i, j, float(table[i, j])) for i in range(states) for j in range(i, states) if np.isfinite(table[i, j])]
+            exits = [(i, float(table[i, states])) for i in range(states) if np.isfinite(table[i, states])]
+            found = self._topologies[tmat] = (arcs, exits)
+        return found
 
     def enter(self, frontier: Sequence[tuple[int, float]], state: int, penalty: float = 0.0) -> None:
         self.arcs.extend((source, state, lp + penalty) for source, lp in frontier)
