@@ -23,6 +23,8 @@ synthesizer's) more closely: on the held-out voices of
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .acoustic_model import WEIGHT_STEP, AcousticModel
@@ -93,21 +95,29 @@ def _stream_transform(extended: np.ndarray, precision: np.ndarray, precision_mea
 def _weighted_sums(x: np.ndarray, senones: np.ndarray, model: AcousticModel) -> tuple[np.ndarray, np.ndarray]:
     """Per frame and dimension: the posterior-weighted sum over the senone's densities of the precision, and of precision times mean."""
     precision, precision_mean = np.zeros_like(x), np.zeros_like(x)
+    all_precisions, all_precision_means, all_constants = _gaussian_terms(model)
     books = model.senone_codebook[senones]
     for book in np.unique(books):
         rows = np.flatnonzero(books == book)
         start = 0
         for stream, size in enumerate(model.stream_sizes):
             part = x[rows, start:start + size]
-            means = model.means[book, stream].astype(np.float64)  # (densities, size)
-            precisions = 1.0 / model.variances[book, stream].astype(np.float64)
-            constant = 0.5 * np.sum(np.log(precisions) - means**2 * precisions, axis=1)
-            log_likelihood = (part @ (means * precisions).T - 0.5 * (part**2) @ precisions.T + constant
+            precisions, precision_means = all_precisions[book, stream], all_precision_means[book, stream]  # (densities, size)
+            log_likelihood = (part @ precision_means.T - 0.5 * (part**2) @ precisions.T + all_constants[book, stream]
                               - model.weights[stream][:, senones[rows]].T * WEIGHT_STEP)
             log_likelihood -= log_likelihood.max(axis=1, keepdims=True)
             posterior = np.exp(log_likelihood)
             posterior /= posterior.sum(axis=1, keepdims=True)
             precision[rows, start:start + size] = posterior @ precisions
-            precision_mean[rows, start:start + size] = posterior @ (precisions * means)
+            precision_mean[rows, start:start + size] = posterior @ precision_means
             start += size
     return precision, precision_mean
+
+
+@functools.cache
+def _gaussian_terms(model: AcousticModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per codebook, stream and density, in float64: the precisions, precision times mean, and the log density's constant."""
+    means = model.means.astype(np.float64)
+    precisions = 1.0 / model.variances.astype(np.float64)
+    constants = 0.5 * np.sum(np.log(precisions) - means**2 * precisions, axis=-1)
+    return precisions, precisions * means, constants
