@@ -11,8 +11,8 @@
  *
  * Each frame's scores are kept less their best (the sum of those is added
  * back at the end); the window of states each frame updated is kept in
- * float32 for the walk back. Arithmetic and tie-breaking follow the numpy
- * formulation in viterbi.py, so both find the same path.
+ * float32 for the walk back. Sums are in double; ties go to the first state
+ * or arc, so the path does not depend on how the loops are compiled.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
