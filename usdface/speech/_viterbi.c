@@ -117,37 +117,38 @@ static PyObject *viterbi(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOOOLdpLOO", &sources_obj, &log_probs_obj, &bounds_obj, &initial_obj, &final_obj,
                           &frames_ll, &beam, &forward, &reach_ll, &fetch, &path_obj))
         return NULL;
-    Py_buffer sources_v, log_probs_v, bounds_v, initial_v, final_v, path_v;
-    int got = 0;
+    enum { INITIAL, FINAL, BOUNDS, SOURCES, LOG_PROBS, PATH, VIEWS };
+    Py_buffer views[VIEWS];
+    int got = 0; /* views[0:got] are held */
     PyObject *result = NULL;
     double *delta = NULL, *window = NULL;
     float *history = NULL;
     int64_t *window_first = NULL, *window_at = NULL;
     Block block = {0};
-    if (buffer_of(initial_obj, &initial_v, 'd', -1, 0, "initial") < 0)
-        return NULL;
-    got = 1;
-    const int64_t states = initial_v.shape[0], frames = frames_ll, reach = reach_ll;
-    if (buffer_of(final_obj, &final_v, 'd', states, 0, "final") < 0)
+    if (buffer_of(initial_obj, &views[INITIAL], 'd', -1, 0, "initial") < 0)
         goto done;
-    got = 2;
-    if (buffer_of(bounds_obj, &bounds_v, 'q', states + 1, 0, "bounds") < 0)
+    got++;
+    const int64_t states = views[INITIAL].shape[0], frames = frames_ll, reach = reach_ll;
+    if (buffer_of(final_obj, &views[FINAL], 'd', states, 0, "final") < 0)
         goto done;
-    got = 3;
-    const int64_t *bounds = bounds_v.buf;
+    got++;
+    if (buffer_of(bounds_obj, &views[BOUNDS], 'q', states + 1, 0, "bounds") < 0)
+        goto done;
+    got++;
+    const int64_t *bounds = views[BOUNDS].buf;
     const int64_t arcs = bounds[states];
-    if (buffer_of(sources_obj, &sources_v, 'q', arcs, 0, "sources") < 0)
+    if (buffer_of(sources_obj, &views[SOURCES], 'q', arcs, 0, "sources") < 0)
         goto done;
-    got = 4;
-    if (buffer_of(log_probs_obj, &log_probs_v, 'd', arcs, 0, "log_probs") < 0)
+    got++;
+    if (buffer_of(log_probs_obj, &views[LOG_PROBS], 'd', arcs, 0, "log_probs") < 0)
         goto done;
-    got = 5;
-    if (buffer_of(path_obj, &path_v, 'q', frames, 1, "path") < 0)
+    got++;
+    if (buffer_of(path_obj, &views[PATH], 'q', frames, 1, "path") < 0)
         goto done;
-    got = 6;
-    const int64_t *sources = sources_v.buf;
-    const double *log_probs = log_probs_v.buf, *initial = initial_v.buf, *final = final_v.buf;
-    int64_t *path = path_v.buf;
+    got++;
+    const int64_t *sources = views[SOURCES].buf;
+    const double *log_probs = views[LOG_PROBS].buf, *initial = views[INITIAL].buf, *final = views[FINAL].buf;
+    int64_t *path = views[PATH].buf;
     if (frames <= 0 || states <= 0) {
         PyErr_SetString(PyExc_ValueError, "no frames or no states to search");
         goto done;
@@ -278,18 +279,8 @@ done:
     free(history);
     free(window_first);
     free(window_at);
-    if (got >= 6)
-        PyBuffer_Release(&path_v);
-    if (got >= 5)
-        PyBuffer_Release(&log_probs_v);
-    if (got >= 4)
-        PyBuffer_Release(&sources_v);
-    if (got >= 3)
-        PyBuffer_Release(&bounds_v);
-    if (got >= 2)
-        PyBuffer_Release(&final_v);
-    if (got >= 1)
-        PyBuffer_Release(&initial_v);
+    while (got-- > 0)
+        PyBuffer_Release(&views[got]);
     return result;
 }
 

@@ -164,7 +164,7 @@ class AcousticModel:
 
     def mixture_weights(self, senones: np.ndarray) -> np.ndarray:
         """(n_streams, n_densities, len(senones)) float32 linear mixture weights, dequantised."""
-        return _weight_table()[self.weights[:, :, np.asarray(senones, dtype=np.intp)]]
+        return self._mixture[:, np.asarray(senones, dtype=np.intp), :].transpose(0, 2, 1)
 
     def senone_scores(self, features: np.ndarray, senones: np.ndarray) -> np.ndarray:
         """(T, len(senones)) float32 natural-log likelihoods of each frame under each senone.
