@@ -7,9 +7,9 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 DEMO_DIR ?= demo
 
-.PHONY: setup system venv demo test bench clean
+.PHONY: setup system venv bytecode demo test bench clean
 
-setup: system venv
+setup: system venv bytecode
 
 system:
 	bash scripts/install-system-deps.sh
@@ -21,6 +21,11 @@ $(STAMP): pyproject.toml usdface/speech/_viterbi.c usdface/speech/_scoring.c
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
+
+# Byte-compile the package as a regular install does (an editable install does
+# not), so no process pays for compiling it, even with PYTHONDONTWRITEBYTECODE.
+bytecode: venv
+	$(BIN)/python -m compileall -q usdface
 
 demo: setup
 	$(BIN)/usdface env --check

@@ -8,6 +8,8 @@ so comparisons are side by side on the same machine and load.
 
 from __future__ import annotations
 
+import compileall
+import functools
 import gc
 import json
 import os
@@ -174,6 +176,18 @@ def median_run(runs: list[ChildRun]) -> ChildRun:
 
 
 def usdface_command() -> Path:
-    """The ``usdface`` console script of this interpreter's environment, else of the project's ``.venv``."""
+    """The ``usdface`` console script of this interpreter's environment, else of the project's ``.venv``.
+
+    The package is byte-compiled first, as ``make setup`` and a regular install
+    leave it, so timed processes do not compile it from source.
+    """
+    _byte_compile_package()
     beside = Path(sys.executable).with_name("usdface")
     return beside if beside.is_file() else HERE.parent / ".venv" / "bin" / "usdface"
+
+
+@functools.cache
+def _byte_compile_package() -> None:
+    """Write the package's ``__pycache__`` (once per benchmark run; up-to-date files are skipped)."""
+    if not compileall.compile_dir(str(HERE.parent / "usdface"), quiet=1):
+        raise RuntimeError("the usdface package did not byte-compile")
