@@ -7,18 +7,13 @@ anything can build USD's schema registry without it.
 from __future__ import annotations
 
 import logging
-from importlib import metadata
 
 from . import schema as _schema
+from ._version import __version__
 
 _schema.register()
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
-
-try:
-    __version__ = metadata.version("usdface")
-except metadata.PackageNotFoundError:  # running from a source tree without install
-    __version__ = "0.0.0"
 
 __all__ = ["__version__", "render", "speak", "sync"]
 
