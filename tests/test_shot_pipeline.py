@@ -7,6 +7,7 @@ markers named in the checks (AA, MBP, FV) are on the track.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
@@ -166,6 +167,21 @@ def test_a_person_editing_edits_usda_by_hand_is_honoured(shot):
     result = bake(shot.shot)
     frame = int(round((marker.start + marker.duration / 2) * 24))
     assert result.weights[frame, list(result.channels).index("MBP")] > 0.5
+
+
+def test_markers_just_written_are_read_back_only_where_a_layer_edits_them(shot):
+    generated = [c.marker for c in _markers(shot).markers]
+    marker = _first(_markers(shot), "AA")
+    layer = Sdf.Layer.FindOrOpen(str(shot.edits))
+    layer.ImportFromString(
+        f'#usda 1.0\nover "Shot" {{\n over "VisemeTrack" {{\n  over "{marker.name}" {{\n   token viseme = "MBP"\n  }}\n }}\n}}\n'
+    )
+    layer.Save()
+    reference = bake(shot.shot)
+    assert np.array_equal(bake(shot.shot, written=generated).weights, reference.weights)  # the edit is read, not the given AA
+    other = _first(_markers(shot), "FV")
+    swapped = [dataclasses.replace(m, viseme="MBP") if m.name == other.name else m for m in generated]
+    assert not np.array_equal(bake(shot.shot, written=swapped).weights, reference.weights)  # an unedited one is taken as given
 
 
 def test_foreign_folder_and_file_outputs_are_refused(tmp_path):

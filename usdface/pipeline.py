@@ -142,7 +142,7 @@ def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audi
         write_shot_layers(paths, face, audio, track.duration, options.fps)
         for warning in track.warnings:
             log.warning("%s", warning)
-        bake(paths.shot)
+        bake(paths.shot, written=markers)
     return paths.shot
 
 

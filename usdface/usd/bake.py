@@ -31,7 +31,7 @@ from ..visemes.markers import VisemeMarker
 from .layers import save_layer
 from .shot import ANIM_PRIM, FACE_PRIM, ShotPaths, frame_count, open_shot
 from .timesamples import write_float_array_samples
-from .track_prims import ComposedTrack, read_track
+from .track_prims import ComposedTrack, as_stored, read_track
 
 log = logging.getLogger(__name__)
 
@@ -200,12 +200,17 @@ def write_bake(result: BakeResult) -> Path:
     return write_anim_layer(result.anim, result.channels, result.weights, result.fps)
 
 
-def bake(shot: str | os.PathLike[str]) -> BakeResult:
-    """Re-bake ``anim.usdc`` of a shot from its composed track."""
+def bake(shot: str | os.PathLike[str], written: Sequence[VisemeMarker] = ()) -> BakeResult:
+    """Re-bake ``anim.usdc`` of a shot from its composed track.
+
+    ``written``: the markers just written to the shot's ``track.usda``; those
+    no other layer has an opinion on are not read back from the stage.
+    """
     paths = ShotPaths.of(shot)
     stage = open_shot(paths.shot)
     remove_stale_temporaries(paths.folder)  # like every writer of a shot folder
-    composed = read_track(stage, generated_layer=str(paths.track.resolve()))
+    known = {marker.name: as_stored(marker) for marker in written}
+    composed = read_track(stage, generated_layer=str(paths.track.resolve()), written=known)
     for orphan in composed.orphans:
         log.warning("orphaned edit %s in %s: its marker is no longer generated (kept)", orphan.path, ", ".join(orphan.layers))
     result = bake_stage(stage, paths, composed)

@@ -10,9 +10,11 @@ person's overrides, and reports edits whose marker no longer exists.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
-from collections.abc import Iterable, Sequence
+import struct
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -278,11 +280,25 @@ def _layers_with_opinions(prim: Usd.Prim, exclude: str | None) -> tuple[str, ...
     return tuple(names)
 
 
-def read_track(stage: Usd.Stage, generated_layer: str | None = None) -> ComposedTrack:
+def as_stored(marker: VisemeMarker) -> VisemeMarker:
+    """``marker`` with the values a read of its prim gives back (``intensity`` is a float32 attribute).
+
+    >>> as_stored(VisemeMarker("w000_p00", "AA", 0.0, 0.1, intensity=0.7)).intensity
+    0.699999988079071
+    """
+    stored = struct.unpack("f", struct.pack("f", marker.intensity))[0]
+    return marker if stored == marker.intensity else dataclasses.replace(marker, intensity=stored)
+
+
+def read_track(stage: Usd.Stage, generated_layer: str | None = None,
+               written: Mapping[str, VisemeMarker] | None = None) -> ComposedTrack:
     """The composed track: markers (deleted ones flagged), expression keys, orphans.
 
     ``generated_layer`` (the real path of track.usda) is left out of each
     marker's ``edited_in`` so only a person's layers are listed there.
+    ``written`` holds the markers just written to that layer, as
+    :func:`as_stored` gives them: one that no other layer has an opinion on
+    is taken from there instead of being read back.
     """
     track = stage.GetPrimAtPath(TRACK_PRIM)
     if not track or track.GetTypeName() != schema.VISEME_TRACK:
@@ -296,7 +312,8 @@ def read_track(stage: Usd.Stage, generated_layer: str | None = None) -> Composed
             orphans.append(Orphan(prim.GetName(), str(prim.GetPath()), _layers_with_opinions(prim, None)))
         elif type_name == schema.VISEME_MARKER:
             edited = _layers_with_opinions(prim, generated_layer)
-            markers.append(ComposedMarker(read_marker(prim), prim.IsActive(), edited))
+            known = written.get(prim.GetName()) if written and generated_layer and not edited else None
+            markers.append(ComposedMarker(read_marker(prim) if known is None else known, prim.IsActive(), edited))
         elif type_name == schema.EXPRESSION_KEY and prim.IsActive():
             expressions.append(read_expression_key(prim))
     markers.sort(key=lambda c: (c.marker.start, c.marker.name))
