@@ -60,6 +60,15 @@ def _first(composed, viseme: str):
     return next(c.marker for c in composed.markers if c.active and c.marker.viseme == viseme and c.marker.reduction != "dropped")
 
 
+def _edit_viseme_by_hand(paths: ShotPaths, name: str, viseme: str) -> None:
+    """Write an override of a marker's viseme into edits.usda as a person would, outside usdface."""
+    layer = Sdf.Layer.FindOrOpen(str(paths.edits))
+    layer.ImportFromString(
+        f'#usda 1.0\nover "Shot" {{\n over "VisemeTrack" {{\n  over "{name}" {{\n   token viseme = "{viseme}"\n  }}\n }}\n}}\n'
+    )
+    layer.Save()
+
+
 def test_shot_folder_layers_and_validity(shot):
     assert sorted(p.name for p in shot.folder.iterdir()) == sorted(
         ["shot.usda", "edits.usda", "anim.usdc", "track.usda", "face.usdc", "dialogue.wav"]
@@ -159,11 +168,7 @@ def test_unknown_viseme_and_unknown_marker_are_clear_errors(shot):
 
 def test_a_person_editing_edits_usda_by_hand_is_honoured(shot):
     marker = _first(_markers(shot), "AA")
-    layer = Sdf.Layer.FindOrOpen(str(shot.edits))
-    layer.ImportFromString(
-        f'#usda 1.0\nover "Shot" {{\n over "VisemeTrack" {{\n  over "{marker.name}" {{\n   token viseme = "MBP"\n  }}\n }}\n}}\n'
-    )
-    layer.Save()
+    _edit_viseme_by_hand(shot, marker.name, "MBP")
     result = bake(shot.shot)
     frame = int(round((marker.start + marker.duration / 2) * 24))
     assert result.weights[frame, list(result.channels).index("MBP")] > 0.5
@@ -172,11 +177,7 @@ def test_a_person_editing_edits_usda_by_hand_is_honoured(shot):
 def test_markers_just_written_are_read_back_only_where_a_layer_edits_them(shot):
     generated = [c.marker for c in _markers(shot).markers]
     marker = _first(_markers(shot), "AA")
-    layer = Sdf.Layer.FindOrOpen(str(shot.edits))
-    layer.ImportFromString(
-        f'#usda 1.0\nover "Shot" {{\n over "VisemeTrack" {{\n  over "{marker.name}" {{\n   token viseme = "MBP"\n  }}\n }}\n}}\n'
-    )
-    layer.Save()
+    _edit_viseme_by_hand(shot, marker.name, "MBP")
     reference = bake(shot.shot)
     assert np.array_equal(bake(shot.shot, written=generated).weights, reference.weights)  # the edit is read, not the given AA
     other = _first(_markers(shot), "FV")
