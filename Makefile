@@ -22,10 +22,11 @@ $(STAMP): pyproject.toml usdface/speech/_viterbi.c usdface/speech/_scoring.c
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-# Byte-compile the package as a regular install does (an editable install does
-# not), so no process pays for compiling it, even with PYTHONDONTWRITEBYTECODE.
+# Byte-compile the package (render/ is its usdface.render) as a regular install
+# does (an editable install does not), so no process pays for compiling it,
+# even with PYTHONDONTWRITEBYTECODE.
 bytecode: venv
-	$(BIN)/python -m compileall -q usdface
+	$(BIN)/python -m compileall -q usdface render
 
 demo: setup
 	$(BIN)/usdface env --check

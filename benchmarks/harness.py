@@ -188,6 +188,10 @@ def usdface_command() -> Path:
 
 @functools.cache
 def _byte_compile_package() -> None:
-    """Write the package's ``__pycache__`` (once per benchmark run; up-to-date files are skipped)."""
-    if not compileall.compile_dir(str(HERE.parent / "usdface"), quiet=1):
-        raise RuntimeError("the usdface package did not byte-compile")
+    """Write the package's ``__pycache__`` (once per benchmark run; up-to-date files are skipped).
+
+    ``render/`` is the package's ``usdface.render``.
+    """
+    for folder in ("usdface", "render"):
+        if not compileall.compile_dir(str(HERE.parent / folder), quiet=1):
+            raise RuntimeError(f"{folder}/ did not byte-compile")
