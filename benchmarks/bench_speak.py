@@ -6,7 +6,9 @@
   the median of a few runs.
 - ``batch``: one ``usdface batch manifest.csv --out DIR --workers 2``
   process over text rows (the lines of the sync benchmark), where start-up
-  and the built-in face are paid once.
+  and the built-in face are paid once; run with 60 and with 240 rows, and
+  the rate between the two (the extra dialogue over the extra wall time),
+  which is what each further row costs once start-up is paid.
 
 ``x_realtime`` is seconds of dialogue (the length of the shot's
 ``dialogue.wav``) per second of wall time; ``cpu_s`` is the process tree's
@@ -28,7 +30,7 @@ from .harness import ChildRun, Row, median_run, run_child, usdface_command
 SENTENCE = "The birch canoe slid on the smooth planks, and the boy was there when the sun rose over the hills."
 # about 60 s of speech at espeak-ng's default rate
 TEXT_60S = " ".join(LINES)
-BATCH_ROWS = 60
+BATCH_ROWS = (60, 240)
 
 
 def run(quick: bool) -> list[Row]:
@@ -36,7 +38,15 @@ def run(quick: bool) -> list[Row]:
     if quick:
         return rows
     rows.append(_speak_row("60 s text", TEXT_60S, 3))
-    rows.append(_batch_row())
+    small, large = (_batch_row(count) for count in BATCH_ROWS)
+    rows += [small, large]
+    extra_audio = large.metrics["audio_s"] - small.metrics["audio_s"]
+    extra_wall = large.metrics["wall_s"] - small.metrics["wall_s"]
+    rows.append(Row(
+        "speak", f"batch, each further row ({BATCH_ROWS[1] - BATCH_ROWS[0]} rows more)",
+        {"audio_s": extra_audio, "wall_s": extra_wall, "x_realtime": extra_audio / extra_wall, "ms_per_row": 1000 * extra_wall / (BATCH_ROWS[1] - BATCH_ROWS[0])},
+        {}, "goal: >= 100x real time in a batch, where start-up is paid once",
+    ))
     return rows
 
 
@@ -54,16 +64,16 @@ def _speak_row(name: str, text: str, repeat: int) -> Row:
     return Row("speak", f"{name}: {len(text.split())} words, median of {repeat}", metrics, {}, "goal: >= 50x real time on 60 s")
 
 
-def _batch_row() -> Row:
+def _batch_row(count: int) -> Row:
     with tempfile.TemporaryDirectory() as tmp:
         manifest = Path(tmp) / "manifest.csv"
         with manifest.open("w", newline="", encoding="utf-8") as handle:
             writer = csv.writer(handle)
             writer.writerow(["name", "text"])
-            for index in range(BATCH_ROWS):
+            for index in range(count):
                 writer.writerow([f"line{index:03d}", LINES[index % len(LINES)]])
         out = Path(tmp) / "out"
         child = run_child([str(usdface_command()), "batch", str(manifest), "--out", str(out), "--workers", "2"])
         seconds = sum(soundfile.info(str(wav)).duration for wav in out.glob("*/dialogue.wav"))
     metrics = {"audio_s": seconds, "wall_s": child.wall_s, "x_realtime": seconds / child.wall_s, "cpu_s": child.cpu_s}
-    return Row("speak", f"batch of {BATCH_ROWS} text rows, 2 workers", metrics, {}, "goal: >= 100x real time in a batch")
+    return Row("speak", f"batch of {count} text rows, 2 workers", metrics, {}, "goal: >= 100x real time in a batch")

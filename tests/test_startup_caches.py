@@ -46,6 +46,22 @@ def test_shots_get_copies_of_one_cached_face_with_the_bytes_of_a_freshly_authore
     assert str(info.root) == "/Face" and info.path == first.builtin_face
 
 
+def test_a_face_inspected_again_after_its_file_is_replaced_is_read_anew(user_cache, tmp_path):
+    from pxr import Sdf, UsdGeom
+
+    shot = _shot(tmp_path / "shot")
+    face = face_asset(shot, "builtin")
+    first = inspect_face_asset(face)
+    assert inspect_face_asset(face) == first  # remembered while the file is unchanged
+    layer = Sdf.Layer.FindOrOpen(str(face))
+    turned = "Z" if first.up_axis == "Y" else "Y"
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, turned)
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, first.meters_per_unit * 10)
+    layer.Save()
+    again = inspect_face_asset(face)
+    assert (again.up_axis, again.meters_per_unit) == (turned, first.meters_per_unit * 10)
+
+
 def test_writing_one_shots_face_changes_neither_the_cache_nor_another_shot(user_cache, fresh, tmp_path):
     first, second = _shot(tmp_path / "one"), _shot(tmp_path / "two")
     face_asset(first, "builtin")

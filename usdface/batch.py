@@ -215,8 +215,6 @@ def run_row(row: BatchRow, shared_face: str | None = None) -> RowResult:
     """Make one row's shot (in a worker); failures come back as a ``failed`` result."""
     warm_worker()
     from .pipeline import speak, sync
-    from .usd.track_prims import read_track
-    from .usd.shot import open_shot
 
     started = time.perf_counter()
     try:
@@ -226,9 +224,8 @@ def run_row(row: BatchRow, shared_face: str | None = None) -> RowResult:
             shot = speak(row.text, row.out_dir, engine=cells.get("engine", "espeak-ng"), voice=cells.get("voice"), options=options)
         else:
             shot = sync(row.audio, row.out_dir, transcript=row.transcript, options=options)
-        duration = read_track(open_shot(shot)).info.duration
         atomic_write_text(Path(row.out_dir) / STAMP, json.dumps({"key": row.key(), "row": row.index, "kind": row.kind}) + "\n")
-        return RowResult(row.index, row.name, row.kind, "done", str(shot), duration, time.perf_counter() - started)
+        return RowResult(row.index, row.name, row.kind, "done", str(shot), _audio_seconds(row), time.perf_counter() - started)
     except Exception as exc:  # a row's failure is reported; the batch goes on
         message = str(exc) if isinstance(exc, UsdFaceError) else f"{type(exc).__name__}: {exc}"
         return RowResult(row.index, row.name, row.kind, "failed", "", 0.0, time.perf_counter() - started, " ".join(message.split()))
@@ -274,7 +271,7 @@ def run_batch(
     pending = []
     for row in rows:
         if not force and is_up_to_date(row):
-            results[row.index] = RowResult(row.index, row.name, row.kind, "skipped", str(Path(row.out_dir) / "shot.usda"), _duration(row))
+            results[row.index] = RowResult(row.index, row.name, row.kind, "skipped", str(Path(row.out_dir) / "shot.usda"), _audio_seconds(row))
             report(results[row.index])
         else:
             pending.append(row)
@@ -290,13 +287,15 @@ def run_batch(
     return BatchResult(ordered, summary, time.perf_counter() - started, counts)
 
 
-def _duration(row: BatchRow) -> float:
-    from .usd.layers import open_stage
-    from .usd.track_prims import read_track
+def _audio_seconds(row: BatchRow) -> float:
+    """The length of the row's dialogue: its recording, or the speech its shot holds (0 when unreadable)."""
+    import soundfile
+
+    from .usd.shot import ShotPaths
 
     try:
-        return read_track(open_stage(Path(row.out_dir) / "shot.usda")).info.duration
-    except UsdFaceError:
+        return float(soundfile.info(row.audio or str(ShotPaths(Path(row.out_dir)).dialogue)).duration)
+    except (OSError, RuntimeError):  # soundfile's errors are RuntimeErrors
         return 0.0
 
 

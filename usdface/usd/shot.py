@@ -17,6 +17,7 @@ refused, so usdface never writes into a folder that is not its own.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass
@@ -137,7 +138,25 @@ class FaceAssetInfo:
 
 
 def inspect_face_asset(path: str | os.PathLike[str]) -> FaceAssetInfo:
-    """Find the SkelRoot and Skeleton of a face asset and its stage units."""
+    """Find the SkelRoot and Skeleton of a face asset and its stage units.
+
+    The answer is remembered for the file as it is (its size and modification
+    time), so the shots of a batch that share one face inspect it once.
+    """
+    path = Path(path)
+    try:
+        stat = path.stat()
+    except OSError:
+        return _inspect_face_asset(path)  # reports the missing file
+    return _inspect_unchanged_face_asset(path, stat.st_size, stat.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=16)
+def _inspect_unchanged_face_asset(path: Path, size: int, mtime_ns: int) -> FaceAssetInfo:
+    return _inspect_face_asset(path)
+
+
+def _inspect_face_asset(path: Path) -> FaceAssetInfo:
     stage = open_stage(path, Usd.Stage.LoadNone)
     root = stage.GetDefaultPrim()
     if not root or not root.IsA(UsdSkel.Root):
