@@ -185,6 +185,20 @@ def test_markers_just_written_are_read_back_only_where_a_layer_edits_them(shot):
     assert not np.array_equal(bake(shot.shot, written=swapped).weights, reference.weights)  # an unedited one is taken as given
 
 
+def test_audio_given_to_the_bake_is_used_only_when_it_is_the_tracks_file(shot, tmp_path):
+    import soundfile
+
+    from usdface.speech.audio import load_audio
+
+    reference = bake(shot.shot).weights
+    dialogue = load_audio(shot.dialogue)
+    assert np.array_equal(bake(shot.shot, audio=dialogue).weights, reference)
+    quiet = tmp_path / "quiet.wav"
+    soundfile.write(str(quiet), np.asarray(dialogue.samples) * 1e-3 * np.linspace(0, 1, dialogue.samples.size), 16000)
+    assert not np.array_equal(bake(shot.shot, audio=dataclasses.replace(load_audio(quiet), path=shot.dialogue)).weights, reference)
+    assert np.array_equal(bake(shot.shot, audio=load_audio(quiet)).weights, reference)  # another file: the track's is read
+
+
 def test_foreign_folder_and_file_outputs_are_refused(tmp_path):
     foreign = tmp_path / "foreign"
     foreign.mkdir()

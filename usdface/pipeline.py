@@ -24,6 +24,7 @@ from .progress import stage
 from .textfile import existing_file
 
 if TYPE_CHECKING:
+    from .speech.audio import Audio
     from .track import PhonemeTrack
     from .usd.shot import ShotPaths
 
@@ -110,8 +111,11 @@ def face_asset(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
     return parsed
 
 
-def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audio: Path) -> Path:
-    """Author the shot in ``paths`` (see :func:`~usdface.usd.shot.prepare_folder`) from a phoneme track and its audio."""
+def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audio: Path, loaded: Audio | None = None) -> Path:
+    """Author the shot in ``paths`` (see :func:`~usdface.usd.shot.prepare_folder`) from a phoneme track and its audio.
+
+    ``loaded``: ``audio`` as already read, so the bake does not decode it again.
+    """
     from .expressions import generate_blinks, generate_brow_raises
     from .usd.bake import bake
     from .usd.shot import inspect_face_asset, write_shot_layers
@@ -142,7 +146,7 @@ def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audi
         write_shot_layers(paths, face, audio, track.duration, options.fps)
         for warning in track.warnings:
             log.warning("%s", warning)
-        bake(paths.shot, written=markers)
+        bake(paths.shot, written=markers, audio=loaded)
     return paths.shot
 
 
@@ -172,11 +176,13 @@ def sync(
 ) -> Path:
     """Time recorded dialogue (aligned to ``transcript`` if given) and author its shot."""
     from .speech import phonemes_for_audio
+    from .speech.audio import load_audio
     from .usd.shot import prepare_folder
 
     options = options or ShotOptions()
     audio = Path(audio)
     paths = prepare_folder(out_dir)
     with stage(f"timing {audio.name}" + (" against its transcript" if transcript else " by phone recognition")):
-        track = phonemes_for_audio(audio, transcript=transcript)
-    return build_shot(track, paths, options, audio)
+        loaded = load_audio(audio)
+        track = phonemes_for_audio(loaded, transcript=transcript)
+    return build_shot(track, paths, options, audio, loaded)

@@ -14,9 +14,10 @@ from __future__ import annotations
 import os
 
 from ..track import PhonemeTrack
-from .align import align
+from .align import align, align_audio
+from .audio import Audio, load_audio
 from .engines import Mark, SpeechEngine, Synthesis, engines, get_engine
-from .recognize import recognize
+from .recognize import recognize, recognize_audio
 
 __all__ = [
     "Mark",
@@ -49,8 +50,12 @@ def synthesize(
     return get_engine(engine).synthesize(text, out_wav, voice=voice, rate=rate, pitch=pitch, volume=volume).track
 
 
-def phonemes_for_audio(audio_path: str | os.PathLike[str], transcript: str | None = None) -> PhonemeTrack:
-    """Align ``audio_path`` with ``transcript`` when one is given, else recognise its phones."""
+def phonemes_for_audio(audio: str | os.PathLike[str] | Audio, transcript: str | None = None) -> PhonemeTrack:
+    """Align ``audio`` with ``transcript`` when one is given, else recognise its phones.
+
+    ``audio`` is a file, or one already read with :func:`~usdface.speech.audio.load_audio`.
+    """
+    loaded = audio if isinstance(audio, Audio) else load_audio(audio)
     if transcript is None:
-        return recognize(audio_path)
-    return align(audio_path, transcript)
+        return recognize_audio(loaded)
+    return align_audio(loaded, transcript)

@@ -16,6 +16,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pxr import Sdf, Usd, UsdSkel
@@ -32,6 +33,9 @@ from .layers import save_layer
 from .shot import ANIM_PRIM, FACE_PRIM, ShotPaths, frame_count, open_shot
 from .timesamples import write_float_array_samples
 from .track_prims import ComposedTrack, as_stored, read_track
+
+if TYPE_CHECKING:
+    from ..speech.audio import Audio
 
 log = logging.getLogger(__name__)
 
@@ -133,13 +137,19 @@ def expression_drive(expressions: Sequence[str], channels: Sequence[str]) -> np.
     return matrix
 
 
-def articulation_curve(composed: ComposedTrack, folder: Path, fps: float, frames: int) -> np.ndarray:
-    """Per-frame articulation: the global modifier, scaled by loudness when enabled."""
+def articulation_curve(composed: ComposedTrack, folder: Path, fps: float, frames: int, audio: Audio | None = None) -> np.ndarray:
+    """Per-frame articulation: the global modifier, scaled by loudness when enabled.
+
+    ``audio``: the track's audio file as already read (used only when it is that file).
+    """
     curve = np.full(frames, composed.info.modifier, dtype=np.float32)
     if composed.info.level_articulation and composed.info.audio:
         from ..speech.audio import load_audio, loudness_envelope
 
-        level = loudness_envelope(load_audio(folder / composed.info.audio), fps)[:frames]
+        path = folder / composed.info.audio
+        if audio is None or audio.path is None or Path(audio.path).resolve() != path.resolve():
+            audio = load_audio(path)
+        level = loudness_envelope(audio, fps)[:frames]
         level = np.pad(level, (0, frames - level.shape[0]), constant_values=0.0)
         curve *= ARTICULATION_FLOOR + (1.0 - ARTICULATION_FLOOR) * level.astype(np.float32)
     return curve
@@ -178,10 +188,10 @@ def write_anim_layer(path: str | os.PathLike[str], channels: Sequence[str], weig
     return save_layer(layer, path)
 
 
-def bake_stage(stage: Usd.Stage, paths: ShotPaths, composed: ComposedTrack | None = None) -> BakeResult:
+def bake_stage(stage: Usd.Stage, paths: ShotPaths, composed: ComposedTrack | None = None, audio: Audio | None = None) -> BakeResult:
     """The weights of a composed shot stage (unsaved edits included), checked, not yet written.
 
-    ``composed`` is the stage's track when the caller has already read it.
+    ``composed`` is the stage's track and ``audio`` its audio file, when the caller has already read them.
     """
     composed = composed or read_track(stage, generated_layer=str(paths.track.resolve()))
     fps = stage.GetTimeCodesPerSecond()
@@ -189,7 +199,7 @@ def bake_stage(stage: Usd.Stage, paths: ShotPaths, composed: ComposedTrack | Non
     channels = face_channels(stage)
     if not channels:
         raise VisemeSetError(f"the face in {paths.shot} has no blend shapes to drive")
-    weights = compute_weights(composed, channels, fps, frames, articulation_curve(composed, paths.folder, fps, frames))
+    weights = compute_weights(composed, channels, fps, frames, articulation_curve(composed, paths.folder, fps, frames, audio))
     if not np.isfinite(weights).all():
         raise EditError(f"the composed track of {paths.shot} bakes to weights that are not finite")
     return BakeResult(paths.anim, tuple(channels), frames, fps, weights)
@@ -200,11 +210,12 @@ def write_bake(result: BakeResult) -> Path:
     return write_anim_layer(result.anim, result.channels, result.weights, result.fps)
 
 
-def bake(shot: str | os.PathLike[str], written: Sequence[VisemeMarker] = ()) -> BakeResult:
+def bake(shot: str | os.PathLike[str], written: Sequence[VisemeMarker] = (), audio: Audio | None = None) -> BakeResult:
     """Re-bake ``anim.usdc`` of a shot from its composed track.
 
     ``written``: the markers just written to the shot's ``track.usda``; those
     no other layer has an opinion on are not read back from the stage.
+    ``audio``: the track's audio file as the caller already read it.
     """
     paths = ShotPaths.of(shot)
     stage = open_shot(paths.shot)
@@ -213,6 +224,6 @@ def bake(shot: str | os.PathLike[str], written: Sequence[VisemeMarker] = ()) -> 
     composed = read_track(stage, generated_layer=str(paths.track.resolve()), written=known)
     for orphan in composed.orphans:
         log.warning("orphaned edit %s in %s: its marker is no longer generated (kept)", orphan.path, ", ".join(orphan.layers))
-    result = bake_stage(stage, paths, composed)
+    result = bake_stage(stage, paths, composed, audio)
     write_bake(result)
     return result
