@@ -13,7 +13,7 @@ from pathlib import Path
 from pxr import Sdf, Tf, Usd
 
 from ..errors import OutputError, StageError
-from ..fileio import atomic_path
+from ..fileio import atomic_path, atomic_write_text
 
 
 def save_layer(layer: Sdf.Layer, path: str | os.PathLike[str] | None = None) -> Path:
@@ -24,12 +24,23 @@ def save_layer(layer: Sdf.Layer, path: str | os.PathLike[str] | None = None) -> 
     with atomic_path(target) as tmp:
         if not layer.Export(str(tmp)):
             raise OutputError(f"USD could not write {target}")
-    # Layers already open on this file (this one, or one held by another
-    # stage in this process) would otherwise keep serving the old content.
+    _reload_if_open(target)
+    return target
+
+
+def save_layer_text(text: str, path: str | os.PathLike[str]) -> Path:
+    """Write a ``.usda`` layer's text to ``path`` atomically, as :func:`save_layer` writes a layer."""
+    target = atomic_write_text(path, text)
+    _reload_if_open(target)
+    return target
+
+
+def _reload_if_open(target: Path) -> None:
+    # Layers already open on this file (the one just saved, or one held by
+    # another stage in this process) would otherwise keep serving the old content.
     opened = Sdf.Layer.Find(str(target.resolve()))
     if opened is not None:
         opened.Reload(force=True)
-    return target
 
 
 def open_stage(path: str | os.PathLike[str], load: Usd.Stage.InitialLoadSet = Usd.Stage.LoadAll) -> Usd.Stage:
