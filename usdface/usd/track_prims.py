@@ -2,10 +2,12 @@
 
 The generated track layer (``track.usda``) defines ``/Shot/VisemeTrack``
 (a ``UsdFaceVisemeTrack``) with one ``UsdFaceVisemeMarker`` child per
-marker and one ``UsdFaceExpressionKey`` per generated expression key. It is
-authored with the Sdf API (thousands of markers for a long line cost
-milliseconds). :func:`read_track` reads the *composed* result back, after a
-person's overrides, and reports edits whose marker no longer exists.
+marker and one ``UsdFaceExpressionKey`` per generated expression key. The
+track prim is authored with the Sdf API and its children are written as USDA
+text (:mod:`usdface.usd.usda_text`), since a long line has thousands of them;
+edits author markers with Sdf (:func:`write_marker`). :func:`read_track` reads
+the *composed* result back, after a person's overrides, and reports edits
+whose marker no longer exists.
 """
 
 from __future__ import annotations
