@@ -148,11 +148,12 @@ def inspect_face_asset(path: str | os.PathLike[str]) -> FaceAssetInfo:
         stat = path.stat()
     except OSError:
         return _inspect_face_asset(path)  # reports the missing file
-    return _inspect_unchanged_face_asset(path, stat.st_size, stat.st_mtime_ns)
+    return _inspect_unchanged_face_asset(path, path.resolve(), stat.st_size, stat.st_mtime_ns)
 
 
 @functools.lru_cache(maxsize=16)
-def _inspect_unchanged_face_asset(path: Path, size: int, mtime_ns: int) -> FaceAssetInfo:
+def _inspect_unchanged_face_asset(path: Path, resolved: Path, size: int, mtime_ns: int) -> FaceAssetInfo:
+    """``path`` as given (the answer names it) and the file it is now (a relative path follows the working folder)."""
     return _inspect_face_asset(path)
 
 
