@@ -32,6 +32,7 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from .. import phonemes
 from ..track import PhonemeSegment
@@ -116,26 +117,31 @@ def features(samples: np.ndarray, sample_rate: int = SAMPLE_RATE, start_s: float
     padded = np.zeros(count * hop + width)
     if hi > lo:
         padded[lo - origin: hi - origin] = samples[lo:hi]
-    index = np.arange(count)[:, None] * hop + np.arange(width)[None, :]
-    frames = padded[index] * np.hanning(width)[None, :]
+    frames = sliding_window_view(padded, width)[::hop][:count] * np.hanning(width)
     size = 1 << (width - 1).bit_length()
-    power = np.abs(np.fft.rfft(frames, size, axis=1)) ** 2 + 1e-12
+    spectrum = np.fft.rfft(frames, size, axis=1)
+    power = spectrum.real ** 2 + spectrum.imag ** 2 + 1e-12
+    # One product sums every band: the 16 bands, the total, the high and the low band.
+    sums = power @ _band_masks(size, sample_rate)
+    levels = 10.0 * np.log10(sums + 1e-10)
+    levels -= float(levels[:, _TOTAL].max()) if count else 0.0
+    return Features(bands=levels[:, :_TOTAL], energy=levels[:, _TOTAL], high=levels[:, _TOTAL + 1],
+                    low=levels[:, _TOTAL + 2], first_hop=first)
+
+
+_TOTAL = 16  # the column of the total level in _band_masks, after the 16 bands
+
+
+@cache
+def _band_masks(size: int, sample_rate: int) -> np.ndarray:
+    """(size // 2 + 1, 19) ones and zeros: which FFT bins make each band, the total, the high and the low band."""
     frequencies = np.fft.rfftfreq(size, 1.0 / sample_rate)
-    edges = np.geomspace(100.0, min(7600.0, sample_rate / 2 - 1), 17)
-    bands = np.stack([power[:, (frequencies >= a) & (frequencies < b)].sum(axis=1) for a, b in zip(edges, edges[1:])], axis=1)
-
-    def level(values: np.ndarray) -> np.ndarray:
-        return 10.0 * np.log10(values + 1e-10)
-
-    total = level(power.sum(axis=1))
-    reference = float(total.max()) if total.size else 0.0
-    return Features(
-        bands=level(bands) - reference,
-        energy=total - reference,
-        high=level(power[:, frequencies >= HIGH_HZ].sum(axis=1)) - reference,
-        low=level(power[:, (frequencies >= 60.0) & (frequencies < LOW_HZ)].sum(axis=1)) - reference,
-        first_hop=first,
-    )
+    edges = np.geomspace(100.0, min(7600.0, sample_rate / 2 - 1), _TOTAL + 1)
+    masks = [(frequencies >= a) & (frequencies < b) for a, b in zip(edges, edges[1:])]
+    masks += [np.ones(frequencies.size, bool), frequencies >= HIGH_HZ, (frequencies >= 60.0) & (frequencies < LOW_HZ)]
+    matrix = np.stack(masks, axis=1).astype(np.float64)
+    matrix.setflags(write=False)
+    return matrix
 
 
 def _window_means(values: np.ndarray, context: int) -> tuple[np.ndarray, np.ndarray]:
