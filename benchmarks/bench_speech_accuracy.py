@@ -18,7 +18,9 @@ only), and closed recall (frames at 100 fps where the truth's Madsen-4
 viseme is ``closed`` and ours is too, over the truth's closed frames), raw,
 with the previous calibration's procedure (linear start model on flite slt,
 awb, rms), refitted on the other voices, and refitted + refined; and how well
-boundary confidence flags the starts missed by 20 ms.
+boundary confidence flags the starts missed by 20 ms. The own-voice rows fit
+the same parameters on the reported voice's own lists 1, 3, 5, stops
+included: what this calibration reaches when it knows the voice it is measured on.
 Those takes (audio, truth, raw alignment) are cached under
 ``benchmarks/.cache/speech_accuracy/``.
 
@@ -519,9 +521,9 @@ def _matched(take: Take, names: list[str] | None = None) -> list[tuple[int, floa
     return found
 
 
-def _fitted_pairs(take: Take) -> list[tuple[int, float]]:
-    """The matched starts a fit may use (see STOP_TRUTH_ENGINES)."""
-    if take.engine in STOP_TRUTH_ENGINES:
+def _fitted_pairs(take: Take, stop_engines: tuple[str, ...] = STOP_TRUTH_ENGINES) -> list[tuple[int, float]]:
+    """The matched starts a fit may use: stop and affricate starts only from ``stop_engines`` (see STOP_TRUTH_ENGINES)."""
+    if take.engine in stop_engines:
         return _matched(take)
     return [(i, t) for i, t in _matched(take) if phonemes.phoneme_class(take.phones[i].phoneme).value not in STOP_CLASSES]
 
@@ -563,11 +565,11 @@ def _summary(takes: list[Take], segments: dict[int, list[PhonemeSegment]]) -> di
             "boundaries": float(error.size)}
 
 
-def fit_start_models(takes: list[Take]) -> dict[str, StartModel]:
+def fit_start_models(takes: list[Take], stop_engines: tuple[str, ...] = STOP_TRUTH_ENGINES) -> dict[str, StartModel]:
     """Per class, the least-squares linear start model (refitted without the boundaries it misses by 50 ms)."""
     samples: dict[str, list[tuple[tuple, float]]] = defaultdict(list)
     for take in takes:
-        for index, true_start in _fitted_pairs(take):
+        for index, true_start in _fitted_pairs(take, stop_engines):
             phone = take.phones[index]
             samples[phonemes.phoneme_class(phone.phoneme).value].append(
                 (StartModel.features(take.phones[index - 1], phone), phone.start * sphinx.FRAME_S - true_start))
@@ -589,12 +591,13 @@ class _Boundaries:
     curves: list[dict[tuple[str, float], np.ndarray]]
 
 
-def _boundary_table(takes: list[Take], start_models: dict, features: dict[int, refine.Features]) -> dict[str, _Boundaries]:
+def _boundary_table(takes: list[Take], start_models: dict, features: dict[int, refine.Features],
+                    stop_engines: tuple[str, ...] = STOP_TRUTH_ENGINES) -> dict[str, _Boundaries]:
     radius = int(round(refine.MAX_SHIFT_S / refine.HOP_S))
     table: dict[str, _Boundaries] = {}
     for take in takes:
         segments = _segments(take, start_models)
-        truth = dict(_fitted_pairs(take))
+        truth = dict(_fitted_pairs(take, stop_engines))
         feats = features[id(take)]
         curves = {(d, c): refine.detector_curve(feats, d, c) for d in refine.DETECTORS[1:] for c in REFINE_CONTEXTS_S}
         for index in refine.boundaries(segments):
@@ -630,7 +633,8 @@ def _targets(curve: np.ndarray, candidates: np.ndarray, valid: np.ndarray, start
     return np.where(found, candidates[np.arange(pick.size), pick], start)
 
 
-def fit_refinement(takes: list[Take], start_models: dict, features: dict[int, refine.Features]) -> dict[str, refine.BoundaryModel]:
+def fit_refinement(takes: list[Take], start_models: dict, features: dict[int, refine.Features],
+                   stop_engines: tuple[str, ...] = STOP_TRUTH_ENGINES) -> dict[str, refine.BoundaryModel]:
     """Per boundary key, the detector, context, search radius and penalty (then the median offset) that best place starts.
 
     The score is the gain in starts within 20 ms (plus 0.3 per start within
@@ -641,7 +645,7 @@ def fit_refinement(takes: list[Take], start_models: dict, features: dict[int, re
     reliability: the share of the training starts it places within 20 ms.
     """
     models: dict[str, refine.BoundaryModel] = {}
-    for key, rows in _boundary_table(takes, start_models, features).items():
+    for key, rows in _boundary_table(takes, start_models, features, stop_engines).items():
         if ">" in key and len(rows.start) < REFINE_MIN_PAIR:
             continue
         start, low, high, truth = (np.array(v) for v in (rows.start, rows.low, rows.high, rows.truth))
@@ -740,6 +744,31 @@ def pipeline_rows(takes: list[Take]) -> list[Row]:
     return rows
 
 
+def own_voice_rows(takes: list[Take], features: dict[int, refine.Features]) -> list[Row]:
+    """Each voice's lists 2, 4 with the start correction and refinement fitted on its own lists 1, 3, 5.
+
+    Every start of the voice is fitted, stops included, against its own
+    engine's convention. No user has such a fit (it needs the voice's true
+    phone times), so it bounds what these corrections can do on a voice they
+    have not seen; what it still misses within 20 ms is the aligner's spread.
+    """
+    rows, engines = [], tuple(sorted({t.engine for t in takes}))
+    for speaker in dict.fromkeys(t.speaker for t in takes):
+        fit = [t for t in takes if t.speaker == speaker and t.train]
+        test = [t for t in takes if t.speaker == speaker and not t.train]
+        start_models = fit_start_models(fit, engines)
+        refine_models = fit_refinement(fit, start_models, features, engines)
+        summary = _summary(test, {id(t): _refined(t, start_models, refine_models) for t in test})
+        rows.append(Row("speech_accuracy", f"own-voice fit {speaker} ({len(test)} sentences)",
+                        metrics={k: v for k, v in summary.items() if k != "boundaries"},
+                        note="start correction and refinement fitted on this voice's lists 1, 3, 5 (stops included): "
+                             "what the calibration reaches knowing the voice"))
+    means = {k: float(np.mean([r.metrics[k] for r in rows])) for k in rows[0].metrics} if rows else {}
+    rows.append(Row("speech_accuracy", f"own-voice fit, mean of {len(rows)}", metrics=means,
+                    note="mean over the own-voice fit rows; goal for held-out voices >= 90 / 97 % within 20 / 50 ms"))
+    return rows
+
+
 def leave_one_voice_out(quick: bool) -> tuple[list[Row], dict[str, StartModel], dict[str, refine.BoundaryModel]]:
     """The per held-out voice rows, and the start and refinement models fitted on every voice."""
     takes, failed = _takes(quick)
@@ -779,6 +808,7 @@ def leave_one_voice_out(quick: bool) -> tuple[list[Row], dict[str, StartModel], 
     means = {k: float(np.mean([r.metrics[k] for r in rows])) for k in rows[0].metrics if k != "boundaries"}
     rows.append(Row("speech_accuracy", f"held-out voices, mean of {len(rows)}", metrics={**means, "unaligned_takes": float(failed)},
                     note="mean over the held-out voice rows"))
+    rows += own_voice_rows(takes, features)
     rows += pipeline_rows(takes)
     return rows, start_models, refine_models
 
