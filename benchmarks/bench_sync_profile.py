@@ -14,7 +14,9 @@ fresh processes per clip run the ``usdface`` command line's entry point:
   indicative; ``profiled_s`` is that run's wall.
 
 ``wall_s`` is the whole ``usdface sync`` process without a profiler (the
-median of 3, all cores).
+median of 3, all cores). The start-up floor row times processes that only
+start the interpreter and import numpy, USD and pocketsphinx, which any
+``usdface sync`` must.
 """
 
 from __future__ import annotations
@@ -57,8 +59,30 @@ sys.exit(status)
 """
 
 
+# Processes that only start the interpreter and import what any `usdface sync` must: the floor under its wall time.
+FLOORS = {
+    "python_s": "pass",
+    "numpy_s": "import numpy",
+    "numpy_usd_s": "import numpy, pxr.Usd",
+    "numpy_usd_pocketsphinx_s": "import numpy, pxr.Usd, pocketsphinx",
+}
+FLOOR_RUNS = 7
+
+
+def floor_row() -> Row:
+    """Median wall seconds of each FLOORS process, taking turns, and the most x real time it leaves a 5 s clip."""
+    runs: dict[str, list] = {name: [] for name in FLOORS}
+    for _ in range(FLOOR_RUNS):
+        for name, code in FLOORS.items():
+            runs[name].append(run_child([sys.executable, "-c", code]))
+    metrics = {name: median_run(done).wall_s for name, done in runs.items()}
+    return Row("sync_profile", f"start-up floor: interpreter and imports only, median of {FLOOR_RUNS}", metrics,
+               {"5 s / numpy_usd_s": 5.0 / metrics["numpy_usd_s"]},
+               "the most x real time a process that imports numpy and USD can reach on a 5 s clip; goal 25x")
+
+
 def run(quick: bool) -> list[Row]:
-    rows = []
+    rows = [floor_row()]
     for name, seconds in (("5 s", 5.0),) if quick else (("5 s", 5.0), ("60 s", 60.0)):
         clip = make_clip(seconds)
         with tempfile.TemporaryDirectory() as tmp:
