@@ -51,6 +51,7 @@ MARGIN_S = 0.25
 MIN_PHONE_S = 0.005
 HIGH_HZ = 3500.0
 LOW_HZ = 400.0
+_TOTAL = 16  # 16 log bands; in _band_masks the total, high and low band follow them
 DETECTORS = ("none", "spectrum", "energy_rise", "energy_drop", "high_rise", "high_drop", "low_rise", "low_drop")
 
 
@@ -127,9 +128,6 @@ def features(samples: np.ndarray, sample_rate: int = SAMPLE_RATE, start_s: float
     levels -= float(levels[:, _TOTAL].max()) if count else 0.0
     return Features(bands=levels[:, :_TOTAL], energy=levels[:, _TOTAL], high=levels[:, _TOTAL + 1],
                     low=levels[:, _TOTAL + 2], first_hop=first)
-
-
-_TOTAL = 16  # the column of the total level in _band_masks, after the 16 bands
 
 
 @cache
