@@ -9,8 +9,23 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 import usdface  # noqa: F401  (registers the schema before any test touches USD)
+
+# In CI (the CI environment variable set, as .ci/run does) hypothesis draws the
+# same examples on every run and keeps no example database, so a run there
+# passes or fails the same way every time; local runs keep exploring new
+# examples. Every failure found either way becomes an @example. Nothing in CI
+# depends on timing (no deadline, no too-slow health check). Both profiles
+# derive from hypothesis's own defaults, whatever hypothesis guessed of CI.
+_DEFAULTS = settings.get_profile("default")
+settings.register_profile(
+    "ci", _DEFAULTS, derandomize=True, database=None, deadline=None,
+    suppress_health_check=[HealthCheck.too_slow], print_blob=True,
+)
+settings.register_profile("explore", _DEFAULTS, print_blob=True)
+settings.load_profile("ci" if os.environ.get("CI", "").lower() not in ("", "0", "false") else "explore")
 
 REPO = Path(__file__).resolve().parent.parent
 SHARED = REPO.parent / "shared"

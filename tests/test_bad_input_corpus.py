@@ -175,6 +175,8 @@ def _cases() -> list[Case]:
     }
     for label, argv in edits.items():
         cases.append(Case(f"edit-{label}", ("edit", *argv), shot="intact"))
+    for name in _IMPORT_FILES:
+        cases.append(Case(f"import-{name}", ("import", f"{{work}}/{name}", "-o", "{work}/imported"), success_allowed=False))
     return cases
 
 
@@ -182,6 +184,17 @@ _AUDIO_FILES = ("empty.wav", "random.wav", "text.wav", "one_hz.wav", "huge_rate.
                 "silence_8bit.wav", "stereo_44k.wav", "tiny.wav", "missing.wav")
 _DAMAGES = ("intact", "shot-empty", "shot-text", "shot-bytes", "shot-plain-usd", "edits-bytes", "edits-missing",
             "start-word", "viseme-int", "fps-zero", "duration-nan", "intensity-word", "key-weight-word", "track-missing", "anim-missing", "face-missing", "orphan")
+
+
+_IMPORT_FILES = ("azure_list.TextGrid", "json_number.TextGrid", "deep_json.TextGrid", "endless.TextGrid")
+
+
+def _write_import_files(work: Path) -> None:
+    """Files of another shape behind an interchange format's extension."""
+    (work / "azure_list.TextGrid").write_text('[{"Offset": 500000, "VisemeId": 21}, {"Offset": 1800000, "VisemeId": 0}]')
+    (work / "json_number.TextGrid").write_text("5")
+    (work / "deep_json.TextGrid").write_text("[" * 200_000)
+    (work / "endless.TextGrid").write_text('{"start": 0, "end": 1e400, "tiers": {"phones": {"type": "IntervalTier", "entries": [[0, 1, "AA"]]}}}')
 
 
 def _write_audio(work: Path) -> None:
@@ -257,6 +270,7 @@ def inputs(tmp_path_factory, template) -> Path:
     work = tmp_path_factory.mktemp("inputs")
     _write_audio(work)
     _write_transcripts(work)
+    _write_import_files(work)
     shutil.copy(template / "dialogue.wav", work / "speech.wav")
     (work / "notes.txt").write_text("not a face\n")
     (work / "foreign").mkdir()

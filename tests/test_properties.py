@@ -9,13 +9,16 @@
 
 from __future__ import annotations
 
+import os
 import re
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from usdface.errors import EditError, InputLimitError, TextError, UsdFaceError
@@ -180,8 +183,14 @@ def _mutations():
     )
 
 
+TEXTGRID = next(adapter for adapter in READERS if adapter.name == "textgrid")
+
+
 @settings(max_examples=250, deadline=None)
 @given(st.sampled_from(READERS), _mutations())
+@example(TEXTGRID, (FIXTURES / "azure.json").read_bytes())  # praatio raised AttributeError on a JSON list
+@example(TEXTGRID, b'{"xmin": 0, "xmax": 1, "tiers": [{"class": "IntervalTier", "name": 5, "xmin": 0, "xmax": 1, "entries": []}]}')
+@example(TEXTGRID, b"[" * 100_000)  # too deep for json's recursion
 def test_interchange_readers_read_or_refuse_any_bytes(adapter, data):
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / f"input{adapter.suffixes[0]}"
@@ -190,3 +199,15 @@ def test_interchange_readers_read_or_refuse_any_bytes(adapter, data):
             adapter.read(path)
         except UsdFaceError as exc:
             assert str(exc)
+
+
+@pytest.mark.parametrize(("ci", "derandomized"), [("true", True), ("", False)])
+def test_hypothesis_draws_the_same_examples_on_every_ci_run(ci, derandomized):
+    code = "import tests.conftest; from hypothesis import settings; print(settings.default.derandomize, settings.default.database)"
+    result = subprocess.run(
+        [sys.executable, "-c", code], env={**os.environ, "CI": ci}, cwd=Path(__file__).parent.parent,
+        capture_output=True, text=True, check=True, timeout=120,
+    )
+    drawn_the_same, database = result.stdout.split(maxsplit=1)
+    assert drawn_the_same == str(derandomized)
+    assert (database.strip() == "None") == derandomized

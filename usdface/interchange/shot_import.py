@@ -12,6 +12,7 @@ loudness-driven articulation is off).
 from __future__ import annotations
 
 import logging
+import math
 import os
 import wave
 from dataclasses import replace
@@ -19,10 +20,11 @@ from pathlib import Path
 
 import soundfile
 
-from ..errors import AudioError
+from ..errors import AudioError, InputLimitError
 from ..expressions import generate_blinks, generate_brow_raises
 from ..fileio import atomic_path
 from ..pipeline import ShotOptions, build_shot, face_asset
+from ..speech.audio import MAX_DURATION_S
 from ..track import fill_silence
 from ..usd.bake import bake
 from ..usd.shot import SUPPORTED_FPS, inspect_face_asset, prepare_folder, write_shot_layers
@@ -68,6 +70,8 @@ def shot_from_import(
     if sound is not None and not sound.is_file():
         raise AudioError(f"audio file {sound} does not exist")
     duration = max(imported.duration, _audio_length(sound) if sound else 0.0)
+    if not math.isfinite(duration) or duration > MAX_DURATION_S:
+        raise InputLimitError(f"the imported track lasts {duration:g} s; lines are limited to {MAX_DURATION_S:g} s (3 hours)")
     if sound is None:
         sound = _silence(paths.dialogue, duration)
         options = replace(options, level_articulation=False)

@@ -9,10 +9,13 @@ names contain "word" and "phone" (case-insensitive), ARPAbet phone labels
 with or without stress digits, and ``""``, ``sil``, ``sp``, ``spn`` and
 ``<eps>`` as silence; it gives a :class:`~usdface.track.PhonemeTrack`
 (``source="manual"``), which becomes visemes the way aligned speech does.
+It reads Praat's long and short text formats and praatio's JSON layouts;
+other JSON (another tool's events) is refused as not a TextGrid.
 """
 
 from __future__ import annotations
 
+import json
 import tempfile
 from pathlib import Path
 
@@ -72,12 +75,44 @@ def _tier(grid: praat.Textgrid, kind: str, path: Path) -> praat.IntervalTier | N
     return None
 
 
-def read_textgrid(path: Path) -> ImportedTrack:
-    """The phonemes (with words) of a TextGrid's phones and words tiers."""
+_NOT_JSON = object()
+_JSON_KINDS = {dict: "an object", list: "a list", str: "a string", int: "a number", float: "a number", bool: "a boolean"}
+
+
+def _json_document(path: Path) -> object:
+    """The file's content when it is JSON (of any shape), else ``_NOT_JSON``."""
+    try:
+        return json.loads(path.read_bytes())
+    except (ValueError, RecursionError):
+        return _NOT_JSON
+    except OSError as exc:
+        raise InputFileError(f"cannot read {path}: {exc.strerror}") from None
+
+
+def _open_textgrid(path: Path) -> praat.Textgrid:
+    """Praat's long or short text format, or praatio's JSON layouts; anything else is refused."""
+    document = _json_document(path)
+    if document is not _NOT_JSON and not (isinstance(document, dict) and "tiers" in document):
+        kind = _JSON_KINDS.get(type(document), "null")
+        raise InputFileError(f"{path} holds JSON ({kind}) that is not a TextGrid; name the format with --format")
     try:
         grid = praat.openTextgrid(str(path), includeEmptyIntervals=False, reportingMode="silence")
-    except (PraatioException, ValueError, IndexError, UnicodeDecodeError) as exc:
+    except (PraatioException, ValueError, IndexError, UnicodeDecodeError, RecursionError) as exc:
         raise InputFileError(f"{path} is not a readable TextGrid: {exc}") from None
+    except (KeyError, TypeError, AttributeError) as exc:
+        if document is _NOT_JSON:
+            raise
+        # praatio walks a JSON document as its own layout without checking it.
+        raise InputFileError(f"{path} holds JSON that is not laid out as a TextGrid ({type(exc).__name__}: {exc})") from None
+    names = [name for name in grid.tierNames if not isinstance(name, str)]
+    if names:
+        raise InputFileError(f"{path}: tier name {names[0]!r} is not text")
+    return grid
+
+
+def read_textgrid(path: Path) -> ImportedTrack:
+    """The phonemes (with words) of a TextGrid's phones and words tiers."""
+    grid = _open_textgrid(path)
     phones = _tier(grid, PHONES, path)
     if phones is None:
         raise InputFileError(f"{path} has no phones tier (tiers: {', '.join(grid.tierNames) or 'none'})")
