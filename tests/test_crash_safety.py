@@ -77,10 +77,10 @@ def _assert_intact(folder: Path, expected: dict[str, tuple[str, float]]) -> None
 
 
 def _kill_at_random(argv: list[str], rng: random.Random, longest: float) -> int:
-    process = subprocess.Popen([*usdface_command(), *argv], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    time.sleep(rng.uniform(0.05, longest))
-    process.send_signal(signal.SIGKILL)
-    return process.wait(timeout=30)
+    with subprocess.Popen([*usdface_command(), *argv], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) as process:
+        time.sleep(rng.uniform(0.05, longest))
+        process.send_signal(signal.SIGKILL)
+        return process.wait(timeout=30)
 
 
 def _writer_commands(folder: Path, extra: Path) -> dict[str, tuple[list[str], float]]:
@@ -161,14 +161,14 @@ def test_kill_minus_nine_during_studio_edits_keeps_every_acknowledged_edit(edite
     target = _speech_markers(edited)[2]
     rng = random.Random(f"{SEED}-studio")
     for _ in range(KILLS_PER_WRITER):
-        process = subprocess.Popen([*usdface_command(), "studio", str(folder), "--no-browser"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-        try:
-            editor = _StudioEditor(studio_url(process), target)
-            editor.start()
-            time.sleep(rng.uniform(0.05, 0.8))
-        finally:
-            process.send_signal(signal.SIGKILL)
-            process.wait(timeout=30)
+        with subprocess.Popen([*usdface_command(), "studio", str(folder), "--no-browser"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True) as process:
+            try:
+                editor = _StudioEditor(studio_url(process), target)
+                editor.start()
+                time.sleep(rng.uniform(0.05, 0.8))
+            finally:
+                process.send_signal(signal.SIGKILL)
+                process.wait(timeout=30)
         editor.join(timeout=30)
         _assert_intact(folder, expected)
         landed = _composed(folder)[target][0]
@@ -181,11 +181,16 @@ def test_kill_minus_nine_during_studio_edits_keeps_every_acknowledged_edit(edite
 @pytest.mark.slow
 def test_ctrl_c_leaves_no_partial_or_temporary_files(tmp_path):
     folder = tmp_path / "shot"
-    text = "The map was on the table by the window, and nobody had folded it. " * 900  # ~60,000 characters: still speaking at 2.5 s
-    process = subprocess.Popen([*usdface_command(), "speak", text, "-o", str(folder)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.5)
-    process.send_signal(signal.SIGINT)
-    _, err = process.communicate(timeout=60)
+    text = "The map was on the table by the window, and nobody had folded it. " * 900  # ~60,000 characters
+    with subprocess.Popen([*usdface_command(), "speak", text, "-o", str(folder)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as process:
+        # The shot folder appears once speak has started its work, before the
+        # synthesis of the whole text, the face, the layers and the bake.
+        deadline = time.monotonic() + 120
+        while not folder.is_dir() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert folder.is_dir() and process.poll() is None, "speak ended or never started its work"
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=60)
     assert process.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     assert _temporaries(folder) == [] if folder.is_dir() else True
@@ -201,10 +206,14 @@ def test_two_command_line_edits_at_once_both_land(edited, tmp_path):
     for trial in range(20):
         visemes = ("AA", "O") if trial % 2 else ("O", "AA")
         processes = [
-            subprocess.Popen([*usdface_command(), "edit", "replace", str(folder), marker, viseme], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            subprocess.Popen([*usdface_command(), "edit", "replace", str(folder), marker, viseme], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
             for marker, viseme in zip((first, second), visemes)
         ]
-        results = [(p.wait(timeout=120), p.stderr.read()) for p in processes]
+        results = []
+        for process in processes:
+            with process:
+                _, err = process.communicate(timeout=120)
+            results.append((process.returncode, err))
         composed = _composed(folder)
         for (status, err), marker, viseme in zip(results, (first, second), visemes):
             if status == 0:

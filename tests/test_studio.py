@@ -199,13 +199,13 @@ def test_the_face_is_sent_as_glb_with_morph_targets(client):
 
 
 def test_the_command_prints_a_working_url(shot):
-    process = subprocess.Popen([*usdface_command(), "studio", str(shot), "--no-browser"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        url = studio_url(process)
-        assert "<canvas" in httpx.get(url).text
-    finally:
-        process.terminate()
-        process.wait(timeout=30)
+    with subprocess.Popen([*usdface_command(), "studio", str(shot), "--no-browser"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True) as process:
+        try:
+            url = studio_url(process)
+            assert "<canvas" in httpx.get(url).text
+        finally:
+            process.terminate()
+            process.wait(timeout=30)
 
 
 def test_another_host_than_loopback_is_warned_about(shot, caplog):
