@@ -175,6 +175,9 @@ def _cases() -> list[Case]:
     }
     for label, argv in edits.items():
         cases.append(Case(f"edit-{label}", ("edit", *argv), shot="intact"))
+    for state in ("dropped", "deleted"):
+        argv = ("edit", "retime", "{shot}", "w001_p01", "--start", "0.62", "--trim")
+        cases.append(Case(f"edit-retime-trim-{state}-marker", argv, shot=f"marker-{state}", success_allowed=False))
     for name in _IMPORT_FILES:
         cases.append(Case(f"import-{name}", ("import", f"{{work}}/{name}", "-o", "{work}/imported"), success_allowed=False))
     return cases
@@ -253,6 +256,8 @@ def _damage(folder: Path, how: str) -> None:
         "anim-missing": (folder / "anim.usdc").unlink,
         "face-missing": (folder / "face.usdc").unlink,
         "orphan": lambda: edits.write_text(_track_override("double start = 0.1", marker="w999_p09")),
+        "marker-dropped": lambda: edits.write_text(_track_override('token reduction = "dropped"', marker="w001_p01")),
+        "marker-deleted": lambda: edits.write_text(_track_override("", marker="w001_p01").replace('over "w001_p01"', 'over "w001_p01" (active = false)')),
     }
     if how != "intact":
         damages[how]()

@@ -120,6 +120,17 @@ def test_refused_edits_leave_edits_usda_byte_identical(shot, client):
     assert track_json(shot)[marker["name"]]["start"] == pytest.approx(marker["start"])
 
 
+def test_dragging_a_dropped_marker_with_trim_is_refused_not_an_internal_error(shot, client):
+    state = client.get("api/state").json()
+    dropped = next(m for m in state["markers"] if m["reduction"] == "dropped")
+    before = (shot / "edits.usda").read_bytes()
+    action = {"type": "retime", "marker": dropped["name"], "start": round(dropped["start"] + 0.01, 3), "trim": True}
+    reply = client.post("api/edit", json={"version": state["version"], "action": action})
+    assert reply.status_code == 400, reply.text
+    assert "dropped by the reduction pass" in reply.json()["error"]
+    assert (shot / "edits.usda").read_bytes() == before
+
+
 def test_undo_and_redo_restore_the_exact_bytes(shot, client):
     state = client.get("api/state").json()
     marker = movable(state)

@@ -132,9 +132,12 @@ class ShotEditor:
 
         With ``trim`` the neighbours it would overlap are shortened to make
         room (their overrides go into the edits layer too); without it an
-        overlap is reported by :meth:`save`.
+        overlap is reported by :meth:`save`. A deleted or dropped marker is not
+        shown, so it takes no room: trimming for it is refused.
         """
         prim = self._marker_prim(name)
+        if trim:
+            self._check_shown(name)
         if start is not None:
             prim.GetAttribute("start").Set(self._check_time("start", start))
         if duration is not None:
@@ -144,9 +147,18 @@ class ShotEditor:
         if trim:
             self._trim_neighbours(name)
 
+    def _check_shown(self, name: str) -> None:
+        composed = next(c for c in self.track().markers if c.marker.name == name)
+        if not composed.active or composed.marker.reduction == "dropped":
+            state = "deleted" if not composed.active else "dropped by the reduction pass"
+            raise EditError(f"{name} is {state}, so it takes no room on the track: restore it first to trim its neighbours, "
+                            "or retime it without trimming")
+
     def _trim_neighbours(self, name: str) -> None:
         baked = [m for m in self.track().active_markers() if m.reduction != "dropped" and m.duration > 0]
-        moved = next(m for m in baked if m.name == name)
+        moved = next((m for m in baked if m.name == name), None)
+        if moved is None:  # a marker held for no time overlaps nothing
+            return
         end = moved.start + moved.duration
         for other in baked:
             if other.name == name:
