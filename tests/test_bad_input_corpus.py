@@ -178,6 +178,11 @@ def _cases() -> list[Case]:
     for state in ("dropped", "deleted"):
         argv = ("edit", "retime", "{shot}", "w001_p01", "--start", "0.62", "--trim")
         cases.append(Case(f"edit-retime-trim-{state}-marker", argv, shot=f"marker-{state}", success_allowed=False))
+    face_builtin_options = {
+        "out-existing-folder": ("-o", "{work}/foreign"),
+    }
+    for label, option in face_builtin_options.items():
+        cases.append(Case(f"face-builtin-{label}", ("face", "builtin", *option), success_allowed=False))
     for name in _IMPORT_FILES:
         cases.append(Case(f"import-{name}", ("import", f"{{work}}/{name}", "-o", "{work}/imported"), success_allowed=False))
     return cases

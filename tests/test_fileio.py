@@ -50,3 +50,22 @@ def test_creates_missing_parent_folders(tmp_path):
     target = tmp_path / "a" / "b" / "c.txt"
     atomic_write_text(target, "deep")
     assert target.read_text() == "deep"
+
+
+def test_a_folder_where_the_file_goes_is_a_clear_error_and_left_alone(tmp_path):
+    folder = tmp_path / "face.usdc"
+    folder.mkdir()
+    (folder / "keep.txt").write_text("a person's file")
+    with pytest.raises(OutputError, match="is a folder"):
+        atomic_write_text(folder, "x")
+    assert [p.name for p in folder.iterdir()] == ["keep.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["face.usdc"]
+
+
+def test_a_folder_made_while_the_file_is_written_is_a_clear_error(tmp_path):
+    target = tmp_path / "frame.exr"
+    with pytest.raises(OutputError, match="is a folder"):
+        with atomic_path(target) as tmp:
+            tmp.write_bytes(b"x")
+            target.mkdir()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["frame.exr"] and target.is_dir()

@@ -54,19 +54,34 @@ def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
     'hi'
     """
     target = Path(target)
+    _refuse_folder(target)
     tmp = _temporary_sibling(target)
     try:
         yield tmp
+        _move_into_place(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
+
+
+def _refuse_folder(target: Path) -> None:
+    if target.is_dir():
+        raise OutputError(f"{target} is a folder; give the name of a file to write")
+
+
+def _move_into_place(tmp: Path, target: Path) -> None:
+    """Rename the finished temporary file onto ``target``, keeping the permissions of a file it replaces."""
+    try:
         if target.exists():
             # Keep the permissions a person gave the file being replaced.
             os.chmod(tmp, target.stat().st_mode & 0o7777)
         else:
             os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
+    except OSError as exc:
+        _refuse_folder(target)  # a folder made there meanwhile
+        raise OutputError(f"cannot write {target}: {exc.strerror}") from exc
 
 
 @contextlib.contextmanager
