@@ -157,7 +157,7 @@ def render_frame_task(job: RenderJob, frame: int) -> str:
 def _run_distributed(
     job: RenderJob, frames: Sequence[int], scheduler: str, retries: int, advance: Callable[[FrameResult], None]
 ) -> list[FrameResult]:
-    client = dask_client(scheduler, RenderError)
+    client = dask_client(scheduler)
     from distributed import as_completed
 
     token = uuid.uuid4().hex[:8]

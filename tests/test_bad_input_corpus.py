@@ -12,8 +12,10 @@ cases also runs through the installed console script.
 from __future__ import annotations
 
 import shutil
+import socket
 import struct
 import subprocess
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,7 +38,7 @@ PARAGRAPH = ("The map was on the table by the window, and nobody had folded it. 
 
 @dataclass(frozen=True)
 class Case:
-    """One command line; ``{shot}``, ``{work}`` and file names in ``argv`` are filled in per case."""
+    """One command line; ``{shot}``, ``{work}``, ``{refused_port}`` and file names in ``argv`` are filled in per case."""
 
     name: str
     argv: tuple[str, ...]
@@ -139,6 +141,16 @@ def _cases() -> list[Case]:
         "edit-retime": ("edit", "retime", "{shot}", "w001_p00", "--start", "0.5"),
         "render": ("render", "{shot}", "-o", "{work}/render", "--res", "8x8", "--spp", "1", "--frames", "0", "--no-denoise"),
     }
+    render = shot_commands["render"]
+    schedulers = {
+        "refused": "tcp://127.0.0.1:{refused_port}",
+        "no-port": "tcp://localhost",
+        "port-huge": "tcp://127.0.0.1:99999",
+        "in-process": "inproc://nothing",
+        "unknown-scheme": "foo://x:1",
+    }
+    for label, address in schedulers.items():
+        cases.append(Case(f"render-scheduler-{label}", (*render, "--scheduler", address), shot="intact", success_allowed=False))
     for damage in _DAMAGES:
         for label, command in shot_commands.items():
             cases.append(Case(f"{label}-{damage}", command, shot=damage))
@@ -288,7 +300,15 @@ def inputs(tmp_path_factory, template) -> Path:
     return work
 
 
-def _prepare(case: Case, template: Path, inputs: Path, tmp_path: Path) -> tuple[list[str], Path | None]:
+@pytest.fixture(scope="module")
+def refused_port() -> Iterator[int]:
+    """A loopback port bound here and never listened on: connections to it are refused."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        yield sock.getsockname()[1]
+
+
+def _prepare(case: Case, template: Path, inputs: Path, tmp_path: Path, refused_port: int) -> tuple[list[str], Path | None]:
     work = tmp_path / "work"
     shutil.copytree(inputs, work)
     shot = None
@@ -296,7 +316,7 @@ def _prepare(case: Case, template: Path, inputs: Path, tmp_path: Path) -> tuple[
         shot = work / "case_shot"
         shutil.copytree(template, shot)
         _damage(shot, case.shot)
-    argv = [arg.replace("{work}", str(work)).replace("{shot}", str(shot)) for arg in case.argv]
+    argv = [arg.replace("{work}", str(work)).replace("{shot}", str(shot)).replace("{refused_port}", str(refused_port)) for arg in case.argv]
     return argv, shot
 
 
@@ -309,8 +329,8 @@ def test_the_corpus_is_large_enough():
 
 @pytest.mark.timeout(CASE_TIME_LIMIT_S)
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
-def test_bad_input_gives_a_clear_error_or_success(case, template, inputs, tmp_path, capsys):
-    argv, shot = _prepare(case, template, inputs, tmp_path)
+def test_bad_input_gives_a_clear_error_or_success(case, template, inputs, tmp_path, refused_port, capsys):
+    argv, shot = _prepare(case, template, inputs, tmp_path, refused_port)
     edits = shot / "edits.usda" if shot is not None else None
     before = edits.read_bytes() if edits is not None and edits.is_file() else None
     status = run(argv)
@@ -334,8 +354,8 @@ SUBPROCESS_SAMPLE = ("speak-option-face-builtin-abc", "phonemes-espeak-ng-nines_
 
 
 @pytest.mark.parametrize("name", SUBPROCESS_SAMPLE)
-def test_the_console_script_ends_the_same_way(name, template, inputs, tmp_path):
+def test_the_console_script_ends_the_same_way(name, template, inputs, tmp_path, refused_port):
     case = next(c for c in CASES if c.name == name)
-    argv, _ = _prepare(case, template, inputs, tmp_path)
+    argv, _ = _prepare(case, template, inputs, tmp_path, refused_port)
     result = subprocess.run([*usdface_command(), *argv], capture_output=True, text=True, timeout=CASE_TIME_LIMIT_S)
     assert result.returncode in ERROR_STATUSES | {0} and "Traceback" not in result.stderr, result.stderr

@@ -315,7 +315,7 @@ def _run_local(rows: Sequence[BatchRow], face: str | None, workers: int, schedul
 
 
 def _run_distributed(rows: Sequence[BatchRow], face: str | None, workers: int, scheduler: str | None) -> Iterator[RowResult]:
-    client = dask_client(scheduler, BatchError)
+    client = dask_client(scheduler)
     from distributed import as_completed as completed
 
     token = uuid.uuid4().hex[:8]

@@ -12,7 +12,7 @@ code  meaning
 64    an option value is invalid (found past parsing: render settings, ...)
 65    bad input data: text, USD, an edit, a viseme, a face, over a limit
 66    an input file (audio, transcript, asset) is missing, unreadable or corrupt
-69    a library, engine or schema usdface needs is unavailable
+69    a library, engine, schema or service (a Dask scheduler) usdface needs is unavailable
 70    an internal error (a bug: the message names a log file)
 73    an output cannot be written
 75    a temporary conflict: another edit got there first; try again
@@ -31,6 +31,12 @@ class UsdFaceError(Exception):
 
 class ConfigurationError(UsdFaceError):
     """The environment is missing something usdface needs (a library, a package)."""
+
+    exit_code = 69
+
+
+class ServiceUnavailableError(UsdFaceError):
+    """A service usdface was pointed at (a Dask scheduler) does not answer."""
 
     exit_code = 69
 
