@@ -272,6 +272,7 @@ class _LocalTarget:
     indices: np.ndarray  # local point indices
     offsets: np.ndarray  # dense over the mesh (n, 3)
     inbetweens: tuple[tuple[float, np.ndarray], ...]  # (weight, dense offsets)
+    normal_offsets: np.ndarray | None = None  # dense (n, 3): the source's own, at weight 1
 
 
 def _local_target(target: FaceTarget, piece: _MeshPiece, owner: np.ndarray, number: int) -> _LocalTarget | None:
@@ -286,7 +287,8 @@ def _local_target(target: FaceTarget, piece: _MeshPiece, owner: np.ndarray, numb
         full[local] = offsets[inside]
         return full
 
-    return _LocalTarget(target.name, local, dense(target.offsets), tuple((b.weight, dense(b.offsets)) for b in target.inbetweens))
+    normals = dense(target.normal_offsets) if target.normal_offsets is not None else None
+    return _LocalTarget(target.name, local, dense(target.offsets), tuple((b.weight, dense(b.offsets)) for b in target.inbetweens), normals)
 
 
 def _empty_target(target: FaceTarget, count: int) -> _LocalTarget:
@@ -303,7 +305,9 @@ def _author_blend_shape(stage: Usd.Stage, mesh: UsdGeom.Mesh, piece: _MeshPiece,
     normal_offsets: list[np.ndarray | None] = [None] * len(dense_shapes)
     if piece.computed_normals is not None:
         normal_offsets = [vertex_normals(piece.points + offsets, piece.triangles) - piece.computed_normals for offsets in dense_shapes]
-        if not any(0.0 < weight < 1.0 for weight, _ in inbetweens):
+        if target.normal_offsets is not None:
+            normal_offsets[0] = target.normal_offsets  # the source's own, which match its rest normals
+        elif not any(0.0 < weight < 1.0 for weight, _ in inbetweens):
             halfway = _normals_inbetween(piece, target.offsets, normal_offsets[0])
             if halfway is not None:
                 inbetweens.append((NORMAL_INBETWEEN, target.offsets * NORMAL_INBETWEEN))

@@ -78,13 +78,16 @@ class FaceTarget:
 
     ``inbetweens`` share ``indices``; between and beyond the sub-shape
     weights (0, the inbetweens, 1) offsets are interpolated and extrapolated
-    piecewise linearly, as UsdSkel does.
+    piecewise linearly, as UsdSkel does. ``normal_offsets`` (also on
+    ``indices``) are the shape's own normal changes at weight 1, where its
+    source file gives them; else the authoring computes them.
     """
 
     name: str
     indices: np.ndarray
     offsets: np.ndarray
     inbetweens: tuple[Inbetween, ...] = ()
+    normal_offsets: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         _check_identifier(self.name, "target")
@@ -108,17 +111,24 @@ class FaceTarget:
             values = _as_offsets(inbetween.offsets, indices.size, f"target {self.name} inbetween {weight}")
             inbetweens.append(Inbetween(weight, _frozen(values[order])))
         inbetweens.sort(key=lambda item: item.weight)
+        if self.normal_offsets is not None:
+            normals = _as_offsets(self.normal_offsets, indices.size, f"target {self.name} normal offsets")
+            object.__setattr__(self, "normal_offsets", _frozen(normals[order]))
         object.__setattr__(self, "indices", _frozen(indices[order]))
         object.__setattr__(self, "offsets", _frozen(offsets[order]))
         object.__setattr__(self, "inbetweens", tuple(inbetweens))
 
     def scaled(self, modifier: float) -> FaceTarget:
-        """The same target with every offset multiplied by ``modifier`` (eq. 7.3's M)."""
+        """The same target with every offset multiplied by ``modifier`` (eq. 7.3's M).
+
+        Scaled points no longer match the source's normal offsets, so a scaled target has none.
+        """
         return FaceTarget(
             self.name,
             self.indices,
             self.offsets * modifier,
             tuple(Inbetween(item.weight, item.offsets * modifier) for item in self.inbetweens),
+            self.normal_offsets if modifier == 1.0 else None,
         )
 
     def offsets_at(self, weight: float) -> np.ndarray:
