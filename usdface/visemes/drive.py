@@ -6,7 +6,10 @@ viseme weights into channel weights, choosing the first that fits:
 1. the face has a channel for every viseme of the set: drive them directly;
 2. the face has a channel for every fd16 viseme: drive each viseme's
    ``representative_fd16`` shape;
-3. ``recipes`` (fd16 viseme → {channel: weight}, e.g. ARKit shapes) are
+3. the face has a channel for every viseme of another registered set (a
+   head that brings Oculus's ``viseme_*`` shapes, say): drive the viseme of
+   that set that :func:`~usdface.visemes.sets.convert` gives;
+4. ``recipes`` (fd16 viseme → {channel: weight}, e.g. ARKit shapes) are
    given: drive each viseme's representative's recipe.
 
 The rest viseme drives nothing (a zero row). Names are compared after
@@ -54,6 +57,12 @@ def drive_matrix(
             if viseme != chosen.rest:
                 matrix[row, index[normalise(chosen.representative_fd16[viseme])]] = 1.0
         return matrix
+    own = _complete_set(index, normalise)
+    if own is not None:
+        for row, viseme in enumerate(chosen.visemes):
+            if viseme != chosen.rest:
+                matrix[row, index[normalise(sets.convert(viseme, chosen, own))]] = 1.0
+        return matrix
     if recipes is None:
         missing = [v for v in fd16_speaking if normalise(v) not in index]
         raise VisemeSetError(
@@ -75,6 +84,16 @@ def drive_matrix(
     if absent:
         log.warning("recipe channels the face lacks (ignored): %s", ", ".join(sorted(absent)))
     return matrix
+
+
+def _complete_set(index: Mapping[str, int], normalise: Callable[[str], str]) -> sets.VisemeSet | None:
+    """The registered set with the most visemes whose every speaking viseme is a channel, or None."""
+    complete = []
+    for name in sets.viseme_sets():
+        candidate = sets.viseme_set(name)
+        if all(normalise(v) in index for v in candidate.visemes if v != candidate.rest):
+            complete.append(candidate)
+    return max(complete, key=lambda item: len(item.visemes)) if complete else None
 
 
 def drive_weights(viseme_weights: np.ndarray, matrix: np.ndarray) -> np.ndarray:
