@@ -7,9 +7,9 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 DEMO_DIR ?= demo
 
-.PHONY: setup system venv bytecode demo test bench clean
+.PHONY: setup system venv bytecode node-tools demo test bench clean
 
-setup: system venv bytecode
+setup: system venv bytecode node-tools
 
 system:
 	bash scripts/install-system-deps.sh
@@ -28,6 +28,15 @@ $(STAMP): pyproject.toml usdface/speech/_viterbi.c usdface/speech/_scoring.c
 bytecode: venv
 	$(BIN)/python -m compileall -q usdface render
 
+# The npm glTF tools (gltfpack, glTF Transform) the face-import tests compress heads with.
+NODE_TOOLS := tests/node/node_modules/.installed-stamp
+
+node-tools: $(NODE_TOOLS)
+
+$(NODE_TOOLS): tests/node/package.json tests/node/package-lock.json
+	cd tests/node && npm ci --no-audit --no-fund --loglevel=error
+	touch $(NODE_TOOLS)
+
 demo: setup
 	$(BIN)/usdface env --check
 	$(BIN)/usdface speak "Hello, world. This is usdface, speaking on its built-in face." -o $(DEMO_DIR)/shot
@@ -42,7 +51,7 @@ bench: setup
 	$(BIN)/python -m benchmarks
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache $(DEMO_DIR)
+	rm -rf $(VENV) build *.egg-info .pytest_cache $(DEMO_DIR) tests/node/node_modules
 
 # Rebuild the studio's vendored three.js bundle (usdface/studio/static/vendor/) from npm.
 .PHONY: studio-assets

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Install the Debian packages usdface needs (at run time, and a C compiler to
-# build its two compiled loops), only those missing.
+# Install the Debian packages usdface needs (at run time, a C compiler to
+# build its two compiled loops, and Node.js for the test tools), only those missing.
 # Idempotent: a second run installs nothing. Without apt-get or root it names
 # the missing packages and exits non-zero so the caller can stop early.
 set -euo pipefail
@@ -13,6 +13,11 @@ for pkg in "${packages[@]}"; do
         missing+=("$pkg")
     fi
 done
+
+# Node.js with npm, for the test tools (tests/node): any install that provides npm will do.
+if ! command -v npm >/dev/null 2>&1; then
+    missing+=(nodejs npm)
+fi
 
 if [ ${#missing[@]} -eq 0 ]; then
     echo "system packages: all present (${packages[*]})"

@@ -1,4 +1,4 @@
-"""``usdface face``: write the built-in face, an ICT-FaceKit face or an adapted head as a USD asset, and describe assets."""
+"""``usdface face``: write the built-in face, an ICT-FaceKit face, a head with its own shapes or an adapted head as a USD asset, and describe assets."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import typer
 
 from ..errors import FaceModelError
 
-face_app = typer.Typer(help="Face assets: the built-in head, ICT-FaceKit import, adapting a head of any topology, asset info.", no_args_is_help=True)
+face_app = typer.Typer(help="Face assets: the built-in head, ICT-FaceKit import, heads with their own shapes, adapting a head of any topology, asset info.", no_args_is_help=True)
 
 
 def _parse_pca(text: str) -> list[float]:
@@ -49,6 +49,61 @@ def import_ict(
     typer.echo(str(write_face_asset(model, output, modifier=modifier)))
 
 
+def _parse_names(pairs: list[str]) -> dict[str, str]:
+    names = {}
+    for pair in pairs:
+        source, equals, target = pair.partition("=")
+        if not equals or not source:
+            raise FaceModelError(f"--names takes SOURCE=NAME (NAME an ARKit name, SET:VISEME, a new name, or empty to leave it out); got {pair!r}")
+        names[source] = target
+    return names
+
+
+@face_app.command("import")
+def import_head(
+    head: Path = typer.Argument(..., help="A head with its own shapes: glTF/GLB (.glb, .gltf) or USD (.usd, .usda, .usdc, .usdz)."),
+    output: Path = typer.Option(..., "--output", "-o", help="Face asset to write (.usda, .usdc or .usd)."),
+    names: list[str] = typer.Option([], "--names", help="SOURCE=NAME: read the shape SOURCE as NAME (an ARKit name, SET:VISEME, another name, or empty to leave it out). Repeat for more."),
+    modifier: float = typer.Option(1.0, "--modifier", help="Articulation modifier M of eq. 7.3 (scales every shape)."),
+) -> None:
+    """Import a head that brings its own shapes (ARKit morph targets, or a viseme set's) as a face asset, with no adaptation.
+
+    Prints the asset's path; what was recognised goes to standard error
+    (``usdface face info`` shows it again).
+    """
+    from ..face import write_face_asset
+    from ..face.head_import import import_head as read_head
+
+    model = read_head(head, _parse_names(names))
+    written = write_face_asset(model, output, modifier=modifier)
+    for line in _import_lines(dict(model.metadata)):
+        typer.echo(line, err=True)
+    typer.echo(str(written))
+
+
+def _import_lines(metadata: dict) -> list[str]:
+    """What an import recognised and left out, from a face's metadata; empty for faces not imported."""
+    if "recognisedShapes" not in metadata:
+        return []
+    recognised = json.loads(metadata["recognisedShapes"])
+    renamed = json.loads(metadata.get("shapes", "{}"))
+    ignored = json.loads(metadata.get("ignoredShapes", "[]"))
+    lines = [f"imported from {metadata.get('source', '?')}"]
+    arkit = recognised.get("arkit", [])
+    lines.append(f"  ARKit shapes ({len(arkit)}): {' '.join(arkit) or 'none'}" + (": the ARKit recipes drive the visemes" if arkit else ""))
+    visemes = recognised.get("viseme", [])
+    if metadata.get("visemeSet"):
+        lines.append(f"  {metadata['visemeSet']} visemes ({len(visemes)}), driven directly: {' '.join(visemes)}")
+    expressions = recognised.get("expression", [])
+    if expressions:
+        lines.append(f"  expression shapes ({len(expressions)}), for expression keys: {' '.join(expressions)}")
+    if renamed:
+        lines.append("  renamed: " + ", ".join(f"{source} -> {name}" for name, source in renamed.items()))
+    for source, reason in ignored:
+        lines.append(f"  left out: {source} ({reason})")
+    return lines
+
+
 @face_app.command("info")
 def info(
     asset: Path = typer.Argument(..., help="A face asset (or any stage holding a face SkelRoot)."),
@@ -72,6 +127,8 @@ def info(
     typer.echo(f"targets ({len(summary['targets'])}):")
     for name, paths in summary["targets"].items():
         typer.echo(f"  {name:<20} on {len(paths)} mesh(es): {', '.join(path.rsplit('/', 1)[-1] for path in paths)}")
+    for line in _import_lines(summary["layer_data"]):
+        typer.echo(line)
 
 
 @face_app.command("adapt")

@@ -36,6 +36,7 @@ def describe_face_asset(stage: Usd.Stage, root: str | Sdf.Path | None = None) ->
         "meshes": meshes,
         "channels": list(evaluator.channels),
         "targets": {name: paths for name, paths in targets.items()},
+        "layer_data": {str(key): value for key, value in dict(stage.GetRootLayer().customLayerData.get("usdface", {})).items()},
         "landmarks": sorted(probe.landmarks),
         "regions": sorted(probe.regions),
     }

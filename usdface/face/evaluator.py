@@ -72,7 +72,7 @@ class FaceEvaluator:
         if not mesh_prims:
             raise StageError(f"{root_prim.GetPath()} holds no meshes")
         animation = _bound_animation(stage, mesh_prims)
-        shape_names = [_mesh_shapes(stage, prim) for prim in mesh_prims]
+        shape_names = [mesh_shapes(stage, prim) for prim in mesh_prims]
         if animation is not None:
             channels = list(animation.GetBlendShapesAttr().Get() or [])
         else:
@@ -82,7 +82,7 @@ class FaceEvaluator:
         column = {name: number for number, name in enumerate(channels)}
         meshes, blocks = [], []
         for prim, shapes in zip(mesh_prims, shape_names):
-            data, linear = _mesh_data(prim, xforms)
+            data, linear = mesh_data(prim, xforms)
             meshes.append(data)
             blocks.append(_sub_shapes(shapes, column, linear, data.rest_points.shape[0]))
         matrix, rules = _combine(meshes, blocks)
@@ -205,7 +205,7 @@ def _bound_animation(stage: Usd.Stage, mesh_prims: list[Usd.Prim]) -> UsdSkel.An
     return UsdSkel.Animation(stage.GetPrimAtPath(sources.pop())) if sources else None
 
 
-def _mesh_shapes(stage: Usd.Stage, prim: Usd.Prim) -> list[tuple[str, UsdSkel.BlendShape]]:
+def mesh_shapes(stage: Usd.Stage, prim: Usd.Prim) -> list[tuple[str, UsdSkel.BlendShape]]:
     """(name, BlendShape) pairs of a mesh, in skel:blendShapes order; empty when unbound."""
     if not prim.HasAPI(UsdSkel.BindingAPI):
         return []
@@ -226,7 +226,8 @@ def _mesh_shapes(stage: Usd.Stage, prim: Usd.Prim) -> list[tuple[str, UsdSkel.Bl
     return shapes
 
 
-def _mesh_data(prim: Usd.Prim, xforms: UsdGeom.XformCache) -> tuple[MeshData, np.ndarray]:
+def mesh_data(prim: Usd.Prim, xforms: UsdGeom.XformCache) -> tuple[MeshData, np.ndarray]:
+    """A mesh's rest points, topology, normals and UVs in world space, and its linear world transform (row vectors)."""
     mesh = UsdGeom.Mesh(prim)
     points = mesh.GetPointsAttr().Get()
     if points is None or len(points) == 0:

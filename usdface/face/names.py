@@ -34,3 +34,5 @@ PART_ATTRIBUTE = "usdface:part"
 LANDMARK_PREFIX = "usdface:landmark:"
 #: Prefix of the per-mesh region attributes (``int[]``, local point indices).
 REGION_PREFIX = "usdface:region:"
+#: The key of a glTF node's ``extras`` where usdface keeps a part's kind: ``{"usdface": {"part": "teeth"}}``.
+GLTF_EXTRAS = "usdface"

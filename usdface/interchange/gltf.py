@@ -9,7 +9,8 @@ Layout:
 - one morph target per blend shape of that mesh, in ``skel:blendShapes``
   order, with ``POSITION`` deltas (sparse accessors: only the points a shape
   moves are stored) and ``NORMAL`` deltas when the asset has
-  ``normalOffsets``; ``mesh.extras.targetNames`` lists the blend-shape names;
+  ``normalOffsets``; ``mesh.extras.targetNames`` lists the blend-shape names,
+  and ``node.extras.usdface.part`` the part's ``usdface:part`` kind;
 - with ``animation=True`` and a shot, one animation ("Shot") with one
   ``weights`` channel per node that has targets, all sampled at the shot's
   frames (``time = frame / fps``, linear between frames) from the baked
@@ -37,6 +38,7 @@ from pxr import Usd, UsdGeom, UsdShade, UsdSkel
 from .. import __version__
 from ..errors import StageError
 from ..face.model import triangulate, vertex_normals
+from ..face.names import GLTF_EXTRAS, PART_ATTRIBUTE
 from ..fileio import atomic_write_bytes
 from ..usd.layers import open_stage
 from ..usd.shot import FACE_PRIM, ShotPaths, is_shot_folder
@@ -67,6 +69,7 @@ class _Part:
     target_positions: tuple[np.ndarray, ...]  # (v, 3) float32 each
     target_normals: tuple[np.ndarray, ...] | None
     look: _Look
+    kind: str  # the mesh's usdface:part
 
 
 def _open(source: str | os.PathLike[str] | Usd.Stage) -> tuple[Usd.Stage, Usd.Prim, bool]:
@@ -218,7 +221,13 @@ def _part(stage: Usd.Stage, prim: Usd.Prim, to_gltf: np.ndarray) -> _Part:
         tuple(target_positions),
         tuple(target_normals) if any_normals else None,
         _look(prim, mesh),
+        _part_kind(prim),
     )
+
+
+def _part_kind(prim: Usd.Prim) -> str:
+    attribute = prim.GetAttribute(PART_ATTRIBUTE)
+    return str(attribute.Get()) if attribute and attribute.HasValue() else "other"
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
@@ -359,7 +368,7 @@ def glb_bytes(source: str | os.PathLike[str] | Usd.Stage, *, animation: bool = T
             mesh.weights = [0.0] * len(part.target_names)
             mesh.extras = {"targetNames": list(part.target_names)}
         gltf.meshes.append(mesh)
-        gltf.nodes.append(gl.Node(name=part.name, mesh=len(gltf.meshes) - 1))
+        gltf.nodes.append(gl.Node(name=part.name, mesh=len(gltf.meshes) - 1, extras={GLTF_EXTRAS: {"part": part.kind}}))
     gltf.scenes.append(gl.Scene(name=face.GetName(), nodes=list(range(len(gltf.nodes)))))
     gltf.scene = 0
 
