@@ -187,6 +187,14 @@ def _cases() -> list[Case]:
     }
     for label, argv in edits.items():
         cases.append(Case(f"edit-{label}", ("edit", *argv), shot="intact"))
+    refused_edits = {
+        "retime-duration-sliver": ("retime", "{shot}", "w001_p00", "--duration", "1e-12"),
+        "insert-duration-sliver": ("insert", "{shot}", "MBP", "--start", "1.6", "--duration", "1e-12"),
+        "expression-duration-sliver": ("expression", "{shot}", "smileClosed", "--start", "0", "--duration", "1e-12"),
+        "expression-ramp-huge": ("expression", "{shot}", "smileClosed", "--start", "0", "--duration", "0.5", "--ramp", "1e300"),
+    }
+    for label, argv in refused_edits.items():
+        cases.append(Case(f"edit-{label}", ("edit", *argv), shot="intact", success_allowed=False))
     for state in ("dropped", "deleted"):
         argv = ("edit", "retime", "{shot}", "w001_p01", "--start", "0.62", "--trim")
         cases.append(Case(f"edit-retime-trim-{state}-marker", argv, shot=f"marker-{state}", success_allowed=False))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import json
+import socket
 import subprocess
 
 import httpx
@@ -129,6 +130,61 @@ def test_dragging_a_dropped_marker_with_trim_is_refused_not_an_internal_error(sh
     assert reply.status_code == 400, reply.text
     assert "dropped by the reduction pass" in reply.json()["error"]
     assert (shot / "edits.usda").read_bytes() == before
+
+
+def test_requests_of_the_wrong_type_or_size_are_refused_with_4xx(shot, client):
+    state = client.get("api/state").json()
+    marker = movable(state)
+    before = (shot / "edits.usda").read_bytes()
+    nested = '{"version": "%s", "action": %s}' % (state["version"], "[" * 200_000 + "]" * 200_000)
+    cases = [
+        (nested, 400, "JSON object"),
+        (json.dumps({"version": state["version"], "action": {"type": "retime", "marker": marker["name"], "start": 10**400}}), 400, "finite number"),
+        (json.dumps({"version": state["version"], "action": {"type": "retime", "marker": marker["name"], "start": marker["start"], "trim": "no"}}), 400, "true or false"),
+        (json.dumps({"version": state["version"], "action": {"type": "insert", "viseme": "AA", "start": 0.1, "duration": 0.05, "trim": 1}}), 400, "true or false"),
+        (json.dumps({"version": state["version"], "action": {"type": "retime", "marker": marker["name"], "duration": 1e-12}}), 400, "at least 0.01 s"),
+        (json.dumps({"version": state["version"], "action": {"type": "expression", "expression": "smileClosed", "start": 0.1, "duration": 0.5, "ramp": 1e300}}), 400, "ramp"),
+        (json.dumps({"version": state["version"], "action": {"type": "explode"}}) + " " * 1_000_000, 413, "at most 1,000,000"),
+    ]
+    for body, status, message in cases:
+        reply = client.post("api/edit", content=body, headers={"Content-Type": "application/json"})
+        assert reply.status_code == status, (body[:120], reply.text)
+        assert message in reply.json()["error"]
+        assert (shot / "edits.usda").read_bytes() == before
+
+
+def test_a_body_declared_over_the_limit_is_refused_before_it_is_sent(studio):
+    """The server answers 413 to the headers alone: it does not wait for 50 MB it will not read."""
+    path = f"/{studio.token}/api/edit"
+    head = (f"POST {path} HTTP/1.1\r\nHost: localhost:{studio.port}\r\nContent-Type: application/json\r\n"
+            f"Content-Length: 50000000\r\n\r\n")
+    with socket.create_connection(("127.0.0.1", studio.port), timeout=60) as sock:
+        sock.sendall(head.encode() + b'{"version": "')
+        answer = sock.recv(4096).decode("latin-1")
+    assert answer.startswith("HTTP/1.1 413"), answer
+
+
+def test_a_streamed_body_is_cut_off_past_the_limit(client):
+    def chunks():
+        for _ in range(40):
+            yield b" " * 65_536
+
+    try:
+        reply = client.post("api/edit", content=chunks(), headers={"Content-Type": "application/json"})
+    except httpx.TransportError:
+        return  # the server stopped reading and closed the connection: refused all the same
+    assert reply.status_code == 413, reply.text
+
+
+def test_the_json_media_type_is_read_as_rfc_9110_says(shot, client):
+    state = client.get("api/state").json()
+    body = json.dumps({"version": state["version"], "action": {"type": "explode"}})
+    for content_type in ("Application/JSON", "application/json; charset=utf-8", "application/json;charset=UTF-8", "APPLICATION/json ;q=1"):
+        reply = client.post("api/edit", content=body, headers={"Content-Type": content_type})
+        assert reply.status_code == 400 and "unknown edit action" in reply.json()["error"], (content_type, reply.text)
+    for content_type in ("application/jsonp", "application/json-seq", "text/plain; x=application/json", "application/javascript"):
+        reply = client.post("api/edit", content=body, headers={"Content-Type": content_type})
+        assert reply.status_code == 403, (content_type, reply.text)
 
 
 def test_undo_and_redo_restore_the_exact_bytes(shot, client):

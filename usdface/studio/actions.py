@@ -11,8 +11,11 @@ An action is a JSON object with ``"type"`` and its fields (times in seconds)::
     {"type": "moveExpression", "key": "key_smileClosed", "start": 0.8}
     {"type": "deleteExpression", "key": "key_smileClosed"}
 
-A request names markers and keys only, never files. Malformed requests raise
-:class:`~usdface.errors.EditError`; the editor raises the rest.
+A request names markers and keys only, never files. Fields are strictly
+typed: numbers are JSON numbers (finite, within a float), ``trim`` is a JSON
+boolean. Malformed requests raise :class:`~usdface.errors.EditError`; the
+editor raises the rest (a duration under ``MIN_DURATION_S``, a ramp longer
+than the line, ...).
 """
 
 from __future__ import annotations
@@ -34,9 +37,25 @@ def _text(action: Mapping[str, Any], field: str) -> str:
 
 def _number(action: Mapping[str, Any], field: str, default: float | None = None) -> float:
     value = action.get(field, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise EditError(f"{action.get('type')} needs {field!r} as a finite number; got {value!r}")
-    return float(value)
+    try:
+        number = float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else math.nan
+    except OverflowError:  # an integer of hundreds of digits
+        number = math.inf
+    if not math.isfinite(number):
+        raise EditError(f"{action.get('type')} needs {field!r} as a finite number; got {_shown(value)}")
+    return number
+
+
+def _flag(action: Mapping[str, Any], field: str) -> bool:
+    value = action.get(field, False)
+    if not isinstance(value, bool):
+        raise EditError(f"{action.get('type')} needs {field!r} as true or false; got {_shown(value)}")
+    return value
+
+
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:40]}..."
 
 
 def _optional(action: Mapping[str, Any], field: str) -> float | None:
@@ -48,7 +67,7 @@ def _retime(editor: ShotEditor, action: Mapping[str, Any]) -> str:
     start, duration = _optional(action, "start"), _optional(action, "duration")
     if start is None and duration is None:
         raise EditError("retime needs a start and/or a duration")
-    editor.retime(name, start=start, duration=duration, trim=bool(action.get("trim", False)))
+    editor.retime(name, start=start, duration=duration, trim=_flag(action, "trim"))
     return f"retime {name}"
 
 
@@ -77,9 +96,10 @@ def _intensity(editor: ShotEditor, action: Mapping[str, Any]) -> str:
 
 
 def _insert(editor: ShotEditor, action: Mapping[str, Any]) -> str:
+    trim = _flag(action, "trim")
     name = editor.insert_viseme(_text(action, "viseme"), _number(action, "start"), _number(action, "duration"),
                                 intensity=_number(action, "intensity", 1.0))
-    if action.get("trim"):
+    if trim:
         editor.retime(name, trim=True)
     return f"insert {name}"
 

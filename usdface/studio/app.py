@@ -5,7 +5,9 @@ network), ``/api/state`` the composed shot, ``/api/audio`` the dialogue,
 ``/api/face.glb`` the face as glTF 2.0 binary with its morph targets;
 ``POST /api/edit``, ``/api/undo``, ``/api/redo`` change ``edits.usda``. Every
 POST carries the ``version`` of edits.usda it was made against; a stale one
-is answered 409. :class:`~usdface.studio.guard.Guard` wraps it all.
+is answered 409. A body over ``MAX_BODY_BYTES`` is answered 413 without being
+read; one that is not a JSON object (or nests too deeply to parse) 400.
+:class:`~usdface.studio.guard.Guard` wraps it all.
 """
 
 from __future__ import annotations
@@ -28,17 +30,44 @@ from .session import ShotSession
 
 STATIC = resources.files("usdface.studio") / "static"
 NO_STORE = {"Cache-Control": "no-store"}
+# The largest request body read: an edit is a few hundred bytes.
+MAX_BODY_BYTES = 1_000_000
+
+
+class BodyTooLargeError(UsdFaceError):
+    """A request body is over MAX_BODY_BYTES (answered 413)."""
 
 
 def _error(exc: Exception, session: ShotSession) -> JSONResponse:
-    status = 409 if isinstance(exc, EditConflictError) else 400
+    if isinstance(exc, BodyTooLargeError):
+        status = 413
+    else:
+        status = 409 if isinstance(exc, EditConflictError) else 400
     return JSONResponse({"error": str(exc), "conflict": status == 409, "version": session.version()}, status_code=status, headers=NO_STORE)
 
 
+async def _read_limited(request: Request) -> bytes:
+    """The request body, refused before reading when its Content-Length is over the limit, and while streaming."""
+    declared = request.headers.get("content-length")
+    if declared is not None:
+        if not declared.isdigit():
+            raise EditError(f"the Content-Length header {declared[:40]!r} is not a number of bytes")
+        if int(declared) > MAX_BODY_BYTES:
+            raise BodyTooLargeError(f"the request body is {int(declared):,} bytes; the studio reads at most {MAX_BODY_BYTES:,}")
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > MAX_BODY_BYTES:
+            raise BodyTooLargeError(f"the request body is over {MAX_BODY_BYTES:,} bytes, the most the studio reads")
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
 async def _body(request: Request) -> dict[str, Any]:
+    data = await _read_limited(request)
     try:
-        body = json.loads(await request.body())
-    except (ValueError, UnicodeDecodeError):
+        body = json.loads(data)
+    except (ValueError, UnicodeDecodeError, RecursionError):
         body = None
     if not isinstance(body, dict) or not isinstance(body.get("version"), str):
         raise EditError("the request must be a JSON object with the edits.usda 'version' it was made against")

@@ -6,7 +6,9 @@ path starts with ``/<token>/``, whose ``Host`` header names the server itself
 address a connection came in on is the server's own too, so ``--host
 0.0.0.0`` answers other machines that use this one's IP), and which
 come from no other origin (no cross-site requests, so no CSRF). POST bodies
-must be JSON, which a plain HTML form cannot send. Everything else gets 403.
+must be JSON (a ``Content-Type`` of ``application/json``, read as RFC 9110
+says: case-insensitive, parameters allowed), which a plain HTML form cannot
+send. Everything else gets 403.
 """
 
 from __future__ import annotations
@@ -16,6 +18,15 @@ from collections.abc import Callable, Collection
 
 from starlette.responses import PlainTextResponse, RedirectResponse
 from starlette.types import ASGIApp, Receive, Scope, Send
+
+
+def media_type(content_type: str) -> str:
+    """The type/subtype of a Content-Type header, lowercased, without its parameters (RFC 9110, section 8.3.1).
+
+    >>> media_type("Application/JSON; charset=utf-8"), media_type("application/jsonp"), media_type("text/plain;x=1")
+    ('application/json', 'application/jsonp', 'text/plain')
+    """
+    return content_type.split(";", 1)[0].strip().lower()
 
 
 class Guard:
@@ -45,8 +56,8 @@ class Guard:
         head = path[: len(self.prefix)]
         if not secrets.compare_digest(head.encode(), self.prefix.encode()) or path[len(self.prefix):len(self.prefix) + 1] not in ("", "/"):
             return "missing or wrong token"
-        if scope.get("method") == "POST" and not headers.get("content-type", "").startswith("application/json"):
-            return "POST bodies must be JSON"
+        if scope.get("method") == "POST" and media_type(headers.get("content-type", "")) != "application/json":
+            return "POST bodies must be JSON (Content-Type: application/json)"
         return None
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:

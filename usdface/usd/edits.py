@@ -48,6 +48,9 @@ _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 LOCK_TIMEOUT_S = 30.0
 # The rise and fall of a hand-added expression key, in seconds.
 DEFAULT_RAMP_S = 0.15
+# The shortest duration an edit sets, in seconds: the aligner's frame, the
+# shortest phoneme it finds (a marker the speech made may be shorter).
+MIN_DURATION_S = 0.01
 
 
 def edits_version(shot: str | os.PathLike[str] | ShotPaths) -> str:
@@ -117,6 +120,13 @@ class ShotEditor:
             raise EditError(f"{what} must be a number of seconds {bound} and within the line (0..{limit:.3f} s); got {value:g}")
         return value
 
+    def _check_duration(self, value: float) -> float:
+        """A duration a person sets: at least ``MIN_DURATION_S`` and within the line."""
+        value = self._check_time("duration", value, positive=True)
+        if value < MIN_DURATION_S - 1e-9:
+            raise EditError(f"duration must be at least {MIN_DURATION_S:g} s (the aligner's frame); got {value:g} s")
+        return value
+
     def _marker_prim(self, name: str) -> Usd.Prim:
         prim = self.stage.GetPrimAtPath(TRACK_PRIM.AppendChild(name)) if _IDENTIFIER.match(name) else None
         if not prim or prim.GetTypeName() != schema.VISEME_MARKER:
@@ -143,7 +153,7 @@ class ShotEditor:
         if duration is not None:
             if duration == 0:
                 raise EditError("duration must be > 0 s; got 0 (delete the marker instead)")
-            prim.GetAttribute("duration").Set(self._check_time("duration", duration, positive=True))
+            prim.GetAttribute("duration").Set(self._check_duration(duration))
         if trim:
             self._trim_neighbours(name)
 
@@ -205,7 +215,7 @@ class ShotEditor:
         if self.stage.GetPrimAtPath(TRACK_PRIM.AppendChild(marker.name)):
             raise EditError(f"a prim named {marker.name!r} is already on the track")
         self._check_time("start", marker.start)
-        self._check_time("duration", marker.duration, positive=True)
+        self._check_duration(marker.duration)
         if not 0.0 <= marker.intensity <= 1.0:
             raise EditError(f"intensity must be within 0..1; got {marker.intensity}")
         write_marker(self.layer, replace(marker, reduction="inserted", reason=marker.reason or "inserted by hand"))
@@ -232,9 +242,10 @@ class ShotEditor:
         if self.stage.GetPrimAtPath(TRACK_PRIM.AppendChild(key.name)):
             raise EditError(f"a prim named {key.name!r} is already on the track")
         self._check_time("start", key.start)
-        self._check_time("duration", key.duration, positive=True)
-        if not 0.0 <= key.weight <= 1.0 or not (math.isfinite(key.ramp) and key.ramp >= 0):
-            raise EditError(f"an expression key needs a weight within 0..1 and a ramp >= 0 s; got {key.weight}, {key.ramp}")
+        self._check_duration(key.duration)
+        if not 0.0 <= key.weight <= 1.0:
+            raise EditError(f"an expression key needs a weight within 0..1; got {key.weight}")
+        self._check_time("ramp", key.ramp)
         channels = face_channels(self.stage)
         if not expression_drive([key.expression], channels).any():
             known = [name for name in expression_recipes() if expression_drive([name], channels).any()]
@@ -257,7 +268,7 @@ class ShotEditor:
         if start is not None:
             prim.GetAttribute("start").Set(self._check_time("start", start))
         if duration is not None:
-            prim.GetAttribute("duration").Set(self._check_time("duration", duration, positive=True))
+            prim.GetAttribute("duration").Set(self._check_duration(duration))
 
     def delete_expression(self, name: str) -> None:
         """Remove an expression key: a hand-added one is taken out, a generated one deactivated."""

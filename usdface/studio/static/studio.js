@@ -332,9 +332,10 @@ function dragTimes(d, event) {
   const dt = (event.clientX - d.x0) / S.pps;
   const start = d.item.start, end = d.item.start + d.item.duration;
   const round = (t) => Math.round(t * 1000) / 1000;
+  const shortest = 0.01;  // the shortest duration an edit takes (MIN_DURATION_S in usdface/usd/edits.py)
   if (d.mode === "move") return { start: round(Math.max(0, start + dt)), duration: d.item.duration };
-  if (d.mode === "start") { const s = round(Math.min(end - 0.005, Math.max(0, start + dt))); return { start: s, duration: end - s }; }
-  return { start, duration: round(Math.max(0.005, d.item.duration + dt)) };
+  if (d.mode === "start") { const s = round(Math.min(end - shortest, Math.max(0, start + dt))); return { start: s, duration: end - s }; }
+  return { start, duration: round(Math.max(shortest, d.item.duration + dt)) };
 }
 
 window.addEventListener("mousemove", (event) => {
