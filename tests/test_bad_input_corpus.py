@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile
+from pxr import Gf, Sdf
 
 from usdface.cli import run
 from usdface.pipeline import ShotOptions, speak
@@ -38,7 +39,7 @@ PARAGRAPH = ("The map was on the table by the window, and nobody had folded it. 
 
 @dataclass(frozen=True)
 class Case:
-    """One command line; ``{shot}``, ``{work}``, ``{refused_port}`` and file names in ``argv`` are filled in per case."""
+    """One command line; ``{shot}``, ``{work}``, ``{faces}``, ``{refused_port}`` and file names in ``argv`` are filled in per case."""
 
     name: str
     argv: tuple[str, ...]
@@ -97,6 +98,8 @@ def _cases() -> list[Case]:
         "face-text-file": ("--face", "{work}/notes.txt"),
         "face-empty-string": ("--face", ""),
         "face-long": ("--face", "x" * 5000),
+        "face-nan-points": ("--face", "{faces}/nan_points.usdc"),
+        "face-short-offsets": ("--face", "{faces}/short_offsets.usdc"),
         "fps-0": ("--fps", "0"),
         "fps-negative": ("--fps", "-1"),
         "fps-fraction": ("--fps", "23.976"),
@@ -308,15 +311,33 @@ def inputs(tmp_path_factory, template) -> Path:
     return work
 
 
+def _write_broken_faces(template: Path, folder: Path) -> None:
+    """Face assets that cannot be evaluated: a NaN rest point, a blend shape with an offset too few."""
+    for name, damage in (("nan_points.usdc", "points"), ("short_offsets.usdc", "offsets")):
+        shutil.copy(template / "face.usdc", folder / name)
+        layer = Sdf.Layer.FindOrOpen(str(folder / name))
+        mesh = next(spec for spec in layer.rootPrims[0].nameChildren if spec.typeName == "Mesh")
+        if damage == "points":
+            points = list(mesh.attributes["points"].default)
+            points[3] = Gf.Vec3f(float("nan"), 0.0, 0.0)
+            mesh.attributes["points"].default = points
+        else:
+            shape = next(spec for spec in mesh.nameChildren if spec.typeName == "BlendShape")
+            shape.attributes["offsets"].default = list(shape.attributes["offsets"].default)[:-1]
+        layer.Save()
+
+
 @pytest.fixture(scope="module")
-def refused_port() -> Iterator[int]:
-    """A loopback port bound here and never listened on: connections to it are refused."""
+def fillers(tmp_path_factory, template) -> Iterator[dict[str, str]]:
+    """What the placeholders shared by every case stand for: broken faces, and a loopback port that refuses connections."""
+    faces = tmp_path_factory.mktemp("faces")
+    _write_broken_faces(template, faces)
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        yield sock.getsockname()[1]
+        sock.bind(("127.0.0.1", 0))  # bound, never listening
+        yield {"{faces}": str(faces), "{refused_port}": str(sock.getsockname()[1])}
 
 
-def _prepare(case: Case, template: Path, inputs: Path, tmp_path: Path, refused_port: int) -> tuple[list[str], Path | None]:
+def _prepare(case: Case, template: Path, inputs: Path, tmp_path: Path, fillers: dict[str, str]) -> tuple[list[str], Path | None]:
     work = tmp_path / "work"
     shutil.copytree(inputs, work)
     shot = None
@@ -324,7 +345,10 @@ def _prepare(case: Case, template: Path, inputs: Path, tmp_path: Path, refused_p
         shot = work / "case_shot"
         shutil.copytree(template, shot)
         _damage(shot, case.shot)
-    argv = [arg.replace("{work}", str(work)).replace("{shot}", str(shot)).replace("{refused_port}", str(refused_port)) for arg in case.argv]
+    values = {**fillers, "{work}": str(work), "{shot}": str(shot)}
+    argv = list(case.argv)
+    for placeholder, value in values.items():
+        argv = [arg.replace(placeholder, value) for arg in argv]
     return argv, shot
 
 
@@ -337,8 +361,8 @@ def test_the_corpus_is_large_enough():
 
 @pytest.mark.timeout(CASE_TIME_LIMIT_S)
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
-def test_bad_input_gives_a_clear_error_or_success(case, template, inputs, tmp_path, refused_port, capsys):
-    argv, shot = _prepare(case, template, inputs, tmp_path, refused_port)
+def test_bad_input_gives_a_clear_error_or_success(case, template, inputs, tmp_path, fillers, capsys):
+    argv, shot = _prepare(case, template, inputs, tmp_path, fillers)
     edits = shot / "edits.usda" if shot is not None else None
     before = edits.read_bytes() if edits is not None and edits.is_file() else None
     status = run(argv)
@@ -362,8 +386,8 @@ SUBPROCESS_SAMPLE = ("speak-option-face-builtin-abc", "phonemes-espeak-ng-nines_
 
 
 @pytest.mark.parametrize("name", SUBPROCESS_SAMPLE)
-def test_the_console_script_ends_the_same_way(name, template, inputs, tmp_path, refused_port):
+def test_the_console_script_ends_the_same_way(name, template, inputs, tmp_path, fillers):
     case = next(c for c in CASES if c.name == name)
-    argv, _ = _prepare(case, template, inputs, tmp_path, refused_port)
+    argv, _ = _prepare(case, template, inputs, tmp_path, fillers)
     result = subprocess.run([*usdface_command(), *argv], capture_output=True, text=True, timeout=CASE_TIME_LIMIT_S)
     assert result.returncode in ERROR_STATUSES | {0} and "Traceback" not in result.stderr, result.stderr

@@ -26,7 +26,7 @@ from pathlib import Path
 from pxr import Sdf, Tf, Usd, UsdGeom, UsdMedia, UsdSkel
 
 from .. import __version__
-from ..errors import OutputError, StageError
+from ..errors import FaceModelError, OutputError, StageError
 from ..fileio import atomic_write_text, check_output_path, remove_stale_temporaries
 from .layers import check_sublayers, open_stage, save_layer
 
@@ -165,9 +165,38 @@ def _inspect_face_asset(path: Path) -> FaceAssetInfo:
     skeletons = [prim.GetPath() for prim in Usd.PrimRange(root) if prim.IsA(UsdSkel.Skeleton)]
     if not skeletons:
         raise StageError(f"{path}: no Skeleton under {root.GetPath()}")
+    for prim in Usd.PrimRange(root):
+        if prim.IsA(UsdGeom.Mesh):
+            _check_mesh_can_be_evaluated(path, prim)
     return FaceAssetInfo(
         Path(path), root.GetPath(), skeletons[0], UsdGeom.GetStageUpAxis(stage), UsdGeom.GetStageMetersPerUnit(stage)
     )
+
+
+def _check_mesh_can_be_evaluated(path: Path, prim: Usd.Prim) -> None:
+    """Refuse a mesh whose rest points, or the blend shapes it binds, cannot be evaluated (NaN, offsets that do not fit)."""
+    import numpy as np
+
+    points = np.asarray(UsdGeom.Mesh(prim).GetPointsAttr().Get() or [], dtype=np.float64)
+    if not np.isfinite(points).all():
+        raise FaceModelError(f"{path}: the points of {prim.GetPath()} are not all finite (NaN or infinity)")
+    count = len(points)
+    for target in UsdSkel.BindingAPI(prim).GetBlendShapeTargetsRel().GetTargets():
+        shape = UsdSkel.BlendShape(prim.GetStage().GetPrimAtPath(target))
+        if not shape:
+            raise FaceModelError(f"{path}: {prim.GetPath()} binds {target}, which is not a BlendShape")
+        indices = shape.GetPointIndicesAttr().Get()
+        indices = np.asarray(indices if indices is not None else [], dtype=np.int64)
+        if indices.size and (indices.min() < 0 or indices.max() >= count):
+            raise FaceModelError(f"{path}: the pointIndices of {target} fall outside the {count} points of {prim.GetPath()}")
+        expected = indices.size if indices.size else count
+        offsets = [shape.GetOffsetsAttr().Get(), *(inbetween.GetOffsets() for inbetween in shape.GetInbetweens())]
+        for values in offsets:
+            values = np.asarray(values if values is not None else [], dtype=np.float64)
+            if len(values) != expected:
+                raise FaceModelError(f"{path}: {target} has {len(values)} offsets for {expected} points")
+            if not np.isfinite(values).all():
+                raise FaceModelError(f"{path}: the offsets of {target} are not all finite (NaN or infinity)")
 
 
 def _relative(target: Path, folder: Path) -> str:
