@@ -29,7 +29,7 @@ from .frames import frame_file, frames_to_render, parse_frames, shot_name
 from .lights import load_rig
 from .movie import write_movie
 from .pipeline import RenderJob
-from .preview import draw_label, frame_preview, write_image
+from .preview import TRANSFORMS, draw_label, frame_preview, write_image
 from .runner import FrameResult, run_frames
 from .shot import ShotInfo, read_shot
 
@@ -100,6 +100,8 @@ def render(
         raise OutputError(f"{out} is a file, not an output folder")
     if len(resolution) != 2:
         raise RenderSettingsError(f"resolution is (width, height), got {resolution!r}")
+    if transform not in TRANSFORMS:
+        raise RenderSettingsError(f"unknown display transform {transform!r}; choose {' or '.join(TRANSFORMS)}")
     info = read_shot(open_stage(shot_path), shot_path)
     wanted = parse_frames(frames, info.first_frame, info.last_frame)
     job = RenderJob(

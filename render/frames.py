@@ -33,8 +33,10 @@ def parse_frames(spec: str | Sequence[int] | None, first: int, last: int) -> tup
     """
     if last < first:
         raise RenderSettingsError(f"the shot has no frames (first {first}, last {last})")
-    if spec is None or (isinstance(spec, str) and spec.strip().lower() in ("", "all")):
+    if spec is None or (isinstance(spec, str) and spec.strip().lower() == "all"):
         return tuple(range(first, last + 1))
+    if isinstance(spec, str) and not spec.strip():
+        raise RenderSettingsError("no frames given: use all, 12, 1-120 or 1,5,9-12")
     frames: set[int] = set()
     if isinstance(spec, str):
         for item in spec.replace(" ", "").split(","):

@@ -145,6 +145,8 @@ def _cases() -> list[Case]:
         "render": ("render", "{shot}", "-o", "{work}/render", "--res", "8x8", "--spp", "1", "--frames", "0", "--no-denoise"),
     }
     render = shot_commands["render"]
+    cases.append(Case("render-view-unknown", (*render, "--view", "nope"), shot="intact", success_allowed=False))
+    cases.append(Case("render-frames-empty", (*render[:-3], "--no-denoise", "--frames", ""), shot="intact", success_allowed=False))
     schedulers = {
         "refused": "tcp://127.0.0.1:{refused_port}",
         "no-port": "tcp://localhost",

@@ -27,7 +27,7 @@ def test_frame_specs(spec, expected):
     assert parse_frames(spec, 0, 10) == expected
 
 
-@pytest.mark.parametrize("spec", ["1-", "a", "5-2", "1;2", "-3", "1.5", "0-11"])
+@pytest.mark.parametrize("spec", ["1-", "a", "5-2", "1;2", "-3", "1.5", "0-11", "", "  ", ",", []])
 def test_bad_frame_specs_are_typed_errors(spec):
     with pytest.raises(RenderSettingsError):
         parse_frames(spec, 0, 10)
