@@ -197,6 +197,9 @@ def _cases() -> list[Case]:
         "insert-duration-sliver": ("insert", "{shot}", "MBP", "--start", "1.6", "--duration", "1e-12"),
         "expression-duration-sliver": ("expression", "{shot}", "smileClosed", "--start", "0", "--duration", "1e-12"),
         "expression-ramp-huge": ("expression", "{shot}", "smileClosed", "--start", "0", "--duration", "0.5", "--ramp", "1e300"),
+        "expression-name-empty": ("expression", "{shot}", "smileClosed", "--start", "0", "--duration", "0.5", "--name", ""),
+        "expression-name-shot": ("expression", "{shot}", "smileClosed", "--start", "0", "--duration", "0.5", "--name", "Shot"),
+        "expression-name-face": ("expression", "{shot}", "smileClosed", "--start", "0", "--duration", "0.5", "--name", "Face"),
     }
     for label, argv in refused_edits.items():
         cases.append(Case(f"edit-{label}", ("edit", *argv), shot="intact", success_allowed=False))

@@ -40,7 +40,7 @@ from ..fileio import atomic_write_bytes, remove_stale_temporaries
 from ..visemes.markers import VisemeMarker
 from .bake import BakeResult, bake_stage, check_markers, expression_drive, face_channels, write_bake
 from .layers import save_layer, usd_error_summary
-from .shot import TRACK_PRIM, ShotPaths, open_shot
+from .shot import SHOT_PRIM, TRACK_PRIM, ShotPaths, open_shot
 from .track_prims import ComposedTrack, read_track, write_expression_key, write_marker
 
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -127,6 +127,17 @@ class ShotEditor:
             raise EditError(f"duration must be at least {MIN_DURATION_S:g} s (the aligner's frame); got {value:g} s")
         return value
 
+    def _check_new_name(self, kind: str, name: str) -> None:
+        """A name for a new prim on the track: an identifier, free, and none of the shot's own prims' names."""
+        if not _IDENTIFIER.match(name):
+            raise EditError(f"{kind} name {name!r} is not a valid USD identifier (letters, digits and _, not starting with a digit)")
+        if self.stage.GetPrimAtPath(TRACK_PRIM.AppendChild(name)):
+            raise EditError(f"a prim named {name!r} is already on the track")
+        shot = self.stage.GetPrimAtPath(SHOT_PRIM)
+        own = {SHOT_PRIM.name, *(child.GetName() for child in shot.GetAllChildren())} if shot else {SHOT_PRIM.name}
+        if name in own:
+            raise EditError(f"{kind} name {name!r} is the name of one of the shot's own prims ({', '.join(sorted(own))}); choose another")
+
     def _marker_prim(self, name: str) -> Usd.Prim:
         prim = self.stage.GetPrimAtPath(TRACK_PRIM.AppendChild(name)) if _IDENTIFIER.match(name) else None
         if not prim or prim.GetTypeName() != schema.VISEME_MARKER:
@@ -210,10 +221,7 @@ class ShotEditor:
 
     def insert(self, marker: VisemeMarker) -> None:
         """Define a new marker in the edits layer."""
-        if not _IDENTIFIER.match(marker.name):
-            raise EditError(f"marker name {marker.name!r} is not a valid USD identifier")
-        if self.stage.GetPrimAtPath(TRACK_PRIM.AppendChild(marker.name)):
-            raise EditError(f"a prim named {marker.name!r} is already on the track")
+        self._check_new_name("marker", marker.name)
         self._check_time("start", marker.start)
         self._check_duration(marker.duration)
         if not 0.0 <= marker.intensity <= 1.0:
@@ -222,7 +230,7 @@ class ShotEditor:
 
     def insert_viseme(self, viseme: str, start: float, duration: float, intensity: float = 1.0, name: str | None = None) -> str:
         """Insert a marker showing ``viseme``; returns its name (the first free ``ins_<viseme>`` unless given)."""
-        marker_name = name or unique_name(self.stage, f"ins_{viseme}")
+        marker_name = unique_name(self.stage, f"ins_{viseme}") if name is None else name
         self.insert(VisemeMarker(name=marker_name, viseme=viseme, start=start, duration=duration, phonemes=(), word="",
                                  word_index=-1, intensity=intensity, reduction="inserted", reason="inserted by hand"))
         return marker_name
@@ -230,17 +238,14 @@ class ShotEditor:
     def add_expression_key(self, expression: str, start: float, duration: float, weight: float = 1.0,
                            ramp: float = DEFAULT_RAMP_S, name: str | None = None) -> str:
         """Add a key of ``expression``; returns its name (the first free ``key_<expression>`` unless given)."""
-        key_name = name or unique_name(self.stage, f"key_{expression}")
+        key_name = unique_name(self.stage, f"key_{expression}") if name is None else name
         self.add_expression(ExpressionKey(name=key_name, expression=expression, start=start, duration=duration,
                                           weight=weight, ramp=ramp, origin="manual"))
         return key_name
 
     def add_expression(self, key: ExpressionKey) -> None:
         """Add a hand-set expression key (a smile, a brow raise, ...)."""
-        if not _IDENTIFIER.match(key.name):
-            raise EditError(f"expression key name {key.name!r} is not a valid USD identifier")
-        if self.stage.GetPrimAtPath(TRACK_PRIM.AppendChild(key.name)):
-            raise EditError(f"a prim named {key.name!r} is already on the track")
+        self._check_new_name("expression key", key.name)
         self._check_time("start", key.start)
         self._check_duration(key.duration)
         if not 0.0 <= key.weight <= 1.0:
