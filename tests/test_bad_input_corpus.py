@@ -208,6 +208,11 @@ def _cases() -> list[Case]:
         cases.append(Case(f"edit-retime-trim-{state}-marker", argv, shot=f"marker-{state}", success_allowed=False))
     face_builtin_options = {
         "out-existing-folder": ("-o", "{work}/foreign"),
+        "out-text-extension": ("-o", "{work}/f.txt"),
+        "out-no-extension": ("-o", "{work}/noext"),
+        "modifier-negative": ("-o", "{work}/f.usdc", "--modifier", "-1"),
+        "modifier-2": ("-o", "{work}/f.usdc", "--modifier", "2"),
+        "modifier-nan": ("-o", "{work}/f.usdc", "--modifier", "nan"),
     }
     for label, option in face_builtin_options.items():
         cases.append(Case(f"face-builtin-{label}", ("face", "builtin", *option), success_allowed=False))

@@ -23,12 +23,13 @@ def _parse_pca(text: str) -> list[float]:
 def builtin(
     output: Path = typer.Option(..., "--output", "-o", help="Face asset to write (.usda, .usdc or .usd)."),
     variant: int = typer.Option(0, "--variant", help="0 = the generic head, 1.. = specific heads."),
-    modifier: float = typer.Option(1.0, "--modifier", help="Articulation modifier M of eq. 7.3 (scales every target)."),
+    modifier: float = typer.Option(1.0, "--modifier", min=0.0, max=1.0, help="Articulation modifier M of eq. 7.3 (scales every target), 0..1."),
 ) -> None:
     """Write the built-in procedural face (16 fd16 visemes, blink, browRaise, smileClosed)."""
     from ..face import builtin_face, write_face_asset
+    from .params import usd_output_file
 
-    path = write_face_asset(builtin_face(variant), output, modifier=modifier)
+    path = write_face_asset(builtin_face(variant), usd_output_file(output, "'--output' / '-o'"), modifier=modifier)
     typer.echo(str(path))
 
 

@@ -92,6 +92,26 @@ def output_file(value: Path | None) -> Path | None:
         raise typer.BadParameter(str(exc)) from exc
 
 
+# The extensions USD writes a layer to (.usd is binary, like .usdc).
+USD_SUFFIXES = (".usda", ".usdc", ".usd")
+
+
+def usd_output_file(value: Path, option: str | None = None) -> Path:
+    """``-o`` of a command that writes a USD file: a name ending in one of ``USD_SUFFIXES``, not a folder.
+
+    ``option`` names the option in the usage error when the check runs in a command's body.
+    """
+    if value.is_dir():
+        raise typer.BadParameter(f"{value} is a folder; give a file name to write (for example {value / 'face.usdc'})", param_hint=option)
+    try:
+        value = check_output_path(value, folder=False)
+    except UsdFaceError as exc:
+        raise typer.BadParameter(str(exc), param_hint=option) from exc
+    if value.suffix.lower() not in USD_SUFFIXES:
+        raise typer.BadParameter(f"{value} is not a USD file name; USD writes .usda (text), .usdc or .usd (binary)", param_hint=option)
+    return value
+
+
 def transcript_text(value: str) -> str:
     """A transcript given inline or as a file (read as UTF-8 or by its byte-order mark)."""
     return text_or_file(value, max_bytes=MAX_TRANSCRIPT_BYTES)
