@@ -16,6 +16,7 @@ import random
 import shutil
 import signal
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -195,6 +196,68 @@ def test_ctrl_c_leaves_no_partial_or_temporary_files(tmp_path):
     assert "interrupted" in err and "Traceback" not in err
     assert _temporaries(folder) == [] if folder.is_dir() else True
     assert not (folder / "shot.usda").exists() or Sdf.Layer.OpenAsAnonymous(str(folder / "shot.usda")) is not None
+
+
+def _children(pid: int) -> set[int]:
+    """The processes whose parent is ``pid`` (Linux /proc)."""
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # it ended while the folder was read
+        if int(fields[1]) == pid:
+            found.add(int(stat.parent.name))
+    return found
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` still runs (a zombie no longer does: it only waits to be reaped)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _wait_for(condition, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+    return True
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads processes from /proc")
+def test_decoder_workers_exit_when_sync_is_killed(tmp_path):
+    """kill -9 of a sync whose transcript does not match: the phone-recognition pool's workers go too."""
+    recording = speak("The map was on the table by the window, and nobody had folded it. " * 50, tmp_path / "spoken").parent / "dialogue.wav"
+    transcript = "Seven green frogs jumped over the quiet river every morning. " * 50
+    argv = [*usdface_command(), "sync", str(recording), "--transcript", transcript, "-o", str(tmp_path / "shot")]
+    with subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) as process:
+        # Recognition starts the pool once alignment has failed to match.
+        assert _wait_for(lambda: _children(process.pid) or process.poll() is not None, 300)
+        workers = _children(process.pid)
+        assert workers and process.poll() is None, "sync ended before its decoder pool started"
+        process.send_signal(signal.SIGKILL)
+        process.wait(timeout=30)
+    assert _wait_for(lambda: not any(_running(pid) for pid in workers), 30), f"decoder workers {sorted(workers)} outlived sync"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads processes from /proc")
+def test_a_worker_without_prctl_notices_its_parent_is_gone():
+    """The portable watch: a forked child running it exits once its parent has."""
+    script = (
+        "import os\n"
+        "from usdface.speech.sphinx import _exit_when_orphaned\n"
+        "child = os.fork()\n"
+        "if child == 0:\n    _exit_when_orphaned(os.getppid())\n"
+        "print(child, flush=True)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, check=True)
+    child = int(result.stdout)
+    assert _wait_for(lambda: not _running(child), 30), "the orphaned worker kept running"
 
 
 @pytest.mark.slow

@@ -17,12 +17,16 @@ same result in any process and in any order.
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import logging
 import multiprocessing
 import os
+import signal
+import sys
 import tempfile
 import threading
+import time
 import warnings
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
@@ -41,6 +45,10 @@ FRAME_S = 0.01
 # The decoder's options; the allphone search is made with ALLPHONE_OPTIONS.
 DECODER_OPTIONS = {"bestpath": False, "beam": 1e-100, "wbeam": 1e-80, "pbeam": 1e-100}
 ALLPHONE_OPTIONS = {"lw": 2.0, "pip": 0.3, "beam": 1e-200, "pbeam": 1e-20}
+# prctl's option asking the kernel to signal this process when its parent dies (Linux).
+PR_SET_PDEATHSIG = 1
+# How often a pool worker without prctl looks whether its parent is still there, in seconds.
+PARENT_CHECK_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -260,5 +268,29 @@ def decoder_pool(workers: int) -> Iterator[Executor]:
         return
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=exit_with_parent, initargs=(os.getpid(),)) as pool:
         yield pool
+
+
+def exit_with_parent(parent: int) -> None:
+    """Pool worker initializer: end this process when ``parent`` dies, even by kill -9.
+
+    A worker waiting for its next task would otherwise wait forever. On Linux
+    the kernel sends SIGKILL (prctl's PR_SET_PDEATHSIG; the pool's processes
+    are started by the thread that holds the pool, which outlives them);
+    elsewhere a thread checks every ``PARENT_CHECK_S`` whether the parent is
+    gone.
+    """
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
+            if os.getppid() != parent:  # it died before the request was made
+                os._exit(1)
+            return
+    threading.Thread(target=_exit_when_orphaned, args=(parent,), name="usdface-parent-watch", daemon=True).start()
+
+
+def _exit_when_orphaned(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(PARENT_CHECK_S)
+    os._exit(1)
