@@ -20,6 +20,7 @@ from pxr import Pcp, Usd, UsdGeom, UsdMedia, UsdShade
 
 from usdface.errors import FaceModelError, StageError
 from usdface.schema import VISEME_MARKER
+from usdface.usd.materials import bound_surface_look
 from usdface.usd.track_prims import read_marker
 from usdface.face.evaluator import FaceEvaluator, MeshData, find_skel_root
 from usdface.face.model import triangulate
@@ -213,17 +214,5 @@ def vertex_opacity(prim: Usd.Prim, count: int) -> np.ndarray | None:
 
 def material_look(prim: Usd.Prim) -> tuple[tuple[float, float, float] | None, float]:
     """The constant ``diffuseColor`` (or None) and ``opacity`` of the UsdPreviewSurface bound to ``prim``."""
-    material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
-    shader = material.ComputeSurfaceSource()[0] if material else None
-    if not shader or shader.GetIdAttr().Get() != "UsdPreviewSurface":
-        return None, 1.0
-    color, opacity = shader.GetInput("diffuseColor"), shader.GetInput("opacity")
-    value = color.Get() if color and not color.HasConnectedSource() else None
-    if opacity and opacity.HasConnectedSource():  # read per vertex by vertex_opacity; its fallback is the constant
-        source = opacity.GetConnectedSource()[0]
-        fallback = UsdShade.Shader(source.GetPrim()).GetInput("fallback")
-        alpha = fallback.Get() if fallback else None
-    else:
-        alpha = opacity.Get() if opacity else None
-    rgb = tuple(float(c) for c in value) if value is not None else None
-    return rgb, float(alpha) if alpha is not None else 1.0  # type: ignore[return-value]
+    look = bound_surface_look(prim)
+    return (look.diffuse, look.opacity) if look is not None else (None, 1.0)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pygltflib as gl
 import pytest
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 from scipy.spatial import cKDTree
 
 from usdface.errors import FaceModelError, InputFileError
@@ -49,7 +49,7 @@ SPELLINGS: tuple[Callable[[str], str], ...] = (
 
 
 def write_glb(model: FaceModel, path: Path, rename: Mapping[str, str], shapes: Mapping[str, np.ndarray] | None = None) -> Path:
-    """``model`` as a GLB written with pygltflib: a mesh per part with normals, morph targets named by ``rename``.
+    """``model`` as a GLB written with pygltflib: a mesh per part with normals and its material, morph targets named by ``rename``.
 
     Positions are stored in millimetres and turned -90 degrees about X, under
     a root node that scales by 0.001 and turns them back, so the node
@@ -83,7 +83,14 @@ def write_glb(model: FaceModel, path: Path, rename: Mapping[str, str], shapes: M
         # A shape goes on the meshes it moves; one that moves nothing (a rest viseme) on the first.
         names = [name for name, offsets in dense.items() if np.abs(offsets[vertices]).max() > 0 or (part is model.parts[0] and not offsets.any())]
         targets = [{"POSITION": accessor(((dense[name][vertices] * 10.0) @ to_file.T).astype(np.float32), gl.VEC3, gl.ARRAY_BUFFER)} for name in names]
+        look = part.look
+        document.materials.append(gl.Material(
+            name=f"{part.name}Look",
+            pbrMetallicRoughness=gl.PbrMetallicRoughness(baseColorFactor=[*look.diffuse, look.opacity], metallicFactor=0.0, roughnessFactor=look.roughness),
+            alphaMode=gl.BLEND if look.opacity < 1.0 else gl.OPAQUE,
+        ))
         primitive = gl.Primitive(
+            material=len(document.materials) - 1,
             attributes=gl.Attributes(
                 POSITION=accessor(positions.astype(np.float32), gl.VEC3, gl.ARRAY_BUFFER),
                 NORMAL=accessor(normals.astype(np.float32), gl.VEC3, gl.ARRAY_BUFFER),
@@ -103,7 +110,7 @@ def write_glb(model: FaceModel, path: Path, rename: Mapping[str, str], shapes: M
 
 
 def write_usd_head(model: FaceModel, path: Path, rename: Mapping[str, str]) -> Path:
-    """``model`` as a Z-up USD head in metres, written with pxr: a skinned mesh per part, BlendShapes named by ``rename``.
+    """``model`` as a Z-up USD head in metres, written with pxr: a mesh per part with its material, BlendShapes named by ``rename``.
 
     The first shape also carries an inbetween (its offsets halved at weight 0.5)
     and normal offsets, so both come through.
@@ -128,6 +135,14 @@ def write_usd_head(model: FaceModel, path: Path, rename: Mapping[str, str]) -> P
         mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.searchsorted(vertices, model.face_vertex_indices[corners]).astype(np.int32)))
         binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
         binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
+        material = UsdShade.Material.Define(stage, f"/Character/Materials/{part.name}")
+        surface = UsdShade.Shader.Define(stage, material.GetPath().AppendChild("Surface"))
+        surface.CreateIdAttr("UsdPreviewSurface")
+        surface.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*part.look.diffuse))
+        surface.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(part.look.roughness)
+        surface.CreateInput("opacity", Sdf.ValueTypeNames.Float).Set(part.look.opacity)
+        material.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
+        UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
         names, paths = [], []
         for target in model.targets:
             if target.name not in rename:
@@ -235,6 +250,9 @@ def test_ict_glb_with_arkit_morphs_in_every_spelling_imports_every_shape(ict_mod
     assert sorted(imported.target_names) == sorted(arkit_name(name) for name in ict_model.target_names)
     assert len(imported.parts) == len(ict_model.parts)
     assert {part.name: part.kind for part in imported.parts} == {part.name: part.kind for part in ict_model.parts}
+    looks = {part.name: part.look for part in ict_model.parts}
+    for part in imported.parts:  # the materials' colours and opacities (a transparent cornea) come along
+        assert np.allclose(part.look.diffuse, looks[part.name].diffuse, atol=1e-6) and part.look.opacity == looks[part.name].opacity
     expected = write_face_asset(ict_model, tmp_path / "expected.usdc")
     actual = write_face_asset(imported, tmp_path / "imported.usdc")
     assert_same_deformation(expected, actual, {name: arkit_name(name) for name in ict_model.target_names}, EXACT)
@@ -271,6 +289,8 @@ def test_usd_head_with_blendshapes_imports_with_inbetweens(builtin, tmp_path):
     rename = {name: f"blendShape1.{name}" for name in model.target_names}
     imported = import_head(write_usd_head(model, tmp_path / "head.usda", rename))
     assert imported.target_names == model.target_names
+    for ours, theirs in zip(imported.parts, model.parts):  # the bound UsdPreviewSurface gives each part's look
+        assert np.allclose(ours.look.diffuse, theirs.look.diffuse, atol=1e-6) and ours.look.opacity == theirs.look.opacity
     actual = write_face_asset(imported, tmp_path / "imported.usdc")
     channels = {name: name for name in model.target_names}
     assert_same_deformation(expected, actual, channels, EXACT)
@@ -289,8 +309,53 @@ def test_usdface_glb_export_imports_back_with_uvs_normals_and_part_kinds(builtin
     assert [(part.name, part.kind) for part in imported.parts] == [(part.name, part.kind) for part in model.parts]
     assert imported.vertex_count == model.vertex_count  # the export's UV seams joined again
     assert imported.uvs is not None and imported.uv_indices is not None and imported.normals is not None
+    assert all(target.normal_offsets is not None for target in imported.targets if target.indices.size)  # the export's NORMAL deltas
     run_cli("face", "import", str(glb), "-o", str(tmp_path / "imported.usdc"))
     assert_same_deformation(expected, tmp_path / "imported.usdc", {name: name for name in model.target_names}, EXACT)
+
+
+def skin_glb(source: Path, path: Path, joint_translation: list[float]) -> Path:
+    """``source`` with every mesh skinned to one joint under the root (weight 1), the mesh nodes scaled by 5.
+
+    glTF ignores a skinned mesh's own node transform: the joint poses it.
+    """
+    document = gl.GLTF2().load(str(source))
+    blob = bytearray(document.binary_blob())
+    joint = len(document.nodes)
+    document.nodes.append(gl.Node(name="Jaw", translation=joint_translation))
+    document.nodes[0].children.append(joint)
+    document.skins.append(gl.Skin(joints=[joint]))
+
+    def accessor(values: np.ndarray, kind: str, component: int) -> int:
+        document.bufferViews.append(gl.BufferView(buffer=0, byteOffset=len(blob), byteLength=values.nbytes, target=gl.ARRAY_BUFFER))
+        blob.extend(values.tobytes())
+        blob.extend(b"\0" * (-len(blob) % 4))
+        document.accessors.append(gl.Accessor(bufferView=len(document.bufferViews) - 1, componentType=component, count=len(values), type=kind))
+        return len(document.accessors) - 1
+
+    for node in document.nodes:
+        if node.mesh is None:
+            continue
+        node.skin, node.scale = 0, [5.0, 5.0, 5.0]
+        for primitive in document.meshes[node.mesh].primitives:
+            count = document.accessors[primitive.attributes.POSITION].count
+            primitive.attributes.JOINTS_0 = accessor(np.zeros((count, 4), dtype=np.uint16), gl.VEC4, gl.UNSIGNED_SHORT)
+            primitive.attributes.WEIGHTS_0 = accessor(np.tile(np.float32([1, 0, 0, 0]), (count, 1)), gl.VEC4, gl.FLOAT)
+    document.buffers[0].byteLength = len(blob)
+    document.set_binary_blob(bytes(blob))
+    document.save_binary(str(path))
+    return path
+
+
+def test_skinned_glb_is_posed_by_its_joints_not_its_node_transforms(builtin, builtin_glb, tmp_path):
+    model, _ = builtin
+    plain = import_head(builtin_glb)
+    # The joint sits 100 mm along the root's local +Z, which the root turns to -Y and scales to 10 cm.
+    skinned = import_head(skin_glb(builtin_glb, tmp_path / "skinned.glb", [0.0, 0.0, 100.0]))
+    assert skinned.target_names == plain.target_names
+    np.testing.assert_allclose(skinned.points, plain.points - [0.0, 10.0, 0.0], atol=1e-4)
+    for name in plain.target_names:
+        np.testing.assert_allclose(skinned.target(name).offsets, plain.target(name).offsets, atol=1e-5)
 
 
 # -- glTF as it is shipped ----------------------------------------------------------------------
@@ -320,10 +385,11 @@ def test_compressed_glb_gives_the_same_asset(builtin, builtin_glb, tmp_path, too
 
 
 def oculus_head(model: FaceModel, path: Path) -> Path:
-    """The built-in head with Oculus's 15 ``viseme_*`` morphs (each its fd16 representative's shape)."""
+    """The built-in head with Oculus's 15 ``viseme_*`` morphs (each its fd16 representative's shape) and ARKit's jawOpen and blinks."""
     oculus = viseme_set("oculus15")
     shapes = {f"viseme_{viseme}": (_dense(model, oculus.representative_fd16[viseme]) if viseme != oculus.rest else np.zeros_like(model.points))
               for viseme in oculus.visemes}
+    shapes |= {"jawOpen": _dense(model, "AA"), "eyeBlinkLeft": 0.5 * _dense(model, "blink"), "eyeBlinkRight": 0.5 * _dense(model, "blink")}
     return write_glb(model, path, {}, shapes)
 
 
@@ -336,7 +402,9 @@ def test_glb_with_oculus_visemes_speaks_with_those_shapes(builtin, tmp_path, run
     assert "oculus15 visemes (14), driven directly" in info and "left out: viseme_sil" in info
     run_cli("speak", "Pop music.", "--face", str(asset), "-o", str(tmp_path / "shot"))
     channels, weights = baked_weights(tmp_path / "shot")
-    assert set(channels) == set(viseme_set("oculus15").visemes) - {"sil"}
+    assert set(channels) == set(viseme_set("oculus15").visemes) - {"sil"} | {"jawOpen", "eyeBlinkLeft", "eyeBlinkRight"}
+    # Both kinds present: the visemes drive the Oculus shapes directly, not the ARKit jaw as well.
+    assert not weights[:, channels.index("jawOpen")].any()
     # "Pop music": P, P and M close the lips fully; every frame's weights sit on the Oculus channels.
     assert weights[:, channels.index("PP")].max() >= 0.99
     assert weights[:, channels.index("aa")].max() > 0.3 and weights[:, channels.index("ou")].max() > 0.3
@@ -395,7 +463,7 @@ def test_arkit_head_speaks_through_the_recipes(builtin, tmp_path, run_cli):
     head = synthetic_arkit_head(model, tmp_path / "arkit.glb")
     asset = tmp_path / "arkit.usdc"
     printed = run_cli("face", "import", str(head), "-o", str(asset)).stderr
-    assert "ARKit shapes (9)" in printed and "the ARKit recipes drive the visemes" in printed
+    assert "ARKit shapes (9), driving the visemes through the ARKit recipes" in printed
     run_cli("speak", "Bob hopes you feel fine.", "--face", str(asset), "-o", str(tmp_path / "shot"))
     channels, weights = baked_weights(tmp_path / "shot")
     assert "mouthStretchLeft" in channels and "eyeBlinkLeft" in channels

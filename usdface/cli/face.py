@@ -86,22 +86,29 @@ def _import_lines(metadata: dict) -> list[str]:
     """What an import recognised and left out, from a face's metadata; empty for faces not imported."""
     if "recognisedShapes" not in metadata:
         return []
+    import textwrap
+
     recognised = json.loads(metadata["recognisedShapes"])
     renamed = json.loads(metadata.get("shapes", "{}"))
     ignored = json.loads(metadata.get("ignoredShapes", "[]"))
+
+    def listed(title: str, names: list[str]) -> list[str]:
+        return textwrap.wrap(f"{title}: {' '.join(names) or 'none'}", width=100, initial_indent="  ", subsequent_indent="      ")
+
     lines = [f"imported from {metadata.get('source', '?')}"]
     arkit = recognised.get("arkit", [])
-    lines.append(f"  ARKit shapes ({len(arkit)}): {' '.join(arkit) or 'none'}" + (": the ARKit recipes drive the visemes" if arkit else ""))
-    visemes = recognised.get("viseme", [])
+    lines += listed(f"ARKit shapes ({len(arkit)}){', driving the visemes through the ARKit recipes' if arkit else ''}", arkit)
     if metadata.get("visemeSet"):
-        lines.append(f"  {metadata['visemeSet']} visemes ({len(visemes)}), driven directly: {' '.join(visemes)}")
+        visemes = recognised.get("viseme", [])
+        lines += listed(f"{metadata['visemeSet']} visemes ({len(visemes)}), driven directly", visemes)
     expressions = recognised.get("expression", [])
     if expressions:
-        lines.append(f"  expression shapes ({len(expressions)}), for expression keys: {' '.join(expressions)}")
-    if renamed:
-        lines.append("  renamed: " + ", ".join(f"{source} -> {name}" for name, source in renamed.items()))
-    for source, reason in ignored:
-        lines.append(f"  left out: {source} ({reason})")
+        lines += listed(f"expression shapes ({len(expressions)}), for expression keys", expressions)
+    pairs = [f"{source} -> {name}" for name, source in renamed.items()]
+    if pairs:
+        more = f" ... ({len(pairs)} in all)" if len(pairs) > 6 else ""
+        lines += textwrap.wrap(f"renamed: {', '.join(pairs[:6])}{more}", width=100, initial_indent="  ", subsequent_indent="      ")
+    lines += [f"  left out: {source} ({reason})" for source, reason in ignored]
     return lines
 
 

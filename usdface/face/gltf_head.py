@@ -12,7 +12,8 @@ Accessors are read as the glTF specification lays them out (strides,
 normalised integers, sparse substitution), which also covers
 ``KHR_mesh_quantization``. Compressed files are decoded with their
 libraries: ``EXT_meshopt_compression`` buffer views with meshoptimizer,
-``KHR_draco_mesh_compression`` primitives with DracoPy. pygltflib reads the
+``KHR_draco_mesh_compression`` primitives with DracoPy. A primitive's
+material gives its part's look (base colour, roughness, opacity). pygltflib reads the
 document; the file is checked first so that a truncated or foreign file gets
 a clear error.
 """
@@ -30,6 +31,7 @@ import numpy as np
 
 from ..errors import FaceModelError, InputFileError
 from .head_meshes import HeadMesh, HeadShape
+from .model import PartLook
 from .names import GLTF_EXTRAS
 
 GLB_MAGIC = b"glTF"
@@ -406,7 +408,23 @@ class _Reader:
             None if uvs is None else uvs[:, :2] * [1.0, -1.0] + [0.0, 1.0],  # glTF's v runs down, USD's up
             None,
             head_shapes,
+            self._look(primitive.material),
         )
+
+    def _look(self, index: int | None) -> PartLook | None:
+        """A material's base colour, roughness and opacity (alpha under BLEND, cut at alphaCutoff under MASK)."""
+        materials = self.document.materials or []
+        if index is None or not 0 <= int(index) < len(materials):
+            return None
+        material = materials[int(index)]
+        pbr = material.pbrMetallicRoughness
+        colour = [float(v) for v in (pbr.baseColorFactor if pbr is not None and pbr.baseColorFactor else (1.0, 1.0, 1.0, 1.0))]
+        roughness = float(pbr.roughnessFactor) if pbr is not None and pbr.roughnessFactor is not None else 1.0
+        alpha = colour[3] if len(colour) > 3 else 1.0
+        mode = material.alphaMode or "OPAQUE"
+        cutoff = float(material.alphaCutoff) if material.alphaCutoff is not None else 0.5
+        opacity = alpha if mode == "BLEND" else (float(alpha >= cutoff) if mode == "MASK" else 1.0)
+        return PartLook(tuple(min(max(v, 0.0), 1.0) for v in colour[:3]), min(max(roughness, 0.0), 1.0), min(max(opacity, 0.0), 1.0))
 
     def _pose(self, node: Any, world: np.ndarray, attribute: Any, count: int) -> np.ndarray:
         """Per vertex 4x4 matrices: the node's world matrix, or the skin's bind pose for a skinned mesh."""

@@ -46,7 +46,7 @@ MOTION_TOLERANCE = 1e-7
 
 @functools.cache
 def import_rules() -> dict:
-    """The part-kind words and looks of ``data/head_import.toml``."""
+    """The part-kind words and looks (for meshes without a material) of ``data/head_import.toml``."""
     return tomllib.loads((resources.files("usdface.face") / "data" / "head_import.toml").read_text(encoding="utf-8"))
 
 
@@ -132,7 +132,8 @@ def weld(mesh: HeadMesh) -> HeadMesh:
         )
         for shape in mesh.shapes
     )
-    return HeadMesh(mesh.name, mesh.points[keep], counts, indices, None if mesh.normals is None else mesh.normals[keep], uvs, uv_indices, shapes)
+    normals = None if mesh.normals is None else mesh.normals[keep]
+    return HeadMesh(mesh.name, mesh.points[keep], counts, indices, normals, uvs, uv_indices, shapes, mesh.look)
 
 
 def _without_degenerate(counts: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -179,8 +180,8 @@ def _model(path: Path, meshes: list[HeadMesh], kinds: list[str], recognition: Re
         while name in taken:
             name = f"{name}_{number}"
         taken.add(name)
-        look = looks.get(kind, looks["other"])
-        parts.append(FacePart(name, kind, np.arange(starts[number], starts[number + 1]), PartLook(tuple(look["diffuse"]), float(look["roughness"]))))
+        look = mesh.look or _kind_look(looks.get(kind, looks["other"]))
+        parts.append(FacePart(name, kind, np.arange(starts[number], starts[number + 1]), look))
     points = np.concatenate([mesh.points for mesh in meshes])
     counts = np.concatenate([mesh.face_vertex_counts for mesh in meshes])
     indices = np.concatenate([mesh.face_vertex_indices + start for mesh, start in zip(meshes, starts)])
@@ -205,6 +206,11 @@ def _model(path: Path, meshes: list[HeadMesh], kinds: list[str], recognition: Re
         identifier(path.stem), points, counts, indices, parts=tuple(parts), targets=tuple(targets),
         uvs=uvs, uv_indices=uv_indices, normals=normals, metadata=metadata,
     )
+
+
+def _kind_look(table: Mapping[str, object]) -> PartLook:
+    """A part kind's look from ``data/head_import.toml``, for meshes the file gives no material."""
+    return PartLook(tuple(float(v) for v in table["diffuse"]), float(table["roughness"]))
 
 
 def _uvs(meshes: list[HeadMesh]) -> tuple[np.ndarray | None, np.ndarray | None]:

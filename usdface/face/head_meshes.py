@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import FaceModelError
+from .model import PartLook
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,6 +31,7 @@ class HeadMesh:
     """One mesh of a head file: points, polygons, optional normals and UVs, its shapes.
 
     ``uvs`` are per point when ``uv_indices`` is None, else one index per face corner.
+    ``look``: the colour, roughness and opacity of the file's material, where it has one.
     """
 
     name: str
@@ -40,6 +42,7 @@ class HeadMesh:
     uvs: np.ndarray | None
     uv_indices: np.ndarray | None
     shapes: tuple[HeadShape, ...]
+    look: PartLook | None = None
 
     def __post_init__(self) -> None:
         count = self.points.shape[0]

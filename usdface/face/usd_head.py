@@ -4,7 +4,8 @@ Every mesh under the stage's face SkelRoot (the default prim, or the first
 SkelRoot) becomes a :class:`HeadMesh` in world space, read as
 :class:`~usdface.face.evaluator.FaceEvaluator` reads it. Each bound
 BlendShape keeps its ``skel:blendShapes`` name, with its inbetweens and
-``normalOffsets``; points are converted from the stage's ``metersPerUnit``
+``normalOffsets``, and the mesh's bound UsdPreviewSurface gives its part's
+look; points are converted from the stage's ``metersPerUnit``
 and up axis to centimetres, +Y up.
 """
 
@@ -18,8 +19,10 @@ from pxr import Usd, UsdGeom, UsdSkel
 
 from ..errors import FaceModelError, StageError
 from ..usd.layers import open_stage
+from ..usd.materials import bound_surface_look
 from .evaluator import find_skel_root, mesh_data, mesh_shapes
 from .head_meshes import HeadMesh, HeadShape, to_face_space
+from .model import PartLook
 from .names import PART_ATTRIBUTE
 
 #: The ``to_face_space`` scale that leaves directions (normals) unscaled.
@@ -57,6 +60,7 @@ def read_usd_head(path: str | os.PathLike[str]) -> tuple[tuple[HeadMesh, ...], d
             None if data.uvs is None else data.uvs.astype(np.float64),
             None if data.uv_indices is None else data.uv_indices.astype(np.int64),
             shapes,
+            _look(prim),
         ))
         if prim.GetAttribute(PART_ATTRIBUTE).HasValue():
             kinds[name] = data.part
@@ -93,3 +97,13 @@ def _shape(name: str, shape: UsdSkel.BlendShape, linear: np.ndarray, count: int,
             continue  # UsdSkel skips inbetweens without a valid weight
         inbetweens.append((float(weight), to_face_space(dense(inbetween.GetOffsets(), "inbetween offsets", linear), meters, up_axis)))
     return HeadShape(name, offsets, normal_offsets, tuple(inbetweens))
+
+
+def _look(prim: Usd.Prim) -> PartLook | None:
+    """The part look of the UsdPreviewSurface bound to ``prim`` (its constant colour, roughness and opacity), where there is one."""
+    look = bound_surface_look(prim)
+    if look is None:
+        return None
+    colour = tuple(min(max(c, 0.0), 1.0) for c in look.diffuse) if look.diffuse is not None else PartLook().diffuse
+    roughness = look.roughness if look.roughness is not None else PartLook().roughness
+    return PartLook(colour, min(max(roughness, 0.0), 1.0), min(max(look.opacity, 0.0), 1.0))
