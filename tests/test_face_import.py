@@ -33,8 +33,8 @@ from usdface.visemes import viseme_set
 NODE_BIN = Path(__file__).resolve().parent / "node" / "node_modules" / ".bin"
 #: The round trips' bound: a shape's points within this fraction of the head's size.
 EXACT = 1e-5
-#: Quantised (gltfpack's 14-bit positions, Draco's 14-bit default) files: within a few quantisation steps.
-QUANTISED = 1e-3
+#: Quantised files (gltfpack's 14-bit positions, Draco's default 14 bits): within a few quantisation steps.
+QUANTISED = 5e-4
 #: Spellings the ICT head's ARKit names are written in, in turn (Apple's name, the file's name).
 SPELLINGS: tuple[Callable[[str], str], ...] = (
     lambda name: name,
