@@ -11,7 +11,7 @@ import srt
 import webvtt
 
 from usdface import ShotOptions, interchange, speak
-from usdface.errors import InputFileError, PhonemeError, StageError
+from usdface.errors import InputFileError, PhonemeError
 from usdface.interchange.model import Cue, ShotTrack, cues_of
 from usdface.interchange.registry import FormatError, resolve
 from usdface.visemes import sets
@@ -229,6 +229,21 @@ def test_a_line_with_a_folded_word_is_captioned_as_written(tmp_path):
     assert " ".join(s.content for s in subtitles) == line
 
 
-def test_livelink_export_needs_an_arkit_face(shot, tmp_path):
-    with pytest.raises(StageError, match="not ARKit-named"):
-        interchange.export(shot, tmp_path / "line.csv")
+def test_livelink_export_of_a_face_without_arkit_shapes_goes_through_the_arkit_recipes(shot, track, tmp_path):
+    from usdface.interchange.livelink import CURVES, read_csv
+
+    out = interchange.export(shot, tmp_path / "line.csv")  # the built-in head: fd16 viseme shapes, no ARKit names
+    assert out.read_text().splitlines()[0].split(",")[2:54] == list(CURVES)
+    captured = read_csv(out, default_rate=30)
+    curve = {name: captured.weights[:, number] for number, name in enumerate(captured.names)}
+    assert captured.weights.shape[0] == int(np.ceil(track.duration * 30)) + 1
+
+    def peak(name: str, marker) -> float:
+        return float(curve[name][int(np.floor(marker.start * 30)):int(np.ceil((marker.start + marker.duration) * 30)) + 1].max())
+
+    closed = [m for m in track.markers if m.viseme == "MBP"]
+    opened = [m for m in track.markers if m.viseme in ("O", "EHSZ")]
+    assert closed and opened
+    assert all(peak("mouthPressLeft", m) > 0.5 and peak("mouthPressRight", m) > 0.5 for m in closed)  # every M, B, P closes
+    assert all(peak("jawOpen", m) > 0.15 for m in opened)
+    assert not curve["eyeBlinkLeft"].any()  # no expression keys on this shot

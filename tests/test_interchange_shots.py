@@ -116,6 +116,15 @@ def test_livelink_export_carries_the_baked_arkit_weights(ict_shot, tmp_path):
     assert captured.weights[:, jaw].max() > 0.1
 
 
+def test_livelink_export_of_the_builtin_head_is_what_an_arkit_head_bakes(ict_shot, tmp_path):
+    builtin = speak("Map it.", tmp_path / "builtin", options=ShotOptions(fps=30))
+    on_builtin = read_csv(interchange.export(builtin, tmp_path / "builtin.csv"), default_rate=30)
+    on_ict = read_csv(interchange.export(ict_shot, tmp_path / "ict.csv"), default_rate=30)
+    assert on_builtin.names == on_ict.names and on_builtin.weights.shape == on_ict.weights.shape
+    assert on_builtin.weights[:, on_builtin.names.index("jawOpen")].max() > 0.1
+    np.testing.assert_allclose(on_builtin.weights, on_ict.weights, atol=1e-5)
+
+
 def test_livelink_capture_becomes_an_animation_layer(ict_shot, tmp_path):
     shutil.copytree(ict_shot.parent.parent, tmp_path / "copy")  # the face asset beside the shot too
     copy = tmp_path / "copy" / "shot"

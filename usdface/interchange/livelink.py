@@ -8,8 +8,11 @@ the timecode rate), ``BlendShapeCount`` 61.
 
 Export writes the shot's baked weights when the face is ARKit-named (Apple's
 or ICT-FaceKit's ``_L``/``_R`` spelling; a curve ARKit keeps whole, such as
-``CheekPuff``, is the mean of a face's left and right halves), one row per
-shot frame from timecode 00:00:00:00, rotations 0. Import reads the curves
+``CheekPuff``, is the mean of a face's left and right halves). For any other
+face (the built-in head, a face with viseme shapes) the shot's composed track
+is baked onto the 52 ARKit curves through the ARKit recipes, as it would be
+on an ARKit face, so a line animated on any head drives a MetaHuman. One row
+per shot frame from timecode 00:00:00:00, rotations 0. Import reads the curves
 (rotations are ignored) and :func:`apply_to_shot` resamples them at the
 shot's frames into ``livelink.usdc`` (``/Shot/Face/Anim``), an animation
 layer that the shot's ``edits.usda`` sublayers, so it overrides the baked
@@ -25,12 +28,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pxr import UsdSkel
+from pxr import Usd, UsdSkel
 
 from ..errors import InputFileError, StageError
 from ..face.recipes import arkit_name
 from ..textfile import read_text_file
-from ..usd.bake import face_channels, write_anim_layer
+from ..usd.bake import articulation_curve, compute_weights, face_channels, write_anim_layer
 from ..usd.edits import ShotEditor
 from ..usd.shot import ANIM_PRIM, ShotPaths, frame_count, open_shot
 from ..usd.track_prims import read_track
@@ -61,6 +64,10 @@ CURVES = (
 def arkit_curve(curve: str) -> str:
     """The ARKit shape name of a Live Link curve (``JawOpen`` -> ``jawOpen``)."""
     return curve[0].lower() + curve[1:]
+
+
+#: The 52 ARKit shape names (Apple's spelling) in the order of ``CURVES``.
+ARKIT_CHANNELS = tuple(arkit_curve(curve) for curve in CURVES)
 
 
 @dataclass(frozen=True)
@@ -107,9 +114,18 @@ def to_csv(channels: tuple[str, ...], weights: np.ndarray, fps: int) -> str:
     return buffer.getvalue()
 
 
+def is_arkit_named(channels: tuple[str, ...]) -> bool:
+    """Whether at least ``MIN_ARKIT_CURVES`` of the 52 curves find a channel of the face."""
+    return sum(bool(source) for source in _column_sources(channels)) >= MIN_ARKIT_CURVES
+
+
 def export_csv(shot: Path) -> bytes:
-    """The registry's exporter: the shot's baked weights."""
-    stage = open_shot(ShotPaths.of(shot).shot)
+    """The registry's exporter: the baked weights of an ARKit-named face, else the track baked onto the ARKit curves."""
+    paths = ShotPaths.of(shot)
+    stage = open_shot(paths.shot)
+    fps = int(round(stage.GetTimeCodesPerSecond()))
+    if not is_arkit_named(face_channels(stage)):
+        return to_csv(ARKIT_CHANNELS, _track_on_arkit_curves(stage, paths), fps).encode()
     animation = UsdSkel.Animation(stage.GetPrimAtPath(ANIM_PRIM))
     attribute = animation.GetBlendShapeWeightsAttr() if animation else None
     frames = attribute.GetTimeSamples() if attribute else []
@@ -117,7 +133,16 @@ def export_csv(shot: Path) -> bytes:
         raise StageError(f"{shot} has no baked weights to export; run 'usdface bake' first")
     channels = tuple(str(c) for c in animation.GetBlendShapesAttr().Get())
     weights = np.stack([np.asarray(attribute.Get(f), dtype=np.float64) for f in frames])
-    return to_csv(channels, weights, int(round(stage.GetTimeCodesPerSecond()))).encode()
+    return to_csv(channels, weights, fps).encode()
+
+
+def _track_on_arkit_curves(stage: Usd.Stage, paths: ShotPaths) -> np.ndarray:
+    """(frames x 52) weights of the shot's composed track on a face with exactly the ARKit shapes."""
+    composed = read_track(stage, generated_layer=str(paths.track.resolve()))
+    fps = stage.GetTimeCodesPerSecond()
+    frames = frame_count(composed.info.duration, fps)
+    articulation = articulation_curve(composed, paths.folder, fps, frames)
+    return compute_weights(composed, ARKIT_CHANNELS, fps, frames, articulation).astype(np.float64)
 
 
 def _timecodes(values: list[str], path: Path, default_rate: int) -> np.ndarray:
