@@ -94,6 +94,17 @@ def test_ict_import_passes(validator, ict_dir, tmp_path):
     check_report(run_validator(validator, asset, tmp_path), asset)
 
 
+def test_imported_head_passes(validator, tmp_path):
+    """A glTF head with its own shapes (usdface's export of a built-in head: UV seams, normals) imported as an asset."""
+    from usdface.face.head_import import import_head
+    from usdface.interchange.gltf import export_glb
+
+    head = export_glb(write_face_asset(builtin_face(1), tmp_path / "source.usdc"), tmp_path / "head.glb", animation=False)
+    asset = write_face_asset(import_head(head), tmp_path / "imported.usdc")
+    assert_stage_valid(asset)
+    check_report(run_validator(validator, asset, tmp_path), asset)
+
+
 def test_shot_passes(validator, tmp_path):
     shot = usdface.speak("Hello there.", tmp_path / "shot")
     assert_stage_valid(shot)
