@@ -358,6 +358,24 @@ def test_skinned_glb_is_posed_by_its_joints_not_its_node_transforms(builtin, bui
         np.testing.assert_allclose(skinned.target(name).offsets, plain.target(name).offsets, atol=1e-5)
 
 
+def test_weld_joins_uv_seams_keeps_lip_slits_and_drops_degenerate_faces():
+    from usdface.face.head_import import weld
+    from usdface.face.head_meshes import HeadMesh, HeadShape
+
+    # Two triangles sharing the edge 1-2, whose copy 3-4 is split for the UVs; vertex 5 sits on 0 but opens
+    # with the shape (a lip slit); the last triangle repeats a vertex.
+    points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 0, 0], [0, 1, 0], [0, 0, 0], [1, 1, 0]], dtype=float)
+    opening = np.zeros_like(points)
+    opening[5] = [0, -0.5, 0]
+    uvs = np.array([[0, 0], [1, 0], [0, 1], [0.5, 0], [0, 0.5], [0, 0], [1, 1]], dtype=float)
+    mesh = HeadMesh("Lips", points, np.array([3, 3, 3]), np.array([0, 1, 2, 3, 6, 4, 5, 5, 6]), None, uvs, None, (HeadShape("open", opening),))
+    welded = weld(mesh)
+    assert welded.points.shape[0] == 5  # 3 and 4 joined to 1 and 2; 5 kept apart from 0
+    assert welded.face_vertex_indices.tolist() == [0, 1, 2, 1, 4, 2]
+    assert welded.uvs[welded.uv_indices].tolist() == [[0, 0], [1, 0], [0, 1], [0.5, 0], [1, 1], [0, 0.5]]
+    assert welded.shapes[0].offsets[3].tolist() == [0, -0.5, 0]
+
+
 # -- glTF as it is shipped ----------------------------------------------------------------------
 
 

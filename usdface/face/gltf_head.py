@@ -428,8 +428,9 @@ class _Reader:
 
     def _pose(self, node: Any, world: np.ndarray, attribute: Any, count: int) -> np.ndarray:
         """Per vertex 4x4 matrices: the node's world matrix, or the skin's bind pose for a skinned mesh."""
-        joints, weights = attribute("JOINTS_0"), attribute("WEIGHTS_0")
-        if node.skin is None or joints is None or weights is None:
+        joints = attribute("JOINTS_0") if node.skin is not None else None
+        weights = attribute("WEIGHTS_0") if joints is not None else None
+        if joints is None or weights is None:
             return np.broadcast_to(world, (count, 4, 4))
         skins = self.document.skins or []
         if not 0 <= int(node.skin) < len(skins):

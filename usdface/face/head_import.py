@@ -98,26 +98,16 @@ def _check_speaks(path: Path, recognition: Recognition, sources: Sequence[str]) 
 
 
 def weld(mesh: HeadMesh) -> HeadMesh:
-    """``mesh`` with the vertices it splits only for UVs joined (same point, normal and shape offsets), UVs per corner."""
-    columns = [mesh.points]
-    if mesh.normals is not None:
-        columns.append(mesh.normals)
-    for shape in mesh.shapes:
-        columns.append(shape.offsets)
-        columns.extend(offsets for _, offsets in shape.inbetweens)
-        if shape.normal_offsets is not None:
-            columns.append(shape.normal_offsets)
-    _, first, inverse = np.unique(np.concatenate(columns, axis=1), axis=0, return_index=True, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    if first.size == mesh.points.shape[0]:
+    """``mesh`` with the vertices it splits only for UVs joined (same point, normal and shape offsets), UVs per corner.
+
+    Faces that repeat a vertex (after joining, or in the file) are left out.
+    """
+    merged = _first_copies(mesh)
+    order = np.unique(merged)  # the vertices kept, in the file's order
+    remap = np.searchsorted(order, merged)
+    counts, indices, corners = _without_degenerate(mesh.face_vertex_counts, remap[mesh.face_vertex_indices])
+    if order.size == mesh.points.shape[0] and corners.size == mesh.face_vertex_indices.size:
         return mesh
-    order = np.argsort(first)  # keep the file's vertex order
-    rank = np.empty_like(order)
-    rank[order] = np.arange(order.size)
-    keep = first[order]
-    remap = rank[inverse]
-    indices = remap[mesh.face_vertex_indices]
-    counts, indices, corners = _without_degenerate(mesh.face_vertex_counts, indices)
     uvs, uv_indices = mesh.uvs, mesh.uv_indices
     if uvs is not None:
         corner_uvs = (uv_indices if uv_indices is not None else mesh.face_vertex_indices)[corners]
@@ -126,14 +116,38 @@ def weld(mesh: HeadMesh) -> HeadMesh:
     shapes = tuple(
         HeadShape(
             shape.name,
-            shape.offsets[keep],
-            None if shape.normal_offsets is None else shape.normal_offsets[keep],
-            tuple((weight, offsets[keep]) for weight, offsets in shape.inbetweens),
+            shape.offsets[order],
+            None if shape.normal_offsets is None else shape.normal_offsets[order],
+            tuple((weight, offsets[order]) for weight, offsets in shape.inbetweens),
         )
         for shape in mesh.shapes
     )
-    normals = None if mesh.normals is None else mesh.normals[keep]
-    return HeadMesh(mesh.name, mesh.points[keep], counts, indices, normals, uvs, uv_indices, shapes, mesh.look)
+    normals = None if mesh.normals is None else mesh.normals[order]
+    return HeadMesh(mesh.name, mesh.points[order], counts, indices, normals, uvs, uv_indices, shapes, mesh.look)
+
+
+def _first_copies(mesh: HeadMesh) -> np.ndarray:
+    """For each vertex, the first vertex with the same point, normal and shape offsets (itself when it is the first).
+
+    Only vertices that share their point with another are compared in full.
+    """
+    _, group, sizes = np.unique(mesh.points, axis=0, return_inverse=True, return_counts=True)
+    group = group.reshape(-1)
+    shared = np.flatnonzero(sizes[group] > 1)
+    first = np.arange(mesh.points.shape[0])
+    if shared.size == 0:
+        return first
+    columns = [group[shared, None].astype(np.float64)]
+    if mesh.normals is not None:
+        columns.append(mesh.normals[shared])
+    for shape in mesh.shapes:
+        columns.append(shape.offsets[shared])
+        columns.extend(offsets[shared] for _, offsets in shape.inbetweens)
+        if shape.normal_offsets is not None:
+            columns.append(shape.normal_offsets[shared])
+    _, earliest, inverse = np.unique(np.concatenate(columns, axis=1), axis=0, return_index=True, return_inverse=True)
+    first[shared] = shared[earliest[inverse.reshape(-1)]]
+    return first
 
 
 def _without_degenerate(counts: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
