@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 import srt
 import webvtt
 
-from usdface import ShotOptions, interchange, speak
+from usdface import ShotOptions, interchange, speak, sync
 from usdface.errors import InputFileError, PhonemeError
 from usdface.interchange.model import Cue, ShotTrack, cues_of
 from usdface.interchange.registry import FormatError, resolve
@@ -227,6 +228,18 @@ def test_a_line_with_a_folded_word_is_captioned_as_written(tmp_path):
     folder = speak(line, tmp_path / "shot", options=ShotOptions(expressions=False))
     subtitles = list(srt.parse(interchange.export(folder, tmp_path / "line.srt").read_text()))
     assert " ".join(s.content for s in subtitles) == line
+
+
+def test_speak_and_sync_keep_every_word_for_papagayo_and_textgrid(tmp_path):
+    line = "a map of the moon"
+    spoken = speak(line, tmp_path / "spoken", options=ShotOptions(expressions=False))
+    synced = sync(spoken.parent / "dialogue.wav", tmp_path / "synced", transcript=line, options=ShotOptions(expressions=False))
+    for shot in (spoken, synced):
+        assert [w.text for w in ShotTrack.from_shot(shot).words()] == line.split()
+        textgrid = interchange.export(shot, tmp_path / f"{shot.parent.name}.TextGrid").read_text()
+        assert [label for label in re.findall(r'text = "([^"]*)"', textgrid) if label][:5] == line.split()
+        papagayo = interchange.export(shot, tmp_path / f"{shot.parent.name}.pgo").read_text()
+        assert "\n\t\t\tthe " in papagayo
 
 
 def test_livelink_export_of_a_face_without_arkit_shapes_goes_through_the_arkit_recipes(shot, track, tmp_path):

@@ -12,6 +12,7 @@ from usdface.errors import OptionError, SpeechEngineError, TextError, UsdFaceErr
 from usdface.speech import engines, get_engine, synthesize
 from usdface.speech.espeak import EspeakEngine
 from usdface.speech.flite import parse_psdur
+from usdface.speech.text import words
 from usdface.track import SILENCE
 
 SENTENCE = "Hello world, the fire is here. I paid $5 for 2 books."
@@ -62,6 +63,26 @@ def test_tracks_cover_the_audio_exactly_with_words_in_order(request, fixture):
     assert all(s.stress in (0, 1, 2) for s in speech if phonemes.is_vowel(s.phoneme))
     assert all(s.stress == -1 for s in speech if not phonemes.is_vowel(s.phoneme))
     assert any(s.is_silence and s.duration > 0.05 for s in track.segments[1:-1])  # the pause at the comma or full stop
+
+
+FOLDED_LINES = ("a map of the moon", "out of the blue", "one of the best of them", "the end of the day at the top of the hill",
+                "I want to go to the store.", "It's a lot of it, isn't it?", 'Hi <mark name="m1"/> out of the blue')
+
+
+@pytest.mark.parametrize("engine", ["espeak-ng", "flite"])
+@pytest.mark.parametrize("line", FOLDED_LINES)
+def test_every_word_of_the_text_is_its_own_word_on_the_track(engine, line, tmp_path):
+    """espeak-ng speaks "of the" as one word; on the track they stay two, each with its own phonemes."""
+    track = synthesize(line, tmp_path / "line.wav", engine=engine)
+    assert track.words() == words(line)
+    spoken = {s.word_index for s in track.segments if s.word_index >= 0}
+    assert spoken == set(range(len(words(line))))
+
+
+def test_espeak_shares_a_folded_word_by_each_words_pronunciation(tmp_path):
+    track = synthesize("a map of the moon", tmp_path / "line.wav")
+    by_word = [[s.phoneme for s in track.speech() if s.word_index == index] for index in range(5)]
+    assert by_word[2:4] == [["AH", "V"], ["DH", "AH"]]
 
 
 def test_espeak_reports_engine_voice_and_splits_two_phone_mnemonics(espeak_track):

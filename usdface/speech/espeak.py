@@ -19,12 +19,14 @@ from __future__ import annotations
 import atexit
 import json
 import logging
+import math
 import os
 import selectors
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -235,7 +237,7 @@ class EspeakEngine:
         path = write_wav(output_path(out_wav, "espeak"), raw.pcm, raw.sample_rate)
         duration = raw.pcm.size / raw.sample_rate
         track = PhonemeTrack(
-            cover(track_segments(raw, spoken if has_marks else plain, stress_words), duration),
+            cover(track_segments(raw, spoken if has_marks else plain, stress_words, voice), duration),
             duration,
             "tts",
             engine=f"espeak-ng {raw.version} voice {voice}",
@@ -246,21 +248,22 @@ class EspeakEngine:
         return Synthesis(track, raw.sample_rate, marks)
 
 
-def track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple[str, int | None]]]) -> list[PhonemeSegment]:
+def track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple[str, int | None]]],
+                   voice: str = DEFAULT_VOICE) -> list[PhonemeSegment]:
     """The timed phonemes of a synthesis (before silence filling).
 
     Each phoneme event runs to the next phoneme event (the last to the end of
     the audio); two-phone mnemonics split by their time shares; dropped
-    mnemonics extend the phoneme before them.
+    mnemonics extend the phoneme before them. Phonemes belong to the words
+    of ``spoken``, each word its own: where espeak-ng speaks several words as
+    one ("of the"), their phonemes are shared out by each word's own
+    pronunciation.
     """
-    phoneme_events: list[tuple[Event, int, str]] = []
-    word_index, word = -1, ""
-    for event in raw.events:
-        if event.kind == "word":
-            word_index += 1
-            word = spoken[event.text_position - 1 : event.text_position - 1 + event.length].lower()
-        elif event.kind == "phoneme":
-            phoneme_events.append((event, word_index, word))
+    phoneme_events = [
+        (event, index, word)
+        for group, words_spoken in _word_groups(raw.events, text_module.word_spans(spoken))
+        for event, (index, word) in zip(group, _owners([e.value for e in group], words_spoken, voice))
+    ]
     stresses = _stresses([e.value for e, _, _ in phoneme_events], stress_words)
     total = raw.pcm.size
     segments: list[PhonemeSegment] = []
@@ -287,6 +290,62 @@ def track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple
                 segments.append(PhonemeSegment(phoneme, cursor / raw.sample_rate, part_end / raw.sample_rate, w_text, w_index, stress))
             cursor = part_end
     return segments
+
+
+def _word_groups(events: Sequence[Event], spans: list[tuple[int, int, str]]) -> list[tuple[list[Event], list[tuple[int, str]]]]:
+    """The phoneme events of each espeak-ng word, with the (index, word) of ``spans`` it spoke.
+
+    An espeak-ng word speaks the words of the text that start between its own
+    position and the next espeak-ng word's; one that starts inside a word
+    (a word espeak-ng splits) speaks that word.
+    """
+    positions = [event.text_position - 1 for event in events if event.kind == "word"]
+    groups: list[tuple[list[Event], list[tuple[int, str]]]] = [([], [])]
+    number = -1
+    for event in events:
+        if event.kind == "word":
+            number += 1
+            start, following = positions[number], positions[number + 1] if number + 1 < len(positions) else math.inf
+            spoken = [(i, w) for i, (s, _, w) in enumerate(spans) if start <= s < following]
+            spoken = spoken or [(i, w) for i, (s, e, w) in enumerate(spans) if s <= start < e]
+            groups.append(([], spoken or [(-1, "")]))
+        elif event.kind == "phoneme":
+            groups[-1][0].append(event)
+    if not groups[0][0]:
+        groups.pop(0)
+    else:  # phonemes before the first word (a leading pause) belong to no word
+        groups[0] = (groups[0][0], [(-1, "")])
+    return groups
+
+
+def _owners(mnemonics: list[str], words: list[tuple[int, str]], voice: str) -> list[tuple[int, str]]:
+    """Which of ``words`` (spoken as one espeak-ng word) each of its phoneme ``mnemonics`` belongs to.
+
+    Each word starts at the first phoneme matched to its own pronunciation
+    (or where its share of the pronunciations puts it) and keeps at least one
+    phoneme when there are enough.
+    """
+    if len(words) == 1:
+        return words * len(mnemonics)
+    pronunciations = [[m for spoken in text_to_phonemes(word, voice) for m, _ in spoken] for _, word in words]
+    reference = [m for p in pronunciations for m in p]
+    owner = [k for k, p in enumerate(pronunciations) for _ in p]
+    first: list[int | None] = [None] * len(words)
+    for event, position in matched_pairs(mnemonics, reference):
+        if first[owner[position]] is None:
+            first[owner[position]] = event
+    count, total, starts, offset = len(mnemonics), max(len(reference), 1), [], 0
+    for k, pronunciation in enumerate(pronunciations):
+        starts.append(first[k] if first[k] is not None else round(offset / total * count))
+        offset += len(pronunciation)
+    starts[0] = 0
+    for k in range(1, len(starts)):
+        starts[k] = max(starts[k], starts[k - 1] + (1 if count >= len(words) else 0))
+    if count >= len(words):
+        starts[-1] = min(starts[-1], count - 1)
+        for k in range(len(starts) - 2, 0, -1):
+            starts[k] = min(starts[k], starts[k + 1] - 1)
+    return [words[max(k for k, start in enumerate(starts) if start <= event)] for event in range(count)]
 
 
 def _stresses(event_mnemonics: list[str], stress_words: list[list[tuple[str, int | None]]]) -> list[int]:

@@ -252,3 +252,17 @@ def _normalise_plain(text: str) -> str:
 def words(text: str) -> list[str]:
     """The words of ``text`` after normalisation, lower case, in order."""
     return _WORD.findall(normalise(text).lower())
+
+
+def word_spans(normalised: str) -> list[tuple[int, int, str]]:
+    """(start, end, lower-case word) of each word of already normalised text; SSML marks are not words.
+
+    >>> word_spans('of the <mark name="m1"/> moon')
+    [(0, 2, 'of'), (3, 6, 'the'), (25, 29, 'moon')]
+    """
+    marks = [match.span() for match in MARK_PATTERN.finditer(normalised)]
+    return [
+        (match.start(), match.end(), match.group())
+        for match in _WORD.finditer(normalised.lower())
+        if not any(start <= match.start() < end for start, end in marks)
+    ]
