@@ -360,7 +360,7 @@ def test_skinned_glb_is_posed_by_its_joints_not_its_node_transforms(builtin, bui
 
 def test_weld_joins_uv_seams_keeps_lip_slits_and_drops_degenerate_faces():
     from usdface.face.head_import import weld
-    from usdface.face.head_meshes import HeadMesh, HeadShape
+    from usdface.face.shaped_meshes import ShapedMesh, MeshShape
 
     # Two triangles sharing the edge 1-2, whose copy 3-4 is split for the UVs; vertex 5 sits on 0 but opens
     # with the shape (a lip slit); the last triangle repeats a vertex.
@@ -368,7 +368,7 @@ def test_weld_joins_uv_seams_keeps_lip_slits_and_drops_degenerate_faces():
     opening = np.zeros_like(points)
     opening[5] = [0, -0.5, 0]
     uvs = np.array([[0, 0], [1, 0], [0, 1], [0.5, 0], [0, 0.5], [0, 0], [1, 1]], dtype=float)
-    mesh = HeadMesh("Lips", points, np.array([3, 3, 3]), np.array([0, 1, 2, 3, 6, 4, 5, 5, 6]), None, uvs, None, (HeadShape("open", opening),))
+    mesh = ShapedMesh("Lips", points, np.array([3, 3, 3]), np.array([0, 1, 2, 3, 6, 4, 5, 5, 6]), None, uvs, None, (MeshShape("open", opening),))
     welded = weld(mesh)
     assert welded.points.shape[0] == 5  # 3 and 4 joined to 1 and 2; 5 kept apart from 0
     assert welded.face_vertex_indices.tolist() == [0, 1, 2, 1, 4, 2]
@@ -514,6 +514,8 @@ def test_truncated_or_foreign_files_get_clear_errors(builtin_glb, tmp_path, run_
     truncated.write_bytes(builtin_glb.read_bytes()[: builtin_glb.stat().st_size // 2])
     result = run_cli("face", "import", str(truncated), "-o", str(tmp_path / "x.usdc"), check=False)
     assert result.returncode == InputFileError.exit_code and "truncated" in result.stderr, result.stderr
+    result = run_cli("face", "adapt", str(truncated), "--landmarks", "auto", "-o", str(tmp_path / "x.usdc"), check=False)
+    assert result.returncode == InputFileError.exit_code and "truncated" in result.stderr, result.stderr  # adapt's reader too
     text = tmp_path / "notes.glb"
     text.write_text("these are not the shapes you are looking for\n")
     result = run_cli("face", "import", str(text), "-o", str(tmp_path / "x.usdc"), check=False)

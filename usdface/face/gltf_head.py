@@ -1,6 +1,6 @@
 """Reading a head's meshes and morph targets from glTF 2.0 (``.gltf`` or ``.glb``).
 
-Every mesh instance of the default scene becomes a :class:`HeadMesh` in
+Every mesh instance of the default scene becomes a :class:`ShapedMesh` in
 world space (the nodes' transforms applied; a skinned mesh posed by its
 joints' bind transforms, as glTF defines it), converted from glTF's metres
 to centimetres. Each primitive is one mesh; its morph targets keep the
@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import FaceModelError, InputFileError
-from .head_meshes import HeadMesh, HeadShape
+from .shaped_meshes import ShapedMesh, MeshShape
 from .model import PartLook
 from .names import GLTF_EXTRAS
 
@@ -48,10 +48,10 @@ TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN = 4, 5, 6
 CENTIMETRES_PER_METRE = 100.0
 
 
-def read_gltf_head(path: str | os.PathLike[str]) -> tuple[tuple[HeadMesh, ...], dict[str, str]]:
+def read_gltf_head(path: str | os.PathLike[str]) -> tuple[tuple[ShapedMesh, ...], dict[str, str]]:
     """The meshes of the glTF file at ``path`` with their morph targets, in centimetres, and the part kinds its nodes state."""
     path = Path(path)
-    document = _load(path)
+    document = load_gltf(path)
     reader = _Reader(document, path)
     meshes, kinds = [], {}
     for node, world in _mesh_nodes(document):
@@ -69,8 +69,8 @@ def read_gltf_head(path: str | os.PathLike[str]) -> tuple[tuple[HeadMesh, ...], 
 # -- the file ------------------------------------------------------------------------------
 
 
-def _load(path: Path) -> Any:
-    """The pygltflib document of ``path``, its binary chunk attached; clear errors for bad files."""
+def load_gltf(path: Path) -> Any:
+    """The pygltflib document of ``path``, its binary chunk attached; clear errors (exit 66) for a truncated or foreign file."""
     import pygltflib
 
     try:
@@ -321,7 +321,7 @@ class _Reader:
 
     # -- meshes ----------------------------------------------------------------------------
 
-    def node_meshes(self, node_index: int, world: np.ndarray) -> list[HeadMesh]:
+    def node_meshes(self, node_index: int, world: np.ndarray) -> list[ShapedMesh]:
         """The primitives of a node's mesh as head meshes, posed in world space."""
         node = self.document.nodes[node_index]
         meshes = self.document.meshes or []
@@ -350,7 +350,7 @@ class _Reader:
                 return str(self.document.nodes[node_index].name)
         return None
 
-    def _primitive(self, name: str, primitive: Any, names: list[str] | None, node: Any, world: np.ndarray) -> HeadMesh | None:
+    def _primitive(self, name: str, primitive: Any, names: list[str] | None, node: Any, world: np.ndarray) -> ShapedMesh | None:
         mode = TRIANGLES if primitive.mode is None else int(primitive.mode)
         if mode not in (TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN):
             return None  # points and lines are no part of a face
@@ -392,14 +392,14 @@ class _Reader:
         linear = pose[:, :3, :3]
         normal_matrix = np.linalg.inv(linear).transpose(0, 2, 1)
         head_shapes = tuple(
-            HeadShape(
+            MeshShape(
                 label,
                 np.einsum("nij,nj->ni", linear, offsets) * CENTIMETRES_PER_METRE,
                 None if normal_offsets is None else _turned_normals(normal_matrix, normals, normal_offsets),
             )
             for label, offsets, normal_offsets in shapes
         )
-        return HeadMesh(
+        return ShapedMesh(
             name,
             posed_points * CENTIMETRES_PER_METRE,
             np.full(triangles.shape[0], 3, dtype=np.int64),

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FaceModelError, InputFileError
-from .head_meshes import HeadMesh, HeadShape
+from .shaped_meshes import ShapedMesh, MeshShape
 from .model import FaceModel, FacePart, FaceTarget, Inbetween, PartLook, triangulate, vertex_normals
 from .names import PART_KINDS
 from .recipes import resolve_recipe, viseme_recipes
@@ -50,7 +50,7 @@ def import_rules() -> dict:
     return tomllib.loads((resources.files("usdface.face") / "data" / "head_import.toml").read_text(encoding="utf-8"))
 
 
-def read_head_meshes(path: str | os.PathLike[str]) -> tuple[tuple[HeadMesh, ...], dict[str, str]]:
+def read_shaped_meshes(path: str | os.PathLike[str]) -> tuple[tuple[ShapedMesh, ...], dict[str, str]]:
     """The meshes of a glTF or USD head, and the part kinds the file itself states."""
     path = Path(path)
     if not path.is_file():
@@ -70,7 +70,7 @@ def read_head_meshes(path: str | os.PathLike[str]) -> tuple[tuple[HeadMesh, ...]
 def import_head(path: str | os.PathLike[str], names: Mapping[str, str] | None = None) -> FaceModel:
     """The face model of a glTF or USD head with its own shapes; ``names`` override the recognised names."""
     path = Path(path)
-    meshes, stated_kinds = read_head_meshes(path)
+    meshes, stated_kinds = read_shaped_meshes(path)
     sources = [shape.name for mesh in meshes for shape in mesh.shapes]
     recognition = recognise(sources, names)
     _check_speaks(path, recognition, sources)
@@ -97,7 +97,7 @@ def _check_speaks(path: Path, recognition: Recognition, sources: Sequence[str]) 
     )
 
 
-def weld(mesh: HeadMesh) -> HeadMesh:
+def weld(mesh: ShapedMesh) -> ShapedMesh:
     """``mesh`` with the vertices it splits only for UVs joined (same point, normal and shape offsets), UVs per corner.
 
     Faces that repeat a vertex (after joining, or in the file) are left out.
@@ -114,7 +114,7 @@ def weld(mesh: HeadMesh) -> HeadMesh:
         used, uv_indices = np.unique(corner_uvs, return_inverse=True)
         uvs, uv_indices = uvs[used], uv_indices.reshape(-1)
     shapes = tuple(
-        HeadShape(
+        MeshShape(
             shape.name,
             shape.offsets[order],
             None if shape.normal_offsets is None else shape.normal_offsets[order],
@@ -123,10 +123,10 @@ def weld(mesh: HeadMesh) -> HeadMesh:
         for shape in mesh.shapes
     )
     normals = None if mesh.normals is None else mesh.normals[order]
-    return HeadMesh(mesh.name, mesh.points[order], counts, indices, normals, uvs, uv_indices, shapes, mesh.look)
+    return ShapedMesh(mesh.name, mesh.points[order], counts, indices, normals, uvs, uv_indices, shapes, mesh.look)
 
 
-def _first_copies(mesh: HeadMesh) -> np.ndarray:
+def _first_copies(mesh: ShapedMesh) -> np.ndarray:
     """For each vertex, the first vertex with the same point, normal and shape offsets (itself when it is the first).
 
     Only vertices that share their point with another are compared in full.
@@ -184,7 +184,7 @@ def part_kinds(names: Sequence[str], shape_counts: Sequence[int], stated: Mappin
     return [kind or "other" for kind in kinds]
 
 
-def _model(path: Path, meshes: list[HeadMesh], kinds: list[str], recognition: Recognition) -> FaceModel:
+def _model(path: Path, meshes: list[ShapedMesh], kinds: list[str], recognition: Recognition) -> FaceModel:
     """The face model of welded meshes: one part each, one target per kept shape name."""
     looks = import_rules()["looks"]
     starts = np.concatenate(([0], np.cumsum([mesh.points.shape[0] for mesh in meshes]))).astype(np.int64)
@@ -227,7 +227,7 @@ def _kind_look(table: Mapping[str, object]) -> PartLook:
     return PartLook(tuple(float(v) for v in table["diffuse"]), float(table["roughness"]))
 
 
-def _uvs(meshes: list[HeadMesh]) -> tuple[np.ndarray | None, np.ndarray | None]:
+def _uvs(meshes: list[ShapedMesh]) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Face-varying UVs of all meshes (a mesh without UVs gets (0, 0) corners), or None when no mesh has any."""
     if all(mesh.uvs is None for mesh in meshes):
         return None, None
@@ -246,7 +246,7 @@ def _uvs(meshes: list[HeadMesh]) -> tuple[np.ndarray | None, np.ndarray | None]:
     return unique, inverse.reshape(-1)[np.concatenate(corner_indices)]
 
 
-def _target(name: str, source: str, meshes: list[HeadMesh], starts: np.ndarray) -> FaceTarget:
+def _target(name: str, source: str, meshes: list[ShapedMesh], starts: np.ndarray) -> FaceTarget:
     """One target from the shapes called ``source`` on every mesh (global vertex indices)."""
     indices, offsets, normals, inbetween_offsets = [], [], [], {}
     with_normals = True

@@ -58,6 +58,10 @@ def _read_trimesh(path: Path, cm_per_unit: float | None) -> HeadMesh:
         import trimesh
     except ImportError as exc:  # pragma: no cover - trimesh is a dependency
         raise ConfigurationError("reading glTF, PLY and STL heads needs trimesh") from exc
+    if path.suffix.lower() in (".gltf", ".glb"):
+        from .gltf_head import load_gltf
+
+        load_gltf(path)  # a truncated or foreign file gets the glTF reader's clear error
     try:
         loaded = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many kinds for a bad file

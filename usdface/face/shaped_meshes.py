@@ -1,6 +1,6 @@
 """The meshes of a head file with their shapes, as a glTF or USD reader finds them.
 
-Every reader gives :class:`HeadMesh` values in usdface's face space
+Every reader gives :class:`ShapedMesh` values in usdface's face space
 (centimetres, +Y up, the face looking along +Z), with each morph target or
 BlendShape dense over the mesh's points under the name the file gives it.
 :mod:`usdface.face.head_import` turns them into a face model.
@@ -17,7 +17,7 @@ from .model import PartLook
 
 
 @dataclass(frozen=True, eq=False)
-class HeadShape:
+class MeshShape:
     """One morph target or BlendShape: dense (n, 3) offsets at weight 1, normal offsets where the file has them."""
 
     name: str
@@ -27,7 +27,7 @@ class HeadShape:
 
 
 @dataclass(frozen=True, eq=False)
-class HeadMesh:
+class ShapedMesh:
     """One mesh of a head file: points, polygons, optional normals and UVs, its shapes.
 
     ``uvs`` are per point when ``uv_indices`` is None, else one index per face corner.
@@ -41,7 +41,7 @@ class HeadMesh:
     normals: np.ndarray | None
     uvs: np.ndarray | None
     uv_indices: np.ndarray | None
-    shapes: tuple[HeadShape, ...]
+    shapes: tuple[MeshShape, ...]
     look: PartLook | None = None
 
     def __post_init__(self) -> None:

@@ -1,7 +1,7 @@
 """Reading a head's meshes and BlendShapes from a USD file (``.usd``, ``.usda``, ``.usdc``).
 
 Every mesh under the stage's face SkelRoot (the default prim, or the first
-SkelRoot) becomes a :class:`HeadMesh` in world space, read as
+SkelRoot) becomes a :class:`ShapedMesh` in world space, read as
 :class:`~usdface.face.evaluator.FaceEvaluator` reads it. Each bound
 BlendShape keeps its ``skel:blendShapes`` name, with its inbetweens and
 ``normalOffsets``, and the mesh's bound UsdPreviewSurface gives its part's
@@ -21,7 +21,7 @@ from ..errors import FaceModelError, StageError
 from ..usd.layers import open_stage
 from ..usd.materials import bound_surface_look
 from .evaluator import find_skel_root, mesh_data, mesh_shapes
-from .head_meshes import HeadMesh, HeadShape, to_face_space
+from .shaped_meshes import ShapedMesh, MeshShape, to_face_space
 from .model import PartLook
 from .names import PART_ATTRIBUTE
 
@@ -29,7 +29,7 @@ from .names import PART_ATTRIBUTE
 _DIRECTION_UNITS = 0.01
 
 
-def read_usd_head(path: str | os.PathLike[str]) -> tuple[tuple[HeadMesh, ...], dict[str, str]]:
+def read_usd_head(path: str | os.PathLike[str]) -> tuple[tuple[ShapedMesh, ...], dict[str, str]]:
     """The meshes of the USD head at ``path`` with their BlendShapes, and each mesh's ``usdface:part`` where it has one."""
     stage = open_stage(Path(path))
     try:
@@ -51,7 +51,7 @@ def read_usd_head(path: str | os.PathLike[str]) -> tuple[tuple[HeadMesh, ...], d
         count = data.rest_points.shape[0]
         shapes = tuple(_shape(name, shape, linear, count, up_axis, meters) for name, shape in mesh_shapes(stage, prim))
         name = prim.GetName()
-        meshes.append(HeadMesh(
+        meshes.append(ShapedMesh(
             name,
             to_face_space(data.rest_points, meters, up_axis),
             data.face_vertex_counts.astype(np.int64),
@@ -69,7 +69,7 @@ def read_usd_head(path: str | os.PathLike[str]) -> tuple[tuple[HeadMesh, ...], d
     return tuple(meshes), kinds
 
 
-def _shape(name: str, shape: UsdSkel.BlendShape, linear: np.ndarray, count: int, up_axis: str, meters: float) -> HeadShape:
+def _shape(name: str, shape: UsdSkel.BlendShape, linear: np.ndarray, count: int, up_axis: str, meters: float) -> MeshShape:
     """One BlendShape, dense over its mesh, in world space and face units."""
     indices = shape.GetPointIndicesAttr().Get()
     indices = np.arange(count) if indices is None or len(indices) == 0 else np.asarray(indices, dtype=np.int64)
@@ -96,7 +96,7 @@ def _shape(name: str, shape: UsdSkel.BlendShape, linear: np.ndarray, count: int,
         if weight is None or abs(weight) < 1e-6 or abs(weight - 1.0) < 1e-6:
             continue  # UsdSkel skips inbetweens without a valid weight
         inbetweens.append((float(weight), to_face_space(dense(inbetween.GetOffsets(), "inbetween offsets", linear), meters, up_axis)))
-    return HeadShape(name, offsets, normal_offsets, tuple(inbetweens))
+    return MeshShape(name, offsets, normal_offsets, tuple(inbetweens))
 
 
 def _look(prim: Usd.Prim) -> PartLook | None:
