@@ -24,7 +24,7 @@ from starlette.responses import FileResponse, JSONResponse, Response
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
-from ..errors import EditConflictError, EditError, UsdFaceError
+from ..errors import EditConflictError, EditError, InputLimitError, UsdFaceError
 from .guard import Guard
 from .session import ShotSession
 
@@ -34,15 +34,12 @@ NO_STORE = {"Cache-Control": "no-store"}
 MAX_BODY_BYTES = 1_000_000
 
 
-class BodyTooLargeError(UsdFaceError):
+class BodyTooLargeError(InputLimitError):
     """A request body is over MAX_BODY_BYTES (answered 413)."""
 
 
 def _error(exc: Exception, session: ShotSession) -> JSONResponse:
-    if isinstance(exc, BodyTooLargeError):
-        status = 413
-    else:
-        status = 409 if isinstance(exc, EditConflictError) else 400
+    status = 413 if isinstance(exc, BodyTooLargeError) else 409 if isinstance(exc, EditConflictError) else 400
     return JSONResponse({"error": str(exc), "conflict": status == 409, "version": session.version()}, status_code=status, headers=NO_STORE)
 
 
