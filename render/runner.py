@@ -20,7 +20,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 
 from usdface.cluster import dask_client
-from usdface.errors import RenderError, RenderSettingsError, UsdFaceError
+from usdface.errors import RenderSettingsError, UsdFaceError
 
 from .pipeline import FrameRenderer, RenderJob
 
