@@ -19,10 +19,10 @@ import numpy as np
 import pygltflib as gl
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
-from scipy.spatial import cKDTree
 
 from usdface.errors import FaceModelError, InputFileError
 from usdface.face import FaceEvaluator, FaceModel, builtin_face, import_ict, write_face_asset
+from usdface.face.asset_compare import shape_mismatch
 from usdface.face.head_import import import_head
 from usdface.face.model import triangulate, vertex_normals
 from usdface.face.recipes import arkit_name
@@ -182,39 +182,18 @@ def npm_tool(name: str) -> str:
 # -- comparing what weights do ---------------------------------------------------------------
 
 
-def deformation(asset: Path, channels: list[str], weight: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """(rest points, per-channel offsets at ``weight`` side by side) of every point of a face asset, in centimetres."""
-    evaluator = FaceEvaluator.from_stage(open_stage(asset))
-    missing = [name for name in channels if name not in evaluator.channels]
-    assert not missing, f"{asset} lacks channels {missing} (has {evaluator.channels})"
-    weights = np.zeros((len(channels), len(evaluator.channels)))
-    for row, name in enumerate(channels):
-        weights[row, evaluator.channels.index(name)] = weight
-    posed = evaluator.evaluate(weights)
-    rest = np.concatenate([mesh.rest_points for mesh in evaluator.meshes]).astype(np.float64)
-    moved = np.concatenate([np.asarray(posed[mesh.path], dtype=np.float64) for mesh in evaluator.meshes], axis=1)
-    offsets = (moved - rest[None]).transpose(1, 0, 2).reshape(rest.shape[0], -1)
-    return rest, offsets
-
-
-def worst_mismatch(expected: tuple[np.ndarray, np.ndarray], actual: tuple[np.ndarray, np.ndarray]) -> float:
-    """The largest distance, both ways, from a point (rest and offsets) to its closest counterpart."""
-    worst = 0.0
-    for (rest_a, offsets_a), (rest_b, offsets_b) in ((expected, actual), (actual, expected)):
-        features_a, features_b = np.hstack([rest_a, offsets_a]), np.hstack([rest_b, offsets_b])
-        _, candidates = cKDTree(rest_b).query(rest_a, k=min(8, rest_b.shape[0]))
-        distances = np.linalg.norm(features_b[candidates] - features_a[:, None, :], axis=-1).min(axis=1)
-        worst = max(worst, float(distances.max()))
-    return worst
-
-
 def assert_same_deformation(expected: Path, actual: Path, channels: Mapping[str, str], bound: float, weight: float = 1.0) -> float:
     """Every shape of ``expected`` (keys) moves the same points as its ``actual`` counterpart (values), within ``bound`` of the head size."""
-    reference = deformation(expected, list(channels), weight)
-    size = float(np.linalg.norm(np.ptp(reference[0], axis=0)))
-    mismatch = worst_mismatch(reference, deformation(actual, list(channels.values()), weight)) / size
+    mismatch = shape_mismatch(expected, actual, channels, weight)
     assert mismatch <= bound, f"{actual}: points off by {mismatch:.2e} of the head size (bound {bound:g})"
     return mismatch
+
+
+def test_shape_mismatch_sees_a_shape_that_moved(builtin, tmp_path):
+    model, expected = builtin
+    weaker = write_face_asset(model, tmp_path / "weaker.usdc", per_target_modifier={"MBP": 0.98})
+    assert shape_mismatch(expected, weaker, {"AA": "AA"}) < EXACT
+    assert shape_mismatch(expected, weaker, {"MBP": "MBP"}) > 10 * EXACT  # a lip closure 2 % weaker is ten times the bound
 
 
 # -- fixtures --------------------------------------------------------------------------------

@@ -13,9 +13,9 @@ normalised integers, sparse substitution), which also covers
 ``KHR_mesh_quantization``. Compressed files are decoded with their
 libraries: ``EXT_meshopt_compression`` buffer views with meshoptimizer,
 ``KHR_draco_mesh_compression`` primitives with DracoPy. A primitive's
-material gives its part's look (base colour, roughness, opacity). pygltflib reads the
-document; the file is checked first so that a truncated or foreign file gets
-a clear error.
+material gives its part's look (base colour, roughness, opacity). The file
+is checked first, so that a truncated or foreign file gets a clear error, and
+so is every index and length it gives.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import base64
 import json
 import os
 import struct
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -52,15 +53,19 @@ def read_gltf_head(path: str | os.PathLike[str]) -> tuple[tuple[ShapedMesh, ...]
     """The meshes of the glTF file at ``path`` with their morph targets, in centimetres, and the part kinds its nodes state."""
     path = Path(path)
     document = load_gltf(path)
-    reader = _Reader(document, path)
     meshes, kinds = [], {}
-    for node, world in _mesh_nodes(document):
-        found = reader.node_meshes(node, world)
-        extras = document.nodes[node].extras
-        stated = extras.get(GLTF_EXTRAS) if isinstance(extras, dict) else None
-        if isinstance(stated, dict) and isinstance(stated.get("part"), str):
-            kinds.update((mesh.name, stated["part"]) for mesh in found)
-        meshes.extend(found)
+    try:
+        reader = _Reader(document, path)
+        for node, world in _mesh_nodes(document):
+            found = reader.node_meshes(node, world)
+            extras = document.nodes[node].extras
+            stated = extras.get(GLTF_EXTRAS) if isinstance(extras, dict) else None
+            if isinstance(stated, dict) and isinstance(stated.get("part"), str):
+                kinds.update((mesh.name, stated["part"]) for mesh in found)
+            meshes.extend(found)
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError) as exc:
+        # A property of the wrong JSON type (a string for a list, an object for a number, ...).
+        raise InputFileError(f"{path}: malformed glTF document ({exc.__class__.__name__}: {str(exc)[:200]})") from exc
     if not meshes:
         raise FaceModelError(f"{path}: the glTF scene holds no triangle meshes")
     return tuple(meshes), kinds
@@ -69,10 +74,33 @@ def read_gltf_head(path: str | os.PathLike[str]) -> tuple[tuple[ShapedMesh, ...]
 # -- the file ------------------------------------------------------------------------------
 
 
-def load_gltf(path: Path) -> Any:
-    """The pygltflib document of ``path``, its binary chunk attached; clear errors (exit 66) for a truncated or foreign file."""
-    import pygltflib
+class GltfObject(dict):
+    """A glTF JSON object whose properties read as attributes; an absent property reads as None (glTF's default).
 
+    A property named like a dict method (a sparse accessor's ``values``) is read by key.
+    """
+
+    def __getattr__(self, key: str) -> Any:
+        return self.get(key)
+
+
+@dataclass(frozen=True)
+class GltfDocument:
+    """A glTF document: its JSON (``GltfObject`` all the way down) and the GLB's binary chunk."""
+
+    json: GltfObject
+    blob: bytes | None
+
+    def __getattr__(self, key: str) -> Any:
+        return self.json.get(key)
+
+
+def load_gltf(path: Path) -> GltfDocument:
+    """The glTF document at ``path``; clear errors (exit 66) for a truncated or foreign file.
+
+    The JSON is read with the standard library: building pygltflib's
+    dataclasses took most of the time of importing a 53-shape head.
+    """
     try:
         data = path.read_bytes()
     except OSError as exc:
@@ -80,23 +108,20 @@ def load_gltf(path: Path) -> Any:
     if data[:4] == GLB_MAGIC:
         text, blob = _glb_chunks(path, data)
     else:
-        text, blob = _json_text(path, data), None
-    try:
-        document = pygltflib.GLTF2.from_json(text)
-    except (ValueError, TypeError, KeyError, AttributeError) as exc:
-        raise InputFileError(f"{path} is not a glTF 2.0 document: {exc}") from exc
-    version = str(getattr(document.asset, "version", "") or "")
+        text, blob = data, None
+    document = GltfDocument(_json_document(path, text), blob)
+    asset = document.asset
+    version = str(asset.get("version", "")) if isinstance(asset, dict) else ""
     if not version.startswith("2."):
         raise InputFileError(f"{path}: glTF version {version or 'unknown'} is not 2.x")
-    unsupported = sorted(set(document.extensionsRequired or ()) - set(SUPPORTED_EXTENSIONS))
+    required = document.extensionsRequired or []
+    unsupported = sorted({str(name) for name in required} - set(SUPPORTED_EXTENSIONS)) if isinstance(required, list) else ["(malformed)"]
     if unsupported:
         raise InputFileError(f"{path} requires glTF extensions usdface does not read: {', '.join(unsupported)}")
-    if blob is not None:
-        document.set_binary_blob(blob)
     return document
 
 
-def _glb_chunks(path: Path, data: bytes) -> tuple[str, bytes | None]:
+def _glb_chunks(path: Path, data: bytes) -> tuple[bytes, bytes | None]:
     """The JSON text and binary chunk of a GLB file (its header and chunk lengths checked)."""
     if len(data) < 20:
         raise InputFileError(f"{path} is truncated: {len(data)} bytes, shorter than a GLB header")
@@ -115,18 +140,17 @@ def _glb_chunks(path: Path, data: bytes) -> tuple[str, bytes | None]:
         offset += 8 + size
     if JSON_CHUNK not in chunks:
         raise InputFileError(f"{path} is not a valid GLB file: it has no JSON chunk")
-    return _json_text(path, chunks[JSON_CHUNK]), chunks.get(BIN_CHUNK)
+    return chunks[JSON_CHUNK], chunks.get(BIN_CHUNK)
 
 
-def _json_text(path: Path, data: bytes) -> str:
+def _json_document(path: Path, data: bytes) -> GltfObject:
     try:
-        text = data.decode("utf-8-sig")
-        parsed = json.loads(text)
-    except (UnicodeDecodeError, ValueError) as exc:
+        parsed = json.loads(data.decode("utf-8-sig"), object_hook=GltfObject)
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise InputFileError(f"{path} is neither a GLB file nor glTF JSON ({exc.__class__.__name__})") from exc
     if not isinstance(parsed, dict) or "asset" not in parsed:
         raise InputFileError(f"{path} is JSON but not a glTF document (no 'asset')")
-    return text
+    return parsed
 
 
 # -- the scene -----------------------------------------------------------------------------
@@ -205,7 +229,7 @@ class _Reader:
                 raise self._fail(f"buffer {index} does not exist")
             uri = buffers[index].uri
             if uri is None:
-                blob = self.document.binary_blob()
+                blob = self.document.blob
                 if blob is None:
                     raise self._fail(f"buffer {index} has no data (no GLB binary chunk)")
                 data = bytes(blob)
@@ -292,7 +316,8 @@ class _Reader:
             where = where[:, 0].astype(np.int64)
             if where.size and (where.min() < 0 or where.max() >= count):
                 raise self._fail(f"accessor {index}: sparse indices outside its {count} elements")
-            replaced = self._read(int(sparse.values.bufferView), int(sparse.values.byteOffset or 0), accessor.componentType, components, int(sparse.count), bool(accessor.normalized))
+            given = sparse["values"]  # by key: ``values`` is also a dict method
+            replaced = self._read(int(given.bufferView), int(given.byteOffset or 0), accessor.componentType, components, int(sparse.count), bool(accessor.normalized))
             values = values.copy()
             values[where] = replaced
         return values
@@ -476,9 +501,8 @@ class _Reader:
 
 
 def _attributes(primitive: Any) -> dict[str, int]:
-    attributes = primitive.attributes
-    values = attributes.__dict__ if hasattr(attributes, "__dict__") else dict(attributes)
-    return {str(key): int(value) for key, value in values.items() if value is not None and not str(key).startswith("_")}
+    attributes = primitive.attributes if isinstance(primitive.attributes, dict) else {}
+    return {str(key): int(value) for key, value in attributes.items() if value is not None}
 
 
 def _target_names(mesh: Any) -> list[str] | None:
