@@ -183,14 +183,23 @@ def _mutations():
     )
 
 
-TEXTGRID = next(adapter for adapter in READERS if adapter.name == "textgrid")
+READER = {adapter.name: adapter for adapter in READERS}
+HUGE_INTEGER = b"9" * 5000  # past Python's 4,300 digits: json raises a plain ValueError
 
 
 @settings(max_examples=250, deadline=None)
 @given(st.sampled_from(READERS), _mutations())
-@example(TEXTGRID, (FIXTURES / "azure.json").read_bytes())  # praatio raised AttributeError on a JSON list
-@example(TEXTGRID, b'{"xmin": 0, "xmax": 1, "tiers": [{"class": "IntervalTier", "name": 5, "xmin": 0, "xmax": 1, "entries": []}]}')
-@example(TEXTGRID, b"[" * 100_000)  # too deep for json's recursion
+@example(READER["textgrid"], (FIXTURES / "azure.json").read_bytes())  # praatio raised AttributeError on a JSON list
+@example(READER["textgrid"], b'{"xmin": 0, "xmax": 1, "tiers": [{"class": "IntervalTier", "name": 5, "xmin": 0, "xmax": 1, "entries": []}]}')
+@example(READER["textgrid"], b"[" * 100_000)  # too deep for json's recursion
+@example(READER["azure"], b"[" * 100_000)
+@example(READER["polly"], b'{"a":' * 100_000)
+@example(READER["rhubarb-json"], b"[" * 100_000)
+@example(READER["azure"], b'[{"Offset": ' + HUGE_INTEGER + b', "VisemeId": 0}]')
+@example(READER["polly"], b'{"time": ' + HUGE_INTEGER + b', "type": "viseme", "value": "p"}')
+@example(READER["rhubarb-json"], b'{"mouthCues": [{"start": ' + HUGE_INTEGER + b"}]}")
+@example(READER["rhubarb-json"], b'{"mouthCues": null}')  # TypeError: not iterable
+@example(READER["rhubarb-json"], b'{"mouthCues": [], "metadata": "a duration"}')
 def test_interchange_readers_read_or_refuse_any_bytes(adapter, data):
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / f"input{adapter.suffixes[0]}"

@@ -41,7 +41,7 @@ def read_events(path: Path) -> ImportedTrack:
     """The viseme markers of an Azure viseme-event list."""
     try:
         events = json.loads(read_text_file(path))
-    except json.JSONDecodeError as exc:
+    except (ValueError, RecursionError) as exc:  # not JSON, an integer of thousands of digits, nesting too deep
         raise InputFileError(f"{path} is not JSON: {exc}") from None
     if not isinstance(events, list) or not events:
         raise InputFileError(f"{path} must hold a non-empty JSON list of viseme events")

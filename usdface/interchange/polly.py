@@ -34,7 +34,7 @@ def read_marks(path: Path) -> ImportedTrack:
         where = f"{path}:{number}"
         try:
             mark = json.loads(line)
-        except json.JSONDecodeError as exc:
+        except (ValueError, RecursionError) as exc:  # not JSON, an integer of thousands of digits, nesting too deep
             raise InputFileError(f"{where} is not a JSON speech mark: {exc}") from None
         if not isinstance(mark, dict) or not isinstance(mark.get("time"), (int, float)) or "value" not in mark:
             raise InputFileError(f"{where}: a speech mark needs a numeric 'time', a 'type' and a 'value'")

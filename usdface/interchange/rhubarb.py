@@ -126,8 +126,12 @@ def read_json(path: Path) -> ImportedTrack:
         document = json.loads(read_text_file(path))
         entries = document["mouthCues"]
         metadata = document.get("metadata", {})
-    except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
+    except (ValueError, RecursionError, KeyError, TypeError, AttributeError) as exc:
         raise InputFileError(f"{path} is not Rhubarb JSON (needs a 'mouthCues' list): {exc}") from None
+    if not isinstance(entries, list):
+        raise InputFileError(f"{path}: 'mouthCues' is {type(entries).__name__}, not a list of cues")
+    if not isinstance(metadata, dict):
+        raise InputFileError(f"{path}: 'metadata' is {type(metadata).__name__}, not an object")
     cues = []
     for number, entry in enumerate(entries):
         where = f"{path}: mouthCues[{number}]"
