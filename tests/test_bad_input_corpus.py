@@ -216,6 +216,16 @@ def _cases() -> list[Case]:
     }
     for label, option in face_builtin_options.items():
         cases.append(Case(f"face-builtin-{label}", ("face", "builtin", *option), success_allowed=False))
+    for name in _HEAD_FILES:
+        cases.append(Case(f"face-import-{name}", ("face", "import", f"{{work}}/{name}", "-o", "{work}/head.usdc"), success_allowed=False))
+    face_import_options = {
+        "out-text-extension": ("{work}/speech.wav", "-o", "{work}/f.txt"),
+        "out-existing-folder": ("{work}/speech.wav", "-o", "{work}/foreign"),
+        "names-no-equals": ("{work}/no_shapes.gltf", "-o", "{work}/f.usdc", "--names", "jawOpen"),
+        "modifier-2": ("{work}/no_shapes.gltf", "-o", "{work}/f.usdc", "--modifier", "2"),
+    }
+    for label, option in face_import_options.items():
+        cases.append(Case(f"face-import-{label}", ("face", "import", *option), success_allowed=False))
     for name in _IMPORT_FILES:
         cases.append(Case(f"import-{name}", ("import", f"{{work}}/{name}", "-o", "{work}/imported"), success_allowed=False))
     return cases
@@ -236,6 +246,49 @@ def _write_import_files(work: Path) -> None:
     (work / "json_number.TextGrid").write_text("5")
     (work / "deep_json.TextGrid").write_text("[" * 200_000)
     (work / "endless.TextGrid").write_text('{"start": 0, "end": 1e400, "tiers": {"phones": {"type": "IntervalTier", "entries": [[0, 1, "AA"]]}}}')
+
+
+_HEAD_FILES = ("truncated.glb", "text.glb", "list.gltf", "nested.gltf", "wrong_types.gltf", "url_buffer.gltf", "version1.gltf",
+               "no_shapes.gltf", "nan_points.gltf", "bad_indices.gltf", "notes.txt")
+
+
+def _triangle_gltf(points: list[float], indices: list[int], targets: dict[str, list[float]] | None = None, version: str = "2.0") -> str:
+    """A one-triangle glTF document with its buffer as a data URI, morph targets named as given."""
+    import base64
+    import json
+
+    arrays = [np.asarray(points, dtype=np.float32).tobytes(), np.asarray(indices, dtype=np.uint32).tobytes()]
+    arrays += [np.asarray(offsets, dtype=np.float32).tobytes() for offsets in (targets or {}).values()]
+    blob, views, accessors = b"", [], []
+    for number, data in enumerate(arrays):
+        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(data)})
+        kind, component = ("SCALAR", 5125) if number == 1 else ("VEC3", 5126)
+        accessors.append({"bufferView": number, "componentType": component, "count": len(data) // (4 if number == 1 else 12), "type": kind})
+        blob += data
+    primitive = {"attributes": {"POSITION": 0}, "indices": 1, "targets": [{"POSITION": 2 + k} for k in range(len(targets or {}))]}
+    document = {
+        "asset": {"version": version}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"name": "Head", "mesh": 0}],
+        "meshes": [{"primitives": [primitive], "extras": {"targetNames": list(targets or {})}}],
+        "buffers": [{"byteLength": len(blob), "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}],
+        "bufferViews": views, "accessors": accessors,
+    }
+    return json.dumps(document)
+
+
+def _write_head_files(work: Path) -> None:
+    """Head files that are not heads usdface can import: cut short, foreign, malformed, without shapes."""
+    triangle = [0, 0, 0, 1, 0, 0, 0, 1, 0]
+    jaw = {"jawOpen": [0, 0, 0, 0, -0.1, 0, 0, 0, 0]}
+    (work / "truncated.glb").write_bytes(b"glTF" + (2).to_bytes(4, "little") + (10_000).to_bytes(4, "little") + b"\0" * 64)
+    (work / "text.glb").write_text("a head, honestly\n")
+    (work / "list.gltf").write_text("[1, 2, 3]")
+    (work / "nested.gltf").write_text("[" * 200_000)
+    (work / "wrong_types.gltf").write_text('{"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": 5}')
+    (work / "url_buffer.gltf").write_text(_triangle_gltf(triangle, [0, 1, 2], jaw).replace("data:application/octet-stream;base64,", "https://example.invalid/"))
+    (work / "version1.gltf").write_text(_triangle_gltf(triangle, [0, 1, 2], jaw, version="1.0"))
+    (work / "no_shapes.gltf").write_text(_triangle_gltf(triangle, [0, 1, 2]))
+    (work / "nan_points.gltf").write_text(_triangle_gltf([float("nan"), *triangle[1:]], [0, 1, 2], jaw))
+    (work / "bad_indices.gltf").write_text(_triangle_gltf(triangle, [0, 1, 7], jaw))
 
 
 def _write_audio(work: Path) -> None:
@@ -314,6 +367,7 @@ def inputs(tmp_path_factory, template) -> Path:
     _write_audio(work)
     _write_transcripts(work)
     _write_import_files(work)
+    _write_head_files(work)
     shutil.copy(template / "dialogue.wav", work / "speech.wav")
     (work / "notes.txt").write_text("not a face\n")
     (work / "foreign").mkdir()

@@ -45,7 +45,9 @@ def import_ict(
     """Import an ICT-FaceKit model (generic, an identity or a PCA head) as a face asset."""
     from ..face import import_ict as read_ict
     from ..face import write_face_asset
+    from .params import usd_output_file
 
+    output = usd_output_file(output, "'--output' / '-o'")
     model = read_ict(directory, identity=identity, pca=_parse_pca(pca) if pca is not None else None, visemes=visemes)
     typer.echo(str(write_face_asset(model, output, modifier=modifier)))
 
@@ -65,7 +67,7 @@ def import_head(
     head: Path = typer.Argument(..., help="A head with its own shapes: glTF/GLB (.glb, .gltf) or USD (.usd, .usda, .usdc, .usdz)."),
     output: Path = typer.Option(..., "--output", "-o", help="Face asset to write (.usda, .usdc or .usd)."),
     names: list[str] = typer.Option([], "--names", help="SOURCE=NAME: read the shape SOURCE as NAME (an ARKit name, SET:VISEME, another name, or empty to leave it out). Repeat for more."),
-    modifier: float = typer.Option(1.0, "--modifier", help="Articulation modifier M of eq. 7.3 (scales every shape)."),
+    modifier: float = typer.Option(1.0, "--modifier", min=0.0, max=1.0, help="Articulation modifier M of eq. 7.3 (scales every shape), 0..1."),
 ) -> None:
     """Import a head that brings its own shapes (ARKit morph targets, or a viseme set's) as a face asset, with no adaptation.
 
@@ -74,7 +76,9 @@ def import_head(
     """
     from ..face import write_face_asset
     from ..face.head_import import import_head as read_head
+    from .params import usd_output_file
 
+    output = usd_output_file(output, "'--output' / '-o'")
     model = read_head(head, _parse_names(names))
     written = write_face_asset(model, output, modifier=modifier)
     for line in _import_lines(dict(model.metadata)):
@@ -158,7 +162,9 @@ def adapt(
     from ..face import write_face_asset
     from ..face.adapt import AUTO
     from ..face.adapt import adapt as adapt_head
+    from .params import usd_output_file
 
+    output = usd_output_file(output, "'--output' / '-o'")
     model = adapt_head(head, source, AUTO if landmarks == AUTO else Path(landmarks), ict_dir=ict_dir, units=units, overlap=overlap)
     written = write_face_asset(model, output, modifier=modifier)
     closure = model.metadata.get("adaptClosure")
@@ -182,7 +188,9 @@ def fit_photo(
     """Fit a head to photographs (detected landmarks and outlines) and write it with its expression shapes."""
     from ..face import write_face_asset
     from ..face.photofit import fit_photo as fit
+    from .params import usd_output_file
 
+    output = usd_output_file(output, "'--output' / '-o'")
     result = fit(front, profile, model=model, ict_dir=ict_dir, fov=fov, outline=outline, visemes=visemes)
     path = write_face_asset(result.model, output, modifier=modifier)
     residuals = ", ".join(f"{name} {value:.2f} px" for name, value in result.residuals_px.items())

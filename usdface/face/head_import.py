@@ -56,14 +56,19 @@ def read_shaped_meshes(path: str | os.PathLike[str]) -> tuple[tuple[ShapedMesh, 
     if not path.is_file():
         raise InputFileError(f"no head file at {path}")
     suffix = path.suffix.lower()
-    if suffix in GLTF_SUFFIXES:
-        from .gltf_head import read_gltf_head
+    try:
+        if suffix in GLTF_SUFFIXES:
+            from .gltf_head import read_gltf_head
 
-        return read_gltf_head(path)
-    if suffix in USD_SUFFIXES:
-        from .usd_head import read_usd_head
+            return read_gltf_head(path)
+        if suffix in USD_SUFFIXES:
+            from .usd_head import read_usd_head
 
-        return read_usd_head(path)
+            return read_usd_head(path)
+    except FaceModelError as exc:
+        if str(path) in str(exc):
+            raise
+        raise FaceModelError(f"{path}: {exc}") from exc
     raise InputFileError(f"{path}: face import reads glTF ({', '.join(GLTF_SUFFIXES)}) and USD ({', '.join(USD_SUFFIXES)}) heads")
 
 
