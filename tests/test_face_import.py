@@ -218,11 +218,17 @@ def ict_model(ict_dir, user_cache) -> FaceModel:
     return import_ict(ict_dir)
 
 
+@pytest.fixture(scope="module")
+def ict_asset(ict_model, tmp_path_factory) -> Path:
+    """The ICT-FaceKit model's own asset: what its imported copies must match."""
+    return write_face_asset(ict_model, tmp_path_factory.mktemp("ict") / "expected.usdc")
+
+
 # -- round trips ------------------------------------------------------------------------------
 
 
 @pytest.mark.needs_shared
-def test_ict_glb_with_arkit_morphs_in_every_spelling_imports_every_shape(ict_model, tmp_path):
+def test_ict_glb_with_arkit_morphs_in_every_spelling_imports_every_shape(ict_model, ict_asset, tmp_path):
     rename = {name: SPELLINGS[number % len(SPELLINGS)](arkit_name(name)) for number, name in enumerate(ict_model.target_names)}
     head = write_glb(ict_model, tmp_path / "ict.glb", rename)
     imported = import_head(head)
@@ -232,21 +238,19 @@ def test_ict_glb_with_arkit_morphs_in_every_spelling_imports_every_shape(ict_mod
     looks = {part.name: part.look for part in ict_model.parts}
     for part in imported.parts:  # the materials' colours and opacities (a transparent cornea) come along
         assert np.allclose(part.look.diffuse, looks[part.name].diffuse, atol=1e-6) and part.look.opacity == looks[part.name].opacity
-    expected = write_face_asset(ict_model, tmp_path / "expected.usdc")
     actual = write_face_asset(imported, tmp_path / "imported.usdc")
-    assert_same_deformation(expected, actual, {name: arkit_name(name) for name in ict_model.target_names}, EXACT)
+    assert_same_deformation(ict_asset, actual, {name: arkit_name(name) for name in ict_model.target_names}, EXACT)
 
 
 @pytest.mark.needs_shared
-def test_ict_usd_head_with_blendshapes_imports_every_shape(ict_model, tmp_path):
+def test_ict_usd_head_with_blendshapes_imports_every_shape(ict_model, ict_asset, tmp_path):
     rename = {name: f"{arkit_name(name)}" if number % 2 else f"Head_{name}" for number, name in enumerate(ict_model.target_names)}
     head = write_usd_head(ict_model, tmp_path / "ict.usda", rename)
     imported = import_head(head)
     assert sorted(imported.target_names) == sorted(arkit_name(name) for name in ict_model.target_names)
-    expected = write_face_asset(ict_model, tmp_path / "expected.usdc")
     actual = write_face_asset(imported, tmp_path / "imported.usdc")
     channels = {name: arkit_name(name) for name in ict_model.target_names}
-    assert_same_deformation(expected, actual, channels, EXACT)
+    assert_same_deformation(ict_asset, actual, channels, EXACT)
     first = next(iter(rename))
     assert imported.target(arkit_name(first)).inbetweens[0].weight == 0.5
 
