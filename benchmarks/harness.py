@@ -118,8 +118,12 @@ def merge_results(rows: list[Row], ran: list[str], path: Path = RESULTS_FILE) ->
     """Replace the rows of the benchmarks that ran in ``path``; keep the others."""
     previous = json.loads(path.read_text()) if path.is_file() else {"rows": []}
     kept = [r for r in previous.get("rows", []) if r["benchmark"] not in ran]
-    document = {"machine": machine(), "rows": kept + [asdict(r) for r in rows]}
-    return document
+    # Where and when each benchmark's rows were measured (a run of some benchmarks keeps the others' machine).
+    earlier = previous.get("machines") or {r["benchmark"]: previous["machine"] for r in kept if "machine" in previous}
+    here = machine()
+    machines = {name: info for name, info in earlier.items() if name not in ran and any(r["benchmark"] == name for r in kept)}
+    machines.update({name: here for name in ran})
+    return {"machine": here, "machines": machines, "rows": kept + [asdict(r) for r in rows]}
 
 
 def write_outputs(document: dict) -> None:
@@ -128,11 +132,15 @@ def write_outputs(document: dict) -> None:
 
     atomic_write_text(RESULTS_FILE, json.dumps(document, indent=2) + "\n")
     rows = [Row(**r) for r in document["rows"]]
-    info = document["machine"]
-    table = (
-        f"Measured {info['date']} on {info['processor']} ({info['cpus']} CPUs), "
-        f"Python {info['python']}, {info['platform']}.\n\n{markdown_table(rows)}"
-    )
+    machines = document.get("machines") or {row.benchmark: document["machine"] for row in rows}
+    runs: dict[tuple[str, ...], list[str]] = {}
+    for name, info in machines.items():
+        runs.setdefault((info["date"], info["processor"], info["cpus"], info["python"], info["platform"]), []).append(name)
+    lines = [
+        f"Measured {date} on {processor} ({cpus} CPUs), Python {python}, {system}: {', '.join(names)}."
+        for (date, processor, cpus, python, system), names in sorted(runs.items())
+    ]
+    table = "\n".join(lines) + f"\n\n{markdown_table(rows)}"
     text = README_FILE.read_text()
     if TABLE_BEGIN in text and TABLE_END in text:
         head, rest = text.split(TABLE_BEGIN, 1)
