@@ -21,7 +21,7 @@ import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 
 from usdface.errors import FaceModelError, InputFileError
-from usdface.face import FaceEvaluator, FaceModel, builtin_face, import_ict, write_face_asset
+from usdface.face import FaceModel, builtin_face, import_ict, write_face_asset
 from usdface.face.asset_compare import shape_mismatch
 from usdface.face.head_import import import_head
 from usdface.face.model import triangulate, vertex_normals
