@@ -26,6 +26,7 @@ import os
 import struct
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -156,7 +157,7 @@ def _json_document(path: Path, data: bytes) -> GltfObject:
 # -- the scene -----------------------------------------------------------------------------
 
 
-def _node_matrix(node: Any) -> np.ndarray:
+def _node_matrix(node: GltfObject) -> np.ndarray:
     """A node's local 4x4 matrix (column vectors): its ``matrix``, else T·R·S."""
     if node.matrix is not None:
         return np.asarray(node.matrix, dtype=np.float64).reshape(4, 4).T
@@ -180,7 +181,7 @@ def _node_matrix(node: Any) -> np.ndarray:
     return matrix
 
 
-def world_matrices(document: Any) -> dict[int, np.ndarray]:
+def world_matrices(document: GltfDocument) -> dict[int, np.ndarray]:
     """Every node of the default scene (its first, when none is named) with its world matrix."""
     scenes = document.scenes or []
     if not scenes:
@@ -200,7 +201,7 @@ def world_matrices(document: Any) -> dict[int, np.ndarray]:
     return worlds
 
 
-def _mesh_nodes(document: Any) -> list[tuple[int, np.ndarray]]:
+def _mesh_nodes(document: GltfDocument) -> list[tuple[int, np.ndarray]]:
     worlds = world_matrices(document)
     return [(index, world) for index, world in worlds.items() if document.nodes[index].mesh is not None]
 
@@ -211,7 +212,7 @@ def _mesh_nodes(document: Any) -> list[tuple[int, np.ndarray]]:
 class _Reader:
     """Reads accessors and primitives of one document (buffer views decoded once)."""
 
-    def __init__(self, document: Any, path: Path) -> None:
+    def __init__(self, document: GltfDocument, path: Path) -> None:
         self.document = document
         self.path = path
         self._buffers: dict[int, bytes] = {}
@@ -375,7 +376,7 @@ class _Reader:
                 return str(self.document.nodes[node_index].name)
         return None
 
-    def _primitive(self, name: str, primitive: Any, names: list[str] | None, node: Any, world: np.ndarray) -> ShapedMesh | None:
+    def _primitive(self, name: str, primitive: GltfObject, names: list[str] | None, node: GltfObject, world: np.ndarray) -> ShapedMesh | None:
         mode = TRIANGLES if primitive.mode is None else int(primitive.mode)
         if mode not in (TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN):
             return None  # points and lines are no part of a face
@@ -451,7 +452,7 @@ class _Reader:
         opacity = alpha if mode == "BLEND" else (float(alpha >= cutoff) if mode == "MASK" else 1.0)
         return PartLook(tuple(min(max(v, 0.0), 1.0) for v in colour[:3]), min(max(roughness, 0.0), 1.0), min(max(opacity, 0.0), 1.0))
 
-    def _pose(self, node: Any, world: np.ndarray, attribute: Any, count: int) -> np.ndarray:
+    def _pose(self, node: GltfObject, world: np.ndarray, attribute: Callable[[str], np.ndarray | None], count: int) -> np.ndarray:
         """Per vertex 4x4 matrices: the node's world matrix, or the skin's bind pose for a skinned mesh."""
         joints = attribute("JOINTS_0") if node.skin is not None else None
         weights = attribute("WEIGHTS_0") if joints is not None else None
@@ -500,12 +501,12 @@ class _Reader:
         return result
 
 
-def _attributes(primitive: Any) -> dict[str, int]:
+def _attributes(primitive: GltfObject) -> dict[str, int]:
     attributes = primitive.attributes if isinstance(primitive.attributes, dict) else {}
     return {str(key): int(value) for key, value in attributes.items() if value is not None}
 
 
-def _target_names(mesh: Any) -> list[str] | None:
+def _target_names(mesh: GltfObject) -> list[str] | None:
     """``extras.targetNames`` of the mesh (or of its first primitive), when a list of strings."""
     for holder in (mesh, *(mesh.primitives or [])[:1]):
         extras = holder.extras if isinstance(holder.extras, dict) else {}
