@@ -249,7 +249,7 @@ def _write_import_files(work: Path) -> None:
 
 
 _HEAD_FILES = ("truncated.glb", "text.glb", "list.gltf", "nested.gltf", "wrong_types.gltf", "url_buffer.gltf", "version1.gltf",
-               "no_shapes.gltf", "nan_points.gltf", "bad_indices.gltf", "notes.txt")
+               "no_shapes.gltf", "nan_points.gltf", "bad_indices.gltf", "instancing.gltf", "notes.txt")
 
 
 def _triangle_gltf(points: list[float], indices: list[int], targets: dict[str, list[float]] | None = None, version: str = "2.0") -> str:
@@ -289,6 +289,8 @@ def _write_head_files(work: Path) -> None:
     (work / "no_shapes.gltf").write_text(_triangle_gltf(triangle, [0, 1, 2]))
     (work / "nan_points.gltf").write_text(_triangle_gltf([float("nan"), *triangle[1:]], [0, 1, 2], jaw))
     (work / "bad_indices.gltf").write_text(_triangle_gltf(triangle, [0, 1, 7], jaw))
+    instanced = _triangle_gltf(triangle, [0, 1, 2], jaw).replace('"asset":', '"extensionsRequired": ["EXT_mesh_gpu_instancing"], "asset":')
+    (work / "instancing.gltf").write_text(instanced)
 
 
 def _write_audio(work: Path) -> None:

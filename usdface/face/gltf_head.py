@@ -42,8 +42,9 @@ BIN_CHUNK = 0x004E4942
 COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 COMPONENT_TYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 #: Extensions this reader decodes; a file that requires any other is refused.
-SUPPORTED_EXTENSIONS = ("KHR_mesh_quantization", "EXT_meshopt_compression", "KHR_meshopt_compression", "KHR_draco_mesh_compression",
-                        "KHR_materials_unlit", "KHR_texture_transform", "KHR_materials_emissive_strength")
+SUPPORTED_EXTENSIONS = ("KHR_mesh_quantization", "EXT_meshopt_compression", "KHR_meshopt_compression", "KHR_draco_mesh_compression")
+#: Extensions of materials and textures, which a face import does not read, so a file may require them.
+UNREAD_PREFIXES = ("KHR_materials_", "KHR_texture_", "EXT_texture_", "MSFT_texture_")
 MESHOPT = ("EXT_meshopt_compression", "KHR_meshopt_compression")
 DRACO = "KHR_draco_mesh_compression"
 TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN = 4, 5, 6
@@ -116,7 +117,9 @@ def load_gltf(path: Path) -> GltfDocument:
     if not version.startswith("2."):
         raise InputFileError(f"{path}: glTF version {version or 'unknown'} is not 2.x")
     required = document.extensionsRequired or []
-    unsupported = sorted({str(name) for name in required} - set(SUPPORTED_EXTENSIONS)) if isinstance(required, list) else ["(malformed)"]
+    if not isinstance(required, list):
+        raise InputFileError(f"{path}: extensionsRequired is not a list")
+    unsupported = sorted({str(name) for name in required if str(name) not in SUPPORTED_EXTENSIONS and not str(name).startswith(UNREAD_PREFIXES)})
     if unsupported:
         raise InputFileError(f"{path} requires glTF extensions usdface does not read: {', '.join(unsupported)}")
     return document
