@@ -177,7 +177,11 @@ def test_moho_switch_data_follows_the_mouths_frame_by_frame(shot, track, tmp_pat
     lines = out.read_text().splitlines()
     assert lines[0] == "MohoSwitch1" and lines[1].startswith("1 ")
     keys = [(int(f), mouth) for f, mouth in (line.split() for line in lines[1:])]
-    assert all(a[0] < b[0] and a[1] != b[1] for a, b in zip(keys, keys[1:]))
+    assert all(a[0] < b[0] for a, b in zip(keys, keys[1:]))
+    # the closing rest line is on the end's frame (or the one after the last key)
+    assert keys[-1] == (max(1 + int(30 * track.duration), keys[-2][0] + 1), "rest")
+    keys = keys[:-1]
+    assert all(a[1] != b[1] for a, b in zip(keys, keys[1:]))
     imported = [Cue((f - 1) / 30, (keys[i + 1][0] - 1) / 30 if i + 1 < len(keys) else track.duration, m) for i, (f, m) in enumerate(keys)]
     assert_same_timeline(track.cues("preston_blair"), imported, 1.0 / 30 + 1e-6)
 
