@@ -186,6 +186,44 @@ def test_moho_switch_data_follows_the_mouths_frame_by_frame(shot, track, tmp_pat
     assert_same_timeline(track.cues("preston_blair"), imported, 1.0 / 30 + 1e-6)
 
 
+# Written by Rhubarb Lip Sync 1.14.0 (built from its v1.14.0 source) for a line spoken by espeak-ng 1.51:
+#   espeak-ng -w dialogue.wav "Peter picked a peck of pickled peppers, but the fish were very thin and chewy."
+#   rhubarb -q -r phonetic -f json -o rhubarb_moho.json dialogue.wav
+#   rhubarb -q -r phonetic -f dat -o rhubarb_moho.dat dialogue.wav
+#   rhubarb -q -r phonetic -f dat --datUsePrestonBlair -o rhubarb_moho_preston_blair.dat dialogue.wav
+#   rhubarb -q -r phonetic -f dat --datFrameRate 30 --datUsePrestonBlair -o rhubarb_moho_preston_blair_30fps.dat dialogue.wav
+# Rhubarb's acoustic model was the PocketSphinx en-us model of its source tree in place of
+# cmusphinx-en-us-5.2: that changes which cues it finds, not how it writes them. The .dat files are
+# as Rhubarb wrote them; in the JSON only the soundFile (Rhubarb writes it absolute) was edited to
+# "dialogue.wav", and the WAV is not kept. They hold a cue that starts on the frame of the cue
+# before (B at 0.02 s, frame 1), and at 30 fps a time Rhubarb's arithmetic puts a frame early
+# (4.10 s, frame 123).
+RHUBARB_DAT = [(24, "rhubarb_moho.dat", "rhubarb"), (24, "rhubarb_moho_preston_blair.dat", "preston_blair"),
+               (30, "rhubarb_moho_preston_blair_30fps.dat", "preston_blair")]
+
+
+@pytest.mark.parametrize("fps, name, mouths", RHUBARB_DAT)
+def test_moho_export_of_rhubarb_cues_is_the_file_rhubarb_writes(tmp_path, fps, name, mouths):
+    from usdface.interchange.moho import to_dat
+
+    shot = interchange.import_shot(FIXTURES / "rhubarb_moho.json", tmp_path / "shot", format="rhubarb-json",
+                                   options=ShotOptions(fps=fps, expressions=False))
+    expected = (FIXTURES / name).read_bytes()
+    assert to_dat(ShotTrack.from_shot(shot), mouths).encode() == expected
+    if mouths == "preston_blair":  # the registry's export is the Preston Blair file
+        assert interchange.export(shot, tmp_path / "line.dat").read_bytes() == expected
+
+
+def test_moho_frames_are_counted_as_rhubarb_counts_them():
+    from usdface.interchange.moho import frame_number
+
+    assert [frame_number(t, 24) for t in (0.0, 0.02, 0.05, 1 / 24, 0.25, 4.36)] == [1, 1, 2, 2, 7, 105]
+    assert frame_number(4.10, 30) == 123  # 30 * 4.1 is 122.99999999999999 in binary floating point, as in Rhubarb
+    # frame-aligned times off Rhubarb's time base keep their frame (30 * (245 / 30) is 244.99999999999997)
+    off_base = [k for k in range(600) if k % 3]
+    assert [frame_number(k / 30, 30) for k in off_base] == [k + 1 for k in off_base]
+
+
 def test_textgrid_round_trip(shot, track, tmp_path):
     from usdface.interchange.textgrid import phone_intervals
 
