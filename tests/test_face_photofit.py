@@ -174,3 +174,51 @@ def test_a_photograph_is_read_upright_by_its_exif_orientation(tmp_path: Path) ->
     assert output.open(str(path), spec) and output.write_image(stored)
     output.close()
     assert np.array_equal(read_photo(path), shown)
+
+
+def _portrait(width: int, head_width: int, background: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """A 200-pixel-high image: a grey head (an ellipse ``head_width`` wide) on a plain background, and its 68 'landmarks' (eye corners only matter)."""
+    yy, xx = np.mgrid[:200, :width]
+    image = np.full((200, width, 3), 30, np.uint8) if background is None else background
+    inside = ((xx - width / 2) / (head_width / 2)) ** 2 + ((yy - 100) / 80.0) ** 2 <= 1.0
+    image[inside] = (200, 160, 140)
+    pixels = np.zeros((68, 2))
+    pixels[36], pixels[45] = (width / 2 - 30, 90), (width / 2 + 30, 90)  # outer eye corners, 60 px apart
+    return image, pixels
+
+
+def test_a_front_outline_is_used_only_where_the_head_stands_out() -> None:
+    from usdface.face.photofit import Outline, front_outline_problem
+
+    head, marks = _portrait(300, 110)  # 1.8 times the eye span: a head
+    assert front_outline_problem(head, Outline.of(head), marks) is None
+    wide, marks = _portrait(400, 260)  # hair or background joins it: 4.3 times the eye span
+    assert "times as wide as the eyes are apart" in front_outline_problem(wide, Outline.of(wide), marks)
+    busy = np.random.default_rng(3).integers(0, 256, (200, 300, 3), dtype=np.uint8)
+    busy[:, :, :] = np.where(np.arange(300)[None, :, None] % 40 < 20, busy, 255 - busy)
+    touching, marks = _portrait(300, 110, busy)  # a background unlike its own border everywhere
+    assert "runs off the image" in front_outline_problem(touching, Outline.of(touching), marks)
+
+
+@needs_dlib
+def test_a_real_photograph_with_hair_and_a_busy_background_gives_a_plausible_head(ict_dir: Path, tmp_path: Path) -> None:
+    """The NASA portrait scikit-image ships (public domain): its outline is refused, the landmarks fit, the head renders as a face."""
+    data = pytest.importorskip("skimage.data", reason="the photograph comes with scikit-image")
+    from usdface.face.photofit import INNER, HeadRenderer, detect_or_fail
+
+    photo = np.ascontiguousarray(data.astronaut()[:, :, :3])
+    result = fit_photo(photo, ict_dir=ict_dir)
+    assert any("front outline was not used" in note for note in result.notes), result.notes
+    assert result.residuals_px["front_landmarks"] < 4.0, result.residuals_px
+    assert np.abs(result.coefficients).max() < 3.0, result.coefficients  # within three prior standard deviations
+    assert 10.0 < result.cameras[0].fov < 60.0
+    # Rendered, the fitted head is a face to the detector, and its points, cast onto the head and seen through the
+    # photograph's fitted camera, land where the detector finds them on the photograph.
+    renderer = HeadRenderer(ict_dir)
+    inner = list(INNER)
+    seen = detect_or_fail(renderer.render(result.points), "the render of the fitted head")[inner] + 0.5
+    lifted, hit = renderer.lift(seen, result.points)
+    detected = detect_or_fail(photo, "the photograph")[inner][hit] + 0.5
+    projected = result.cameras[0].project(lifted[hit])
+    assert hit.mean() > 0.9
+    assert float(np.sqrt(((projected - detected) ** 2).sum(axis=1).mean())) < 6.0

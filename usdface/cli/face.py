@@ -193,6 +193,8 @@ def fit_photo(
     output = usd_output_file(output, "'--output' / '-o'")
     result = fit(front, profile, model=model, ict_dir=ict_dir, fov=fov, outline=outline, visemes=visemes)
     path = write_face_asset(result.model, output, modifier=modifier)
+    for note in result.notes:
+        typer.echo(f"note: {note}", err=True)
     residuals = ", ".join(f"{name} {value:.2f} px" for name, value in result.residuals_px.items())
     typer.echo(f"fitted in {result.seconds:.1f} s (field of view {result.cameras[0].fov:.1f}°; RMS residuals {residuals})", err=True)
     typer.echo(str(path))

@@ -98,6 +98,15 @@ EDGE_INSET = 3
 OUTLINES: dict[str, tuple[int, ...]] = {"head": (), "face": (19, 24), "none": ()}
 #: Weight of an outline residual against a landmark's (outlines are steadier than dlib's points: 0.3-0.5 px RMS on renders).
 SILHOUETTE_WEIGHT = 5.0
+#: A front outline is trusted when, at the eyes, the subject is this many times as wide as the outer eye corners are
+#: apart (a head is about 1.7 times; hair adds some) and stays inside the image; else hair or a busy background joins it.
+OUTLINE_WIDTH_RANGE = (1.2, 3.0)
+#: A fit has failed when its landmarks miss by more than this RMS (a share of the front photograph's height: 10 px at
+#: 512, four times dlib's jitter), its estimated field of view lies outside these degrees, or an identity
+#: coefficient lies further than this from the mean head (the prior's standard deviation is 1).
+FAILED_LANDMARK_RMS = 0.02
+PLAUSIBLE_FOV = (8.0, 75.0)
+MAX_COEFFICIENT = 4.0
 
 
 @dataclass(frozen=True)
@@ -130,6 +139,7 @@ class FitResult:
     residuals_px: dict[str, float]
     seconds: float
     points: np.ndarray = field(repr=False)  # the fitted neutral's OBJ-order points (26,719 × 3, cm)
+    notes: tuple[str, ...] = ()  # what the fit chose not to trust (an outline it could not separate, a fit it fell back from)
 
 
 @dataclass(frozen=True)
@@ -382,7 +392,8 @@ def smoothed(image: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(gaussian_filter(image.astype(np.float32), (sigma, sigma, 0.0))), 0, 255).astype(np.uint8)
 
 
-def _detect_or_fail(image: np.ndarray, what: str) -> np.ndarray:
+def detect_or_fail(image: np.ndarray, what: str) -> np.ndarray:
+    """dlib's 68 points (pixel indices) on ``image``, smoothed first and upsampled if need be; a clear error when there is no face."""
     from .detect import detect_68
 
     image = smoothed(image)
@@ -410,7 +421,7 @@ def landmark_model(identity: IdentityModel, use_cache: bool = True) -> LandmarkM
 
     def embed(points: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
         image = renderer.render(points)
-        pixels = _detect_or_fail(image, f"the render of {what}")
+        pixels = detect_or_fail(image, f"the render of {what}")
         return renderer.lift(pixels, points)
 
     base, valid = embed(identity.neutral, "the mean head")
@@ -600,18 +611,37 @@ def fit_photo(
     count = identity.size if modes is None else max(0, min(int(modes), identity.size))
     marks = landmark_model(identity)
     # dlib gives pixel indices; pixel centres are at half-integers.
-    pixels = _detect_or_fail(front_image, "the front photograph") + 0.5
+    pixels = detect_or_fail(front_image, "the front photograph") + 0.5
     use = np.array([k for k in INNER if marks.valid[k]])
     height, width = front_image.shape[:2]
-    if outline != "none" and foreground(front_image).sum() < MIN_SUBJECT * width * height:
-        outline = "none"  # the subject does not stand out from the background: landmarks only
-    views = [_View(width, height, Outline.of(front_image) if outline != "none" else None, pixels[use],
-                   ("left", "right"), (OUTLINES[outline], (8,)))]
+    notes: list[str] = []
+    front_outline = None
+    if outline != "none":
+        front_outline = Outline.of(front_image)
+        problem = front_outline_problem(front_image, front_outline, pixels)
+        if problem is not None:
+            notes.append(f"the front outline was not used: {problem}")
+            front_outline, outline = None, "none"
+    views = [_View(width, height, front_outline, pixels[use], ("left", "right"), (OUTLINES[outline], (8,)))]
     if profile_image is not None:
-        views.append(_View(profile_image.shape[1], profile_image.shape[0], Outline.of(profile_image), None,
-                           ("left", "right"), ((), (8,))))
+        profile_outline = Outline.of(profile_image)
+        problem = _runs_off_the_image(profile_outline, profile_image.shape[1])
+        if problem is None:
+            views.append(_View(profile_image.shape[1], profile_image.shape[0], profile_outline, None, ("left", "right"), ((), (8,))))
+        else:
+            notes.append(f"the profile photograph was not used: its subject {problem}")
     fitter = _Fitter(identity, marks, use, views, count, fov, prior_weight)
     solution = fitter.solve()
+    failure = fitter.failure(solution)
+    if failure is not None and (len(views) > 1 or front_outline is not None):
+        # The outlines pulled the head away from the landmarks: fit the front landmarks alone.
+        notes.append(f"fitted to the front landmarks alone: with the outlines {failure}")
+        views = [_View(width, height, None, pixels[use], ("left", "right"), (OUTLINES["none"], (8,)))]
+        fitter = _Fitter(identity, marks, use, views, count, fov, prior_weight)
+        solution = fitter.solve()
+        failure = fitter.failure(solution)
+    if failure is not None:
+        raise FaceModelError(f"cannot fit a head to the front photograph: {failure}; is it a frontal photograph of one face?")
     coefficients = fitter.coefficients(solution)
     cameras = tuple(fitter.cameras(solution))
     residuals_px = fitter.report(solution)
@@ -623,7 +653,39 @@ def fit_photo(
     face = import_ict(directory, pca=full.tolist(), visemes=visemes)
     face = face.with_changes(name="photofit", metadata={**face.metadata, "photofit": "fitted to photographs",
                                                         "photofitFovDegrees": f"{cameras[0].fov:.3g}"})
-    return FitResult(face, full, cameras, residuals_px, time.perf_counter() - started, head)
+    return FitResult(face, full, cameras, residuals_px, time.perf_counter() - started, head, tuple(notes))
+
+
+def front_outline_problem(image: np.ndarray, outline: Outline, pixels: np.ndarray) -> str | None:
+    """Why the front photograph's outline cannot be trusted (None when it can): see :data:`OUTLINE_WIDTH_RANGE`.
+
+    ``pixels``: the detected 68 landmarks (iBUG numbering).
+    """
+    height, width = image.shape[:2]
+    if foreground(image).sum() < MIN_SUBJECT * width * height:
+        return "the subject does not stand out from the background"
+    corners = pixels[[36, 45]]
+    row = int(np.clip(np.round(corners[:, 1].mean()), 0, height - 1))
+    left, right = outline.left[row], outline.right[row]
+    if not (np.isfinite(left) and np.isfinite(right)):
+        return "nothing stands out from the background at the eyes"
+    if left <= 1.0 or right >= width - 1.0:
+        return "at the eyes the subject runs off the image (hair or a busy background joins it)"
+    ratio = (right - left) / max(float(np.linalg.norm(corners[1] - corners[0])), 1.0)
+    low, high = OUTLINE_WIDTH_RANGE
+    if not low <= ratio <= high:
+        return f"at the eyes the subject is {ratio:.1f} times as wide as the eyes are apart (a head: {low}-{high}); hair or the background joins it"
+    return None
+
+
+def _runs_off_the_image(outline: Outline, width: int) -> str | None:
+    """Why a profile's outline cannot be trusted: it touches the image's sides over its middle rows (None when it does not)."""
+    top, bottom = outline.rows
+    middle = np.arange(top + (bottom - top) // 3, bottom - (bottom - top) // 3)
+    left, right = outline.left[middle], outline.right[middle]
+    if not np.isfinite(left).any() or (np.nanmin(left) <= 1.0 or np.nanmax(right) >= width - 1.0):
+        return "runs off the image (hair or a busy background joins it)"
+    return None
 
 
 class _Fitter:
@@ -787,6 +849,23 @@ class _Fitter:
             if best is None or cost < best[0]:
                 best = (cost, trial)
         return best[1]
+
+    def failure(self, x: np.ndarray) -> str | None:
+        """Why the fit ``x`` is implausible (None when it is not): see :data:`FAILED_LANDMARK_RMS`."""
+        front = self.views[0]
+        poses, focal, coefficients = self.unpack(x)
+        rotation, translation = poses[0]
+        error = project(self.marks.points(coefficients)[self.use], rotation, translation, focal, (front.width, front.height)) - front.landmarks
+        rms = float(np.sqrt((error**2).sum(axis=1).mean()))
+        if rms > FAILED_LANDMARK_RMS * front.height:
+            return f"its landmarks miss by {rms:.1f} px RMS (at most {FAILED_LANDMARK_RMS * front.height:.1f} px on this photograph)"
+        fov = PhotoCamera(rotation, translation, focal, front.width, front.height).fov
+        if self.fit_focal and not PLAUSIBLE_FOV[0] <= fov <= PLAUSIBLE_FOV[1]:
+            return f"its field of view came out {fov:.1f} degrees (a camera's: {PLAUSIBLE_FOV[0]:g}-{PLAUSIBLE_FOV[1]:g}; give --fov when known)"
+        if coefficients.size and np.abs(coefficients).max() > MAX_COEFFICIENT:
+            mode = int(np.argmax(np.abs(coefficients)))
+            return f"identity coefficient {mode + 1} came out {coefficients[mode]:.1f}, beyond the model's range (±{MAX_COEFFICIENT:g})"
+        return None
 
     def report(self, x: np.ndarray) -> dict[str, float]:
         """RMS residuals in pixels: the front landmarks and each view's outline."""
