@@ -222,3 +222,6 @@ def test_a_real_photograph_with_hair_and_a_busy_background_gives_a_plausible_hea
     projected = result.cameras[0].project(lifted[hit])
     assert hit.mean() > 0.9
     assert float(np.sqrt(((projected - detected) ** 2).sum(axis=1).mean())) < 6.0
+    # Without the prior the coefficients run off to fit the detector's noise: a failed fit is refused, saying why.
+    with pytest.raises(FaceModelError, match="beyond the model's range"):
+        fit_photo(photo, ict_dir=ict_dir, prior_weight=0.0)
