@@ -79,7 +79,9 @@ def import_head(path: str | os.PathLike[str], names: Mapping[str, str] | None = 
     sources = [shape.name for mesh in meshes for shape in mesh.shapes]
     recognition = recognise(sources, names)
     _check_speaks(path, recognition, sources)
-    welded = [weld(mesh) for mesh in meshes]
+    welded = [mesh for mesh in map(weld, meshes) if mesh.face_vertex_counts.size]  # a mesh without faces shows nothing
+    if not welded:
+        raise FaceModelError(f"{path}: none of its meshes has a face")
     kinds = part_kinds([mesh.name for mesh in welded], [len(mesh.shapes) for mesh in welded], stated_kinds)
     return _model(path, welded, kinds, recognition)
 
