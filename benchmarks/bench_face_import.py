@@ -32,12 +32,12 @@ def run(quick: bool) -> list[Row]:
         sources = [("built-in head", builtin_face(0))]
         if (ICT_DIR / "generic_neutral_mesh.obj").is_file():
             sources.append(("ICT-FaceKit head", import_ict(ICT_DIR)))
-        for label, model in sources:
+        for number, (label, model) in enumerate(sources):
             source = write_face_asset(model, folder / f"{model.name}.usdc")
             channels = {name: arkit_name(name) for name in model.target_names}
             glb = export_glb(source, folder / f"{model.name}.glb", animation=False)
             heads = [(f"{label}, usdface glTF export", glb), (f"{label}, USD asset", source)]
-            if not quick and model is sources[0][1]:
+            if not quick and number == 0:  # the built-in head, compressed
                 for name, tool, arguments in COMPRESSIONS:
                     packed = _compressed(glb, folder / f"{model.name}-{tool}-{len(heads)}.glb", tool, arguments)
                     if packed is not None:

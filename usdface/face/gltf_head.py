@@ -58,7 +58,7 @@ def read_gltf_head(path: str | os.PathLike[str]) -> tuple[tuple[ShapedMesh, ...]
     meshes, kinds = [], {}
     try:
         reader = _Reader(document, path)
-        for node, world in _mesh_nodes(document):
+        for node, world in reader.mesh_nodes():
             found = reader.node_meshes(node, world)
             extras = document.nodes[node].extras
             stated = extras.get(GLTF_EXTRAS) if isinstance(extras, dict) else None
@@ -204,11 +204,6 @@ def world_matrices(document: GltfDocument) -> dict[int, np.ndarray]:
     return worlds
 
 
-def _mesh_nodes(document: GltfDocument) -> list[tuple[int, np.ndarray]]:
-    worlds = world_matrices(document)
-    return [(index, world) for index, world in worlds.items() if document.nodes[index].mesh is not None]
-
-
 # -- data ----------------------------------------------------------------------------------
 
 
@@ -221,6 +216,11 @@ class _Reader:
         self._buffers: dict[int, bytes] = {}
         self._views: dict[int, bytes] = {}
         self._worlds = world_matrices(document)
+        self._parents = {int(child): number for number, node in enumerate(document.nodes or []) for child in node.children or []}
+
+    def mesh_nodes(self) -> list[tuple[int, np.ndarray]]:
+        """The default scene's nodes that hold a mesh, with their world matrices."""
+        return [(index, world) for index, world in self._worlds.items() if self.document.nodes[index].mesh is not None]
 
     def _fail(self, message: str) -> InputFileError:
         return InputFileError(f"{self.path}: {message}")
@@ -370,7 +370,7 @@ class _Reader:
 
     def _ancestor_name(self, node_index: int) -> str | None:
         """The name of the nearest named node above ``node_index`` (optimisers move meshes into unnamed child nodes)."""
-        parents = {int(child): number for number, node in enumerate(self.document.nodes or []) for child in node.children or []}
+        parents = self._parents
         seen = {node_index}
         while node_index in parents and parents[node_index] not in seen:
             node_index = parents[node_index]

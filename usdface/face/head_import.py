@@ -34,7 +34,7 @@ from .shaped_meshes import ShapedMesh, MeshShape
 from .model import FaceModel, FacePart, FaceTarget, Inbetween, PartLook, triangulate, vertex_normals
 from .names import PART_KINDS
 from .recipes import resolve_recipe, viseme_recipes
-from .shape_names import ARKIT, EXPRESSION, VISEME, Recognition, identifier, name_words, recognise
+from .shape_names import ARKIT, EXPRESSION, OTHER, VISEME, Recognition, identifier, name_words, recognise
 
 log = logging.getLogger(__name__)
 
@@ -213,7 +213,6 @@ def _model(path: Path, meshes: list[ShapedMesh], kinds: list[str], recognition: 
             for mesh in meshes
         ])
     uvs, uv_indices = _uvs(meshes)
-    by_source = recognition.by_source()
     targets = [_target(shape.name, shape.source, meshes, starts) for shape in recognition.shapes]
     metadata = {
         "source": f"{path.name} (face import)",
@@ -222,7 +221,7 @@ def _model(path: Path, meshes: list[ShapedMesh], kinds: list[str], recognition: 
         "ignoredShapes": json.dumps([list(item) for item in recognition.ignored]),
         "visemeSet": recognition.viseme_set or "",
     }
-    log.info("imported %s: %d parts, %d shapes (%d recognised)", path, len(parts), len(targets), sum(s.kind != "other" for s in by_source.values()))
+    log.info("imported %s: %d parts, %d shapes (%d recognised)", path, len(parts), len(targets), sum(s.kind != OTHER for s in recognition.shapes))
     return FaceModel(
         identifier(path.stem), points, counts, indices, parts=tuple(parts), targets=tuple(targets),
         uvs=uvs, uv_indices=uv_indices, normals=normals, metadata=metadata,

@@ -62,10 +62,6 @@ class Recognition:
     viseme_set: str | None
     partial_sets: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # set -> visemes it lacks
 
-    def by_source(self) -> dict[str, ShapeName]:
-        """{file's name: its shape}."""
-        return {shape.source: shape for shape in self.shapes}
-
 
 def name_words(name: str) -> list[str]:
     """The lowercased words of a name (camel case and separators split it).
