@@ -11,8 +11,8 @@ from usdface.face import import_ict
 from usdface.face.adapt import LANDMARK_NAMES, adapt, ict_source, skin_mesh
 from usdface.face.adapt_quality import compare, remesh_skin
 from usdface.face.mesh_io import HeadMesh
-from usdface.face.names import FD16_VISEMES
-from usdface.face.recipes import recipes_for_channels
+from usdface.visemes.names import FD16_VISEMES
+from usdface.visemes.recipes import recipes_for_channels
 
 from .harness import Row
 

@@ -27,8 +27,8 @@ from usdface.face.adapt import (
 )
 from usdface.face.adapt_quality import compare, remesh_skin
 from usdface.face.mesh_io import HeadMesh, read_mesh
-from usdface.face.names import FD16_VISEMES
-from usdface.face.recipes import recipes_for_channels
+from usdface.visemes.names import FD16_VISEMES
+from usdface.visemes.recipes import recipes_for_channels
 from usdface.testing import assert_stage_valid
 from usdface.usd.layers import open_stage
 

@@ -12,7 +12,7 @@ from pxr import Usd
 from usdface.errors import FaceModelError
 from usdface.face import EXPRESSION_SHAPES, FD16_VISEMES, FaceEvaluator, FaceProbe, builtin_face, write_face_asset
 from usdface.face.builtin import generic_builtin_face
-from usdface.face.cache import load_entry
+from usdface.cache import load_entry
 from usdface.face.reference import bake_reference
 from usdface.face.storage import model_from_arrays
 from usdface.testing import assert_stage_valid

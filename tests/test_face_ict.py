@@ -11,10 +11,10 @@ from pxr import Usd
 
 from usdface.errors import FaceModelError, InputFileError, TopologyMismatchError
 from usdface.face import FaceEvaluator, import_ict, recipes_for_channels, write_face_asset
-from usdface.face.cache import cache_dir
+from usdface.cache import cache_dir
 from usdface.face.ict import load_ict_arrays, part_split
 from usdface.face.obj import read_obj_points
-from usdface.face.recipes import arkit_name, expression_recipes, known_arkit_name, resolve_recipe, viseme_recipes
+from usdface.visemes.recipes import arkit_name, expression_recipes, known_arkit_name, resolve_recipe, viseme_recipes
 from usdface.face.reference import bake_reference
 from usdface.testing import assert_stage_valid
 

@@ -25,7 +25,7 @@ from usdface.face import FaceModel, builtin_face, import_ict, write_face_asset
 from usdface.face.asset_compare import shape_mismatch
 from usdface.face.head_import import import_head
 from usdface.face.model import triangulate, vertex_normals
-from usdface.face.recipes import arkit_name
+from usdface.visemes.recipes import arkit_name
 from usdface.face.shape_names import recognise
 from usdface.usd.layers import open_stage
 from usdface.visemes import viseme_set

@@ -17,8 +17,8 @@ from usdface.face import import_ict
 from usdface.face.adapt import ict_source
 from usdface.face.adapt_quality import compare, remesh_skin
 from usdface.face.detect import PHOTOFIT, auto_landmarks
-from usdface.face.names import FD16_VISEMES
-from usdface.face.recipes import recipes_for_channels
+from usdface.visemes.names import FD16_VISEMES
+from usdface.visemes.recipes import recipes_for_channels
 from usdface.testing import assert_stage_valid
 
 TURN = np.radians(23.0)

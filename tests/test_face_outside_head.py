@@ -36,7 +36,7 @@ from usdface import mitsuba_setup
 from usdface.face import FaceEvaluator, FaceProbe, write_face_asset
 from usdface.face.adapt import LANDMARK_NAMES, adapt
 from usdface.face.mesh_io import read_mesh
-from usdface.face.recipes import recipes_for_channels
+from usdface.visemes.recipes import recipes_for_channels
 from usdface.testing import assert_stage_valid
 from usdface.usd.layers import open_stage
 

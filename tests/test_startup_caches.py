@@ -17,7 +17,7 @@ from usdface.face.builtin_asset import (
     builtin_face_asset,
     place_builtin_face,
 )
-from usdface.face.cache import file_entry
+from usdface.cache import file_entry
 from usdface.pipeline import face_asset
 from usdface.speech import g2p
 from usdface.usd.shot import ShotPaths, inspect_face_asset

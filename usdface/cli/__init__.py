@@ -80,7 +80,7 @@ _verbosity = 0
 
 def crash_log(exc: BaseException) -> Path:
     """Write the traceback of an unexpected error to a log file and return its path."""
-    from ..face.cache import cache_dir
+    from ..cache import cache_dir
 
     text = f"usdface {__version__}\nargv: {sys.argv!r}\n\n" + "".join(traceback.format_exception(exc))
     for folder in (cache_dir() / "logs", Path(tempfile.gettempdir())):

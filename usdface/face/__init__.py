@@ -6,7 +6,7 @@
 - :func:`adapt` — a face's targets on a head of any topology (landmarks, NICP, local frames)
 - :func:`write_face_asset` — a face model as a UsdSkel asset (BlendShapes per part)
 - :class:`FaceEvaluator` — deformed points for many frames from a face stage
-- :mod:`usdface.face.recipes` — fd16 visemes and expressions as ARKit weights
+- :mod:`usdface.visemes.recipes` — fd16 visemes and expressions as ARKit weights
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from .evaluator import FaceEvaluator, MeshData
 from .ict import import_ict
 from .landmarks import FaceProbe
 from .model import FaceModel, FacePart, FaceTarget, Inbetween, PartLook
-from .names import EXPRESSION_SHAPES, FD16_VISEMES, PART_KINDS, REST_VISEME
-from .recipes import arkit_name, expression_recipes, recipes_for_channels, viseme_recipes
+from ..visemes.names import EXPRESSION_SHAPES, FD16_VISEMES, PART_KINDS, REST_VISEME
+from ..visemes.recipes import arkit_name, expression_recipes, recipes_for_channels, viseme_recipes
 from .transfer import check_same_topology, sparse_offsets, specialise
 
 __all__ = [

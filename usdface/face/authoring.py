@@ -26,7 +26,7 @@ import numpy as np
 from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..usd.layers import save_layer
-from .names import LANDMARK_PREFIX, PART_ATTRIBUTE, REGION_PREFIX
+from ..visemes.names import LANDMARK_PREFIX, PART_ATTRIBUTE, REGION_PREFIX
 from .model import FaceModel, FacePart, FaceTarget, triangulate, vertex_normals
 from .transfer import scale_targets
 

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import FaceModelError
-from .cache import load_entry, store_entry
+from ..cache import load_entry, store_entry
 from .model import FaceModel
 from .storage import model_from_arrays, model_to_arrays
 from .transfer import specialise

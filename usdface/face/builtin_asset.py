@@ -19,14 +19,14 @@ import os
 from importlib import resources
 from pathlib import Path
 
-from .cache import file_entry, place_file, store_file
+from ..cache import file_entry, place_file, store_file
 
 log = logging.getLogger(__name__)
 
-#: The modules (in this package) the built-in face asset's bytes depend on.
+#: The modules (paths in the usdface package) the built-in face asset's bytes depend on.
 _SOURCES = (
-    "builtin.py", "builtin_asset.py", "builtin_geometry.py", "builtin_targets.py",
-    "model.py", "names.py", "transfer.py", "authoring.py",
+    "face/builtin.py", "face/builtin_asset.py", "face/builtin_geometry.py", "face/builtin_targets.py",
+    "face/model.py", "visemes/names.py", "face/transfer.py", "face/authoring.py",
 )
 _DATA_FILES = ("builtin_head.toml", "builtin_targets.toml", "builtin_variants.toml")
 SUFFIX = ".usdc"
@@ -38,7 +38,7 @@ def asset_key(variant: int) -> str:
     from pxr import Usd
 
     digest = hashlib.sha1(f"{variant}\0{numpy.__version__}\0{Usd.GetVersion()}".encode())
-    here = Path(__file__).parent
+    here = Path(__file__).parent.parent
     for name in _SOURCES:
         digest.update((here / name).read_bytes())
     data = resources.files("usdface.face") / "data"

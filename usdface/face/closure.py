@@ -136,7 +136,7 @@ def lip_closing_shapes(names: Sequence[str]) -> list[str]:
 
 def blink_shapes(names: Sequence[str]) -> dict[str, tuple[str, ...]]:
     """{shape: eyes it closes} for the blink shapes among ``names``."""
-    from .recipes import arkit_name
+    from ..visemes.recipes import arkit_name
 
     return {name: BLINKS[arkit_name(name)] for name in names if arkit_name(name) in BLINKS}
 
@@ -324,7 +324,7 @@ def close(
     if overlap not in OVERLAP_POLICIES:
         raise ValueError(f"overlap must be one of {', '.join(OVERLAP_POLICIES)}, got {overlap!r}")
     source_gaps = dict(source_gaps or {})
-    from .recipes import recipes_for_channels, resolve_recipe, viseme_recipes
+    from ..visemes.recipes import recipes_for_channels, resolve_recipe, viseme_recipes
 
     count = points.shape[0]
     by_name = {target.name: target for target in targets}

@@ -21,7 +21,7 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from ..errors import FaceModelError, StageError
-from .names import PART_ATTRIBUTE
+from ..visemes.names import PART_ATTRIBUTE
 
 
 @dataclass(frozen=True, eq=False)

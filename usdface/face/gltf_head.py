@@ -34,7 +34,7 @@ import numpy as np
 from ..errors import FaceModelError, InputFileError
 from .shaped_meshes import ShapedMesh, MeshShape
 from .model import PartLook
-from .names import GLTF_EXTRAS
+from ..visemes.names import GLTF_EXTRAS
 
 GLB_MAGIC = b"glTF"
 JSON_CHUNK = 0x4E4F534A

@@ -32,8 +32,8 @@ import numpy as np
 from ..errors import FaceModelError, InputFileError
 from .shaped_meshes import ShapedMesh, MeshShape
 from .model import FaceModel, FacePart, FaceTarget, Inbetween, PartLook, triangulate, vertex_normals
-from .names import PART_KINDS
-from .recipes import resolve_recipe, viseme_recipes
+from ..visemes.names import PART_KINDS
+from ..visemes.recipes import resolve_recipe, viseme_recipes
 from .shape_names import ARKIT, EXPRESSION, OTHER, VISEME, Recognition, identifier, name_words, recognise
 
 log = logging.getLogger(__name__)

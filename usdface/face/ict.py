@@ -7,10 +7,10 @@ tables), with the 53 ARKit-named expression OBJs listed in
 an identity OBJ, or the neutral plus a PCA combination
 Σ c_k·(identity_k − neutral); its targets are the generic offsets (eq. 7.3).
 Visemes and expressions can be added as BlendShapes of their own, built
-from the ARKit recipes (:mod:`usdface.face.recipes`).
+from the ARKit recipes (:mod:`usdface.visemes.recipes`).
 
 Parsed data is cached as npz in the user cache folder
-(:func:`usdface.face.cache.cache_dir`), keyed by the source files' names,
+(:func:`usdface.cache.cache_dir`), keyed by the source files' names,
 sizes and modification times.
 """
 
@@ -30,10 +30,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FaceModelError, InputFileError, TopologyMismatchError
-from .cache import files_key, load_entry, store_entry
+from ..cache import files_key, load_entry, store_entry
 from .model import FaceModel, FacePart, FaceTarget, PartLook
 from .obj import face_section, read_obj, read_obj_points
-from .recipes import expression_recipes, resolve_recipe, viseme_recipes
+from ..visemes.recipes import expression_recipes, resolve_recipe, viseme_recipes
 from .transfer import DEFAULT_TOLERANCE, sparse_offsets, specialise
 
 log = logging.getLogger(__name__)

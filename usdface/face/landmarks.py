@@ -20,7 +20,7 @@ from pxr import Sdf, Usd, UsdGeom
 
 from ..errors import StageError
 from .evaluator import find_skel_root
-from .names import LANDMARK_PREFIX, REGION_PREFIX
+from ..visemes.names import LANDMARK_PREFIX, REGION_PREFIX
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ..errors import FaceModelError
-from .names import PART_KINDS
+from ..visemes.names import PART_KINDS
 
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 

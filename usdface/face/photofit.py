@@ -407,7 +407,7 @@ def detect_or_fail(image: np.ndarray, what: str) -> np.ndarray:
 
 def landmark_model(identity: IdentityModel, use_cache: bool = True) -> LandmarkModel:
     """The landmarks embedded on the identity model as the detector sees them (see the module docstring); cached."""
-    from .cache import files_key, load_entry, store_entry
+    from ..cache import files_key, load_entry, store_entry
 
     directory = identity.directory
     sources = [directory / "generic_neutral_mesh.obj", *sorted(directory.glob("identity[0-9][0-9][0-9].obj"))]

@@ -33,8 +33,8 @@ from dataclasses import dataclass, field
 
 from ..errors import FaceModelError
 from ..visemes import sets
-from .names import EXPRESSION_SHAPES
-from .recipes import arkit_names
+from ..visemes.names import EXPRESSION_SHAPES
+from ..visemes.recipes import arkit_names
 
 ARKIT, VISEME, EXPRESSION, OTHER = "arkit", "viseme", "expression", "other"
 _WORD = re.compile(r"[A-Z]+(?![a-z])|[A-Z]?[a-z]+|[0-9]+")

@@ -23,7 +23,7 @@ from ..usd.materials import bound_surface_look
 from .evaluator import find_skel_root, mesh_data, mesh_shapes
 from .shaped_meshes import ShapedMesh, MeshShape, to_face_space
 from .model import PartLook
-from .names import PART_ATTRIBUTE
+from ..visemes.names import PART_ATTRIBUTE
 
 #: The ``to_face_space`` scale that leaves directions (normals) unscaled.
 _DIRECTION_UNITS = 0.01

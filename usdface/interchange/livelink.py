@@ -31,7 +31,7 @@ import numpy as np
 from pxr import Usd, UsdSkel
 
 from ..errors import InputFileError, StageError
-from ..face.recipes import arkit_name
+from ..visemes.recipes import arkit_name
 from ..textfile import read_text_file
 from ..usd.bake import articulation_curve, compute_weights, face_channels, write_anim_layer
 from ..usd.edits import ShotEditor

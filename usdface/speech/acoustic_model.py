@@ -21,7 +21,7 @@ natural-log likelihoods, in float32: the densities' products in numpy (BLAS),
 their exps and the per-senone mixture sums in C (``_scoring.c``), on two
 threads over blocks of frames. A binary mdef is read with numpy in about
 30 ms; the arrays parsed from a text mdef (most of a second) are kept in the
-user cache (:mod:`usdface.face.cache`), keyed by the model files' names,
+user cache (:mod:`usdface.cache`), keyed by the model files' names,
 sizes and modification times.
 """
 
@@ -327,7 +327,7 @@ def _load(folder: str) -> AcousticModel:
         binary = head.read(4) in _BINARY_MDEF_MAGIC
     if binary:  # read in ~30 ms: quicker than importing the cache helpers
         return _model_from_arrays(read_model_arrays(directory))
-    from ..face.cache import files_key, load_entry, store_entry
+    from ..cache import files_key, load_entry, store_entry
 
     key = files_key("sphinx-am", files, CACHE_VERSION)
     arrays = load_entry(key)

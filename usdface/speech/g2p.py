@@ -113,7 +113,7 @@ def _cmudict() -> _CmuIndex | dict[str, list[str]]:
 
     The whole dictionary where the index is being built now, or cannot be kept.
     """
-    from ..face.cache import file_entry, files_key, store_file
+    from ..cache import file_entry, files_key, store_file
 
     source = _cmudict_file()
     if source is None:

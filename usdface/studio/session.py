@@ -265,7 +265,7 @@ def _expression(key: Any) -> dict[str, Any]:
 
 def _expression_names(composed: ComposedTrack, channels: tuple[str, ...]) -> list[str]:
     """Expressions a person can add: those on the track plus the usual ones the face can show."""
-    from ..face.recipes import recipes_for_channels
+    from ..visemes.recipes import recipes_for_channels
 
     usual = ("blink", "browRaise", "smileClosed")
     known = set(channels) | set(recipes_for_channels(channels))

@@ -24,7 +24,7 @@ from pxr import Sdf, Usd, UsdSkel
 from ..errors import EditError, VisemeSetError
 from ..fileio import remove_stale_temporaries
 from ..expressions import expression_weights
-from ..face.recipes import arkit_name, recipes_for_channels, viseme_recipes
+from ..visemes.recipes import arkit_name, recipes_for_channels, viseme_recipes
 from ..interpolation import viseme_weights
 from ..visemes import viseme_set
 from ..visemes.drive import drive_matrix

@@ -35,7 +35,7 @@ from pxr import Sdf, Tf, Usd
 from .. import schema
 from ..errors import EditConflictError, EditError, StageError
 from ..expressions import ExpressionKey
-from ..face.recipes import expression_recipes
+from ..visemes.recipes import expression_recipes
 from ..fileio import atomic_write_bytes, remove_stale_temporaries
 from ..visemes.markers import VisemeMarker
 from .bake import BakeResult, bake_stage, check_markers, expression_drive, face_channels, write_bake

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import OutputError
-from ..fileio import atomic_path, atomic_write_text, remove_stale_temporaries
+from .errors import OutputError
+from .fileio import atomic_path, atomic_write_text, remove_stale_temporaries
 
 log = logging.getLogger(__name__)
 

@@ -39,7 +39,7 @@ def arkit_name(name: str) -> str:
 
 @functools.cache
 def _table() -> dict:
-    return tomllib.loads((resources.files("usdface.face") / "data" / "arkit_recipes.toml").read_text(encoding="utf-8"))
+    return tomllib.loads((resources.files("usdface.visemes") / "data" / "arkit_recipes.toml").read_text(encoding="utf-8"))
 
 
 @functools.cache
