@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 DEMO_DIR ?= demo
 
-.PHONY: setup system venv bytecode node-tools demo test bench clean
+.PHONY: setup system venv bytecode node-tools demo test lint bench clean
 
 setup: system venv bytecode node-tools
 
@@ -46,6 +46,12 @@ demo: setup
 
 test: setup
 	$(BIN)/python -m pytest
+
+# The import layers (pyproject's [tool.importlinter]), ruff and mypy.
+lint: venv
+	bash scripts/lint-imports.sh
+	$(BIN)/ruff check usdface render tests benchmarks examples
+	$(BIN)/mypy
 
 bench: setup
 	$(BIN)/python -m benchmarks

@@ -9,8 +9,8 @@ from pathlib import Path
 from usdface.face import builtin_face, import_ict, write_face_asset
 from usdface.face.asset_compare import shape_mismatch
 from usdface.face.head_import import import_head
-from usdface.visemes.recipes import arkit_name
 from usdface.interchange.gltf import export_glb
+from usdface.visemes.recipes import arkit_name
 
 from .harness import Row, best_time
 

@@ -44,7 +44,7 @@ import sys
 import tempfile
 from collections import defaultdict
 from dataclasses import asdict, dataclass, fields, replace
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -703,7 +703,7 @@ def _flag_metrics(takes: list[Take], segments: dict[int, list[PhonemeSegment]], 
     flagged_array, missed_array, value_array = np.array(flagged), np.array(missed), np.array(values)
     # the chance that a missed start has lower confidence than a hit one (ties count half)
     low, high = value_array[missed_array], value_array[~missed_array]
-    auc = float(((low[:, None] < high[None, :]).mean() + 0.5 * (low[:, None] == high[None, :]).mean())) if low.size and high.size else float("nan")
+    auc = float((low[:, None] < high[None, :]).mean() + 0.5 * (low[:, None] == high[None, :]).mean()) if low.size and high.size else float("nan")
 
     def rate(mask: np.ndarray) -> float:
         return float(missed_array[mask].mean() * 100) if mask.any() else float("nan")
@@ -823,7 +823,7 @@ def write_calibration(calibration: dict, path: Path = DATA_FILE) -> None:
 
     table = _start_table
 
-    stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d")
+    stamp = datetime.now(UTC).strftime("%Y-%m-%d")
     atomic_write_text(path, f"""# Calibration of forced alignment and phone recognition (usdface.speech.calibration).
 #
 # Measured {stamp} with
@@ -912,7 +912,7 @@ def write_refinement(models: dict[str, refine.BoundaryModel], path: Path = refin
     """Store the fitted boundary refinement models (usdface.speech.refine) with how they were measured."""
     from usdface.fileio import atomic_write_text
 
-    stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d")
+    stamp = datetime.now(UTC).strftime("%Y-%m-%d")
     lines = []
     for key, model in sorted(models.items(), key=lambda kv: (">" in kv[0], kv[0])):
         name = f'"{key}"' if ">" in key else key

@@ -19,11 +19,11 @@ import numpy as np
 from pxr import Pcp, Usd, UsdGeom, UsdMedia, UsdShade
 
 from usdface.errors import FaceModelError, StageError
+from usdface.face.evaluator import FaceEvaluator, MeshData, find_skel_root
+from usdface.face.model import triangulate
 from usdface.schema import VISEME_MARKER
 from usdface.usd.materials import bound_surface_look
 from usdface.usd.track_prims import read_marker
-from usdface.face.evaluator import FaceEvaluator, MeshData, find_skel_root
-from usdface.face.model import triangulate
 
 from .geometry import HeadFrame, head_frame
 from .movie import AudioClip

@@ -27,10 +27,10 @@ from usdface.face.adapt import (
 )
 from usdface.face.adapt_quality import compare, remesh_skin
 from usdface.face.mesh_io import HeadMesh, read_mesh
-from usdface.visemes.names import FD16_VISEMES
-from usdface.visemes.recipes import recipes_for_channels
 from usdface.testing import assert_stage_valid
 from usdface.usd.layers import open_stage
+from usdface.visemes.names import FD16_VISEMES
+from usdface.visemes.recipes import recipes_for_channels
 
 IDENTITY = 3
 #: The head file's frame: metres, turned 23° about Y and moved, so alignment has work to do.

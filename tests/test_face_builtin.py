@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from pxr import Usd
 
+from usdface.cache import load_entry
 from usdface.errors import FaceModelError
 from usdface.face import EXPRESSION_SHAPES, FD16_VISEMES, FaceEvaluator, FaceProbe, builtin_face, write_face_asset
 from usdface.face.builtin import generic_builtin_face
-from usdface.cache import load_entry
 from usdface.face.reference import bake_reference
 from usdface.face.storage import model_from_arrays
 from usdface.testing import assert_stage_valid

@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from pxr import Usd
 
+from usdface.cache import cache_dir
 from usdface.errors import FaceModelError, InputFileError, TopologyMismatchError
 from usdface.face import FaceEvaluator, import_ict, recipes_for_channels, write_face_asset
-from usdface.cache import cache_dir
 from usdface.face.ict import load_ict_arrays, part_split
 from usdface.face.obj import read_obj_points
-from usdface.visemes.recipes import arkit_name, expression_recipes, known_arkit_name, resolve_recipe, viseme_recipes
 from usdface.face.reference import bake_reference
 from usdface.testing import assert_stage_valid
+from usdface.visemes.recipes import arkit_name, expression_recipes, known_arkit_name, resolve_recipe, viseme_recipes
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +47,7 @@ def test_eyes_are_split_into_cornea_iris_and_pupil(generic):
     assert max(generic.part("Pupils").look.diffuse) < 0.1 < min(generic.part("Eyeballs").look.diffuse) * 0.5
     for side in (1.0, -1.0):  # the character's left (+X) and right eye
 
-        def on_side(name: str) -> np.ndarray:
+        def on_side(name: str, side: float = side) -> np.ndarray:
             points = generic.points[generic.part(name).vertices]
             return points[np.sign(points[:, 0]) == side]
 

@@ -25,10 +25,10 @@ from usdface.face import FaceModel, builtin_face, import_ict, write_face_asset
 from usdface.face.asset_compare import shape_mismatch
 from usdface.face.head_import import import_head
 from usdface.face.model import triangulate, vertex_normals
-from usdface.visemes.recipes import arkit_name
 from usdface.face.shape_names import recognise
 from usdface.usd.layers import open_stage
 from usdface.visemes import viseme_set
+from usdface.visemes.recipes import arkit_name
 
 NODE_BIN = Path(__file__).resolve().parent / "node" / "node_modules" / ".bin"
 #: The round trips' bound: a shape's points within this fraction of the head's size.
@@ -343,7 +343,7 @@ def test_skinned_glb_is_posed_by_its_joints_not_its_node_transforms(builtin, bui
 
 def test_weld_joins_uv_seams_keeps_lip_slits_and_drops_degenerate_faces():
     from usdface.face.head_import import weld
-    from usdface.face.shaped_meshes import ShapedMesh, MeshShape
+    from usdface.face.shaped_meshes import MeshShape, ShapedMesh
 
     # Two triangles sharing the edge 1-2, whose copy 3-4 is split for the UVs; vertex 5 sits on 0 but opens
     # with the shape (a lip slit); the last triangle repeats a vertex.

@@ -17,9 +17,9 @@ from usdface.face import import_ict
 from usdface.face.adapt import ict_source
 from usdface.face.adapt_quality import compare, remesh_skin
 from usdface.face.detect import PHOTOFIT, auto_landmarks
+from usdface.testing import assert_stage_valid
 from usdface.visemes.names import FD16_VISEMES
 from usdface.visemes.recipes import recipes_for_channels
-from usdface.testing import assert_stage_valid
 
 TURN = np.radians(23.0)
 #: The head file's frame: Z up, facing -Y, metres, turned 23° about its vertical axis and moved.

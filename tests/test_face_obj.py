@@ -7,8 +7,8 @@ import os
 import numpy as np
 import pytest
 
-from usdface.errors import InputFileError
 from usdface.cache import cache_dir, files_key, load_entry, store_entry
+from usdface.errors import InputFileError
 from usdface.face.obj import face_section, read_obj, read_obj_points
 
 QUAD_OBJ = """# two quads

@@ -36,9 +36,9 @@ from usdface import mitsuba_setup
 from usdface.face import FaceEvaluator, FaceProbe, write_face_asset
 from usdface.face.adapt import LANDMARK_NAMES, adapt
 from usdface.face.mesh_io import read_mesh
-from usdface.visemes.recipes import recipes_for_channels
 from usdface.testing import assert_stage_valid
 from usdface.usd.layers import open_stage
+from usdface.visemes.recipes import recipes_for_channels
 
 from .conftest import REPO, usdface_command
 

@@ -6,9 +6,18 @@ import os
 
 import numpy as np
 import pytest
+from usdface.render.exr import (
+    Channel,
+    ExrWriter,
+    is_complete_exr,
+    read_exr,
+    read_exr_attributes,
+    smpte_timecode,
+    timecode_text,
+    write_exr,
+)
 
 from usdface.errors import OutputError
-from usdface.render.exr import Channel, ExrWriter, is_complete_exr, read_exr, read_exr_attributes, smpte_timecode, timecode_text, write_exr
 
 H, W = 12, 20
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from usdface.cache import file_entry
 from usdface.face import builtin_face, write_face_asset
 from usdface.face.builtin_asset import (
     SUFFIX,
@@ -17,7 +18,6 @@ from usdface.face.builtin_asset import (
     builtin_face_asset,
     place_builtin_face,
 )
-from usdface.cache import file_entry
 from usdface.pipeline import face_asset
 from usdface.speech import g2p
 from usdface.usd.shot import ShotPaths, inspect_face_asset

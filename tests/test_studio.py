@@ -136,7 +136,7 @@ def test_requests_of_the_wrong_type_or_size_are_refused_with_4xx(shot, client):
     state = client.get("api/state").json()
     marker = movable(state)
     before = (shot / "edits.usda").read_bytes()
-    nested = '{"version": "%s", "action": %s}' % (state["version"], "[" * 200_000 + "]" * 200_000)
+    nested = f'{{"version": "{state["version"]}", "action": {"[" * 200_000 + "]" * 200_000}}}'
     cases = [
         (nested, 400, "JSON object"),
         (json.dumps({"version": state["version"], "action": {"type": "retime", "marker": marker["name"], "start": 10**400}}), 400, "finite number"),

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 
 from usdface.errors import VisemeSetError
-from usdface.visemes import convert, load_viseme_set, register_viseme_set, viseme_set, viseme_sets
 from usdface.phonemes import inventory
 from usdface.track import SILENCE
+from usdface.visemes import convert, load_viseme_set, register_viseme_set, viseme_set, viseme_sets
 
 CANONICAL_PHONEMES = (*inventory(), SILENCE)
 

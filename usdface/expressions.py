@@ -27,8 +27,8 @@ from typing import Literal
 import numpy as np
 
 from .errors import EditError
-from .track import PhonemeTrack
 from .phonemes import PhonemeClass, phoneme_class
+from .track import PhonemeTrack
 from .visemes.sets import IDENTIFIER
 
 Origin = Literal["manual", "generated"]

@@ -24,12 +24,12 @@ import typer
 from .. import __version__
 from ..errors import UsdFaceError
 from ..progress import reporting
-from . import env as _env
 from . import batch as _batch
+from . import env as _env
 from . import face as _face
 from . import interchange as _interchange
-from . import render as _render
 from . import phonemes as _phonemes
+from . import render as _render
 from . import shot as _shot
 from . import studio as _studio
 

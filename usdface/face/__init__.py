@@ -11,6 +11,8 @@
 
 from __future__ import annotations
 
+from ..visemes.names import EXPRESSION_SHAPES, FD16_VISEMES, PART_KINDS, REST_VISEME
+from ..visemes.recipes import arkit_name, expression_recipes, recipes_for_channels, viseme_recipes
 from .adapt import adapt
 from .authoring import write_face_asset
 from .builtin import builtin_face, builtin_variants
@@ -18,8 +20,6 @@ from .evaluator import FaceEvaluator, MeshData
 from .ict import import_ict
 from .landmarks import FaceProbe
 from .model import FaceModel, FacePart, FaceTarget, Inbetween, PartLook
-from ..visemes.names import EXPRESSION_SHAPES, FD16_VISEMES, PART_KINDS, REST_VISEME
-from ..visemes.recipes import arkit_name, expression_recipes, recipes_for_channels, viseme_recipes
 from .transfer import check_same_topology, sparse_offsets, specialise
 
 __all__ = [

@@ -787,8 +787,8 @@ def _source_lid_gaps(model: FaceModel, skin: np.ndarray, rest: np.ndarray, scale
 
 def _source_gaps(model: FaceModel) -> dict[str, float]:
     """Each lip-closing shape's signed lip gap (cm) on the source's own head (the MBP recipe's on an ARKit face)."""
-    from .closure import lip_closing_shapes
     from ..visemes.recipes import resolve_recipe, viseme_recipes
+    from .closure import lip_closing_shapes
 
     if not {"upperLipCentre", "lowerLipCentre"} <= set(model.landmarks):
         return {}

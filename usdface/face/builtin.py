@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import FaceModelError
 from ..cache import load_entry, store_entry
+from ..errors import FaceModelError
 from .model import FaceModel
 from .storage import model_from_arrays, model_to_arrays
 from .transfer import specialise

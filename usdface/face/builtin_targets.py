@@ -20,9 +20,9 @@ from importlib import resources
 import numpy as np
 
 from ..errors import FaceModelError
+from ..visemes.names import EXPRESSION_SHAPES, FD16_VISEMES
 from .builtin_geometry import HeadGeometry, eye_coordinates, mouth_profile, smoothstep
 from .model import FaceTarget
-from ..visemes.names import EXPRESSION_SHAPES, FD16_VISEMES
 from .transfer import target_from_shapes
 
 #: Offsets shorter than this (cm) are left out of the built-in targets.

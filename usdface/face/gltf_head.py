@@ -24,17 +24,17 @@ import base64
 import json
 import os
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from ..errors import FaceModelError, InputFileError
-from .shaped_meshes import ShapedMesh, MeshShape
-from .model import PartLook
 from ..visemes.names import GLTF_EXTRAS
+from .model import PartLook
+from .shaped_meshes import MeshShape, ShapedMesh
 
 GLB_MAGIC = b"glTF"
 JSON_CHUNK = 0x4E4F534A

@@ -30,11 +30,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FaceModelError, InputFileError
-from .shaped_meshes import ShapedMesh, MeshShape
-from .model import FaceModel, FacePart, FaceTarget, Inbetween, PartLook, triangulate, vertex_normals
 from ..visemes.names import PART_KINDS
 from ..visemes.recipes import resolve_recipe, viseme_recipes
+from .model import FaceModel, FacePart, FaceTarget, Inbetween, PartLook, triangulate, vertex_normals
 from .shape_names import ARKIT, EXPRESSION, OTHER, VISEME, Recognition, identifier, name_words, recognise
+from .shaped_meshes import MeshShape, ShapedMesh
 
 log = logging.getLogger(__name__)
 

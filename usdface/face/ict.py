@@ -29,11 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FaceModelError, InputFileError, TopologyMismatchError
 from ..cache import files_key, load_entry, store_entry
+from ..errors import FaceModelError, InputFileError, TopologyMismatchError
+from ..visemes.recipes import expression_recipes, resolve_recipe, viseme_recipes
 from .model import FaceModel, FacePart, FaceTarget, PartLook
 from .obj import face_section, read_obj, read_obj_points
-from ..visemes.recipes import expression_recipes, resolve_recipe, viseme_recipes
 from .transfer import DEFAULT_TOLERANCE, sparse_offsets, specialise
 
 log = logging.getLogger(__name__)

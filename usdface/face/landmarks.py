@@ -19,8 +19,8 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom
 
 from ..errors import StageError
-from .evaluator import find_skel_root
 from ..visemes.names import LANDMARK_PREFIX, REGION_PREFIX
+from .evaluator import find_skel_root
 
 
 @dataclass(frozen=True)

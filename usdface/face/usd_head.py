@@ -20,10 +20,10 @@ from pxr import Usd, UsdGeom, UsdSkel
 from ..errors import FaceModelError, StageError
 from ..usd.layers import open_stage
 from ..usd.materials import bound_surface_look
-from .evaluator import find_skel_root, mesh_data, mesh_shapes
-from .shaped_meshes import ShapedMesh, MeshShape, to_face_space
-from .model import PartLook
 from ..visemes.names import PART_ATTRIBUTE
+from .evaluator import find_skel_root, mesh_data, mesh_shapes
+from .model import PartLook
+from .shaped_meshes import MeshShape, ShapedMesh, to_face_space
 
 #: The ``to_face_space`` scale that leaves directions (normals) unscaled.
 _DIRECTION_UNITS = 0.01

@@ -38,10 +38,10 @@ from pxr import Usd, UsdGeom, UsdShade, UsdSkel
 from .. import __version__
 from ..errors import StageError
 from ..face.model import triangulate, vertex_normals
-from ..visemes.names import GLTF_EXTRAS, PART_ATTRIBUTE
 from ..fileio import atomic_write_bytes
 from ..usd.layers import open_stage
 from ..usd.shot import FACE_PRIM, ShotPaths, is_shot_folder
+from ..visemes.names import GLTF_EXTRAS, PART_ATTRIBUTE
 
 ANIMATION_NAME = "Shot"
 _ALIGN = 4

@@ -31,12 +31,12 @@ import numpy as np
 from pxr import Usd, UsdSkel
 
 from ..errors import InputFileError, StageError
-from ..visemes.recipes import arkit_name
 from ..textfile import read_text_file
 from ..usd.bake import articulation_curve, compute_weights, face_channels, write_anim_layer
 from ..usd.edits import ShotEditor
 from ..usd.shot import ANIM_PRIM, ShotPaths, frame_count, open_shot
 from ..usd.track_prims import read_track
+from ..visemes.recipes import arkit_name
 
 ROTATIONS = ("HeadYaw", "HeadPitch", "HeadRoll", "LeftEyeYaw", "LeftEyePitch", "LeftEyeRoll", "RightEyeYaw", "RightEyePitch", "RightEyeRoll")
 TIMECODE = re.compile(r"^(\d+):(\d\d):(\d\d)[:;.](\d+)(?:\.(\d+))?$")

@@ -159,7 +159,7 @@ def read_pgo(path: Path) -> ImportedTrack:
     names = {name for *_, phonemes in entries for _, name in phonemes}
     if names <= mouths:
         cues = []
-        for word, first, last, index, phonemes in entries:
+        for word, _first, last, index, phonemes in entries:
             for number, (frame, mouth) in enumerate(phonemes):
                 end = phonemes[number + 1][0] if number + 1 < len(phonemes) else last + 1
                 if end > frame:
@@ -168,7 +168,7 @@ def read_pgo(path: Path) -> ImportedTrack:
         return ImportedTrack("papagayo", duration, SET, markers_from_cues(fill_rest(cues, rest, duration), rest), fps=fps, audio=audio, transcript=text)
     segments = []
     try:
-        for word, first, last, index, phonemes in entries:
+        for word, _first, last, index, phonemes in entries:
             for number, (frame, name) in enumerate(phonemes):
                 end = phonemes[number + 1][0] if number + 1 < len(phonemes) else last + 1
                 if name.lower() == "rest" or end <= frame:

@@ -22,13 +22,13 @@ import numpy as np
 from pxr import Sdf, Usd, UsdSkel
 
 from ..errors import EditError, VisemeSetError
-from ..fileio import remove_stale_temporaries
 from ..expressions import expression_weights
-from ..visemes.recipes import arkit_name, recipes_for_channels, viseme_recipes
+from ..fileio import remove_stale_temporaries
 from ..interpolation import viseme_weights
 from ..visemes import viseme_set
 from ..visemes.drive import drive_matrix
 from ..visemes.markers import VisemeMarker
+from ..visemes.recipes import arkit_name, recipes_for_channels, viseme_recipes
 from .layers import save_layer
 from .shot import ANIM_PRIM, FACE_PRIM, ShotPaths, frame_count, open_shot
 from .timesamples import write_float_array_samples

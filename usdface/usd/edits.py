@@ -35,9 +35,9 @@ from pxr import Sdf, Tf, Usd
 from .. import schema
 from ..errors import EditConflictError, EditError, StageError
 from ..expressions import ExpressionKey
-from ..visemes.recipes import expression_recipes
 from ..fileio import atomic_write_bytes, remove_stale_temporaries
 from ..visemes.markers import VisemeMarker
+from ..visemes.recipes import expression_recipes
 from .bake import BakeResult, bake_stage, check_markers, expression_drive, face_channels, write_bake
 from .layers import save_layer, usd_error_summary
 from .shot import SHOT_PRIM, TRACK_PRIM, ShotPaths, open_shot
