@@ -16,7 +16,8 @@ pytest.importorskip("face_recognition_models", reason="automatic landmarks need 
 from usdface.face import import_ict
 from usdface.face.adapt import ict_source
 from usdface.face.adapt_quality import compare, remesh_skin
-from usdface.face.detect import PHOTOFIT, auto_landmarks
+from usdface.face.detect import auto_landmarks
+from usdface.face.photofit_landmarks import MULTI_PIE
 from usdface.testing import assert_stage_valid
 from usdface.visemes.names import FD16_VISEMES
 from usdface.visemes.recipes import recipes_for_channels
@@ -44,7 +45,7 @@ def test_auto_landmarks_lie_near_the_true_ones(ict_dir: Path, ict_head) -> None:
     source = ict_source(ict_dir)
     points = remeshed.points @ TO_FILE.T + SHIFT * 100.0  # centimetres, the file's orientation
     found = auto_landmarks(points, remeshed.face_vertex_indices.reshape(-1, 3))
-    assert set(found) == set(PHOTOFIT)
+    assert set(found) == set(MULTI_PIE)
     errors = {name: 10.0 * float(np.linalg.norm(found[name] - (specific.points[source.landmarks[name]] @ TO_FILE.T + SHIFT * 100.0)))
               for name in found}
     assert np.median(list(errors.values())) < 5.0, errors  # mm

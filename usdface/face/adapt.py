@@ -71,6 +71,7 @@ from .model import (
     triangulate,
     vertex_normals,
 )
+from .photofit_landmarks import EYELIDS, LANDMARK_NAMES, MULTI_PIE
 from .transfer import DEFAULT_TOLERANCE
 
 if TYPE_CHECKING:
@@ -81,31 +82,6 @@ if TYPE_CHECKING:
 # SciPy (through .registration) is imported where it is used, so ``import usdface.face`` stays quick.
 
 log = logging.getLogger(__name__)
-
-#: The landmark names a landmarks file may use (the thesis's 11 PhotoFit points; left = the subject's left).
-LANDMARK_NAMES: Mapping[str, str] = MappingProxyType({
-    "eyeOuterCornerRight": "outer corner of the right eye",
-    "eyeInnerCornerRight": "inner corner of the right eye",
-    "eyeInnerCornerLeft": "inner corner of the left eye",
-    "eyeOuterCornerLeft": "outer corner of the left eye",
-    "noseTip": "tip of the nose",
-    "subnasale": "where the nose meets the upper lip, on the midline",
-    "mouthCornerRight": "right corner of the mouth",
-    "mouthCornerLeft": "left corner of the mouth",
-    "upperLipTop": "top of the upper lip's red, on the midline",
-    "lowerLipBottom": "bottom of the lower lip's red, on the midline",
-    "chin": "bottom of the chin, on the midline",
-})
-
-#: The Multi-PIE 68 number of each landmark (ICT-FaceKit's ``idx_to_landmark_verts`` order).
-MULTI_PIE: Mapping[str, int] = MappingProxyType({
-    "eyeOuterCornerRight": 36, "eyeInnerCornerRight": 39, "eyeInnerCornerLeft": 42, "eyeOuterCornerLeft": 45,
-    "noseTip": 30, "subnasale": 33, "mouthCornerRight": 48, "mouthCornerLeft": 54,
-    "upperLipTop": 51, "lowerLipBottom": 57, "chin": 8,
-})
-
-#: Eyelid landmarks the adapted model carries (Multi-PIE numbers), for measuring a blink.
-EYELIDS: Mapping[str, int] = MappingProxyType({"upperLidRight": 37, "lowerLidRight": 41, "upperLidLeft": 44, "lowerLidLeft": 46})
 
 #: Lid rims as Multi-PIE numbers, inner to outer corner: (upper, lower) per eye.
 ICT_RIMS: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]] = MappingProxyType({

@@ -8,7 +8,7 @@ with the review look and rig (:mod:`usdface.render`) and lifts image points
 to the surface by casting camera rays (``scene.ray_intersect``).
 :func:`auto_landmarks` puts the two together for :func:`usdface.face.adapt`:
 it turns the head until a face is found, turns it to face the camera,
-detects again and returns the PhotoFit landmarks (:data:`PHOTOFIT`) as
+detects again and returns the PhotoFit landmarks (:data:`usdface.face.photofit_landmarks.MULTI_PIE`) as
 positions on the head.
 
 dlib, Mitsuba and the renderer are imported when first used.
@@ -21,21 +21,15 @@ import itertools
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigurationError, FaceModelError
+from .photofit_landmarks import MULTI_PIE
 
 log = logging.getLogger(__name__)
 
-#: The iBUG 68 (= Multi-PIE 68) number of each PhotoFit landmark that ``--landmarks auto`` gives.
-PHOTOFIT: Mapping[str, int] = MappingProxyType({
-    "eyeOuterCornerRight": 36, "eyeInnerCornerRight": 39, "eyeInnerCornerLeft": 42, "eyeOuterCornerLeft": 45,
-    "noseTip": 30, "subnasale": 33, "mouthCornerRight": 48, "mouthCornerLeft": 54,
-    "upperLipTop": 51, "lowerLipBottom": 57, "chin": 8,
-})
 #: Image size (pixels, square) of the renders the detector looks at.
 DETECT_SIZE = 512
 #: Samples per pixel of those renders.
@@ -207,7 +201,7 @@ def face_rotation(landmarks: Mapping[str, np.ndarray]) -> np.ndarray:
 
 
 def auto_landmarks(points: np.ndarray, triangles: np.ndarray, size: int = DETECT_SIZE) -> dict[str, np.ndarray]:
-    """The PhotoFit landmarks (:data:`PHOTOFIT`) of a head mesh, as positions in its frame.
+    """The PhotoFit landmarks (:data:`usdface.face.photofit_landmarks.MULTI_PIE`) of a head mesh, as positions in its frame.
 
     The head is tried in the 24 axis-aligned orientations (Y up facing +Z
     first) until the detector finds a face; it is then turned to face the
@@ -230,8 +224,8 @@ def auto_landmarks(points: np.ndarray, triangles: np.ndarray, size: int = DETECT
         found = detect_68(camera.image())
         if found is None:
             return None, {}
-        names = list(PHOTOFIT)
-        pixels = found.points[[PHOTOFIT[name] for name in names]]
+        names = list(MULTI_PIE)
+        pixels = found.points[[MULTI_PIE[name] for name in names]]
         hits, valid = camera.lift(pixels)
         hits, valid = through_holes(turned, *camera.rays(pixels), hits, valid, HOLE_WIDTH * radius, HOLE_DEPTH * radius)
         back = (hits - centre) @ rotation + centre
@@ -243,7 +237,7 @@ def auto_landmarks(points: np.ndarray, triangles: np.ndarray, size: int = DETECT
             log.info("auto landmarks: a face found (score %.2f); turning it to the camera", found.score)
             found, square = look(face_rotation(marks))
             if found is not None and len(square) >= 5:
-                log.info("auto landmarks: %d of %d found facing the camera (score %.2f)", len(square), len(PHOTOFIT), found.score)
+                log.info("auto landmarks: %d of %d found facing the camera (score %.2f)", len(square), len(MULTI_PIE), found.score)
                 return square
             return marks
     raise FaceModelError("no face found in renders of the head from any axis-aligned direction: give a landmarks file")
