@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import FaceModelError
 from ..visemes.names import PART_KINDS
+from .topology import triangulate as triangulate
 
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -373,22 +374,6 @@ def _check_topology(name: str, counts: np.ndarray, indices: np.ndarray, vertex_c
         face = int(face_of_corner[np.argmax(repeated)])
         raise FaceModelError(f"{name}: face {face} is degenerate (repeats vertex {int(indices[np.argmax(repeated)])})")
     return counts, indices
-
-
-def triangulate(counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
-    """Fan-triangulate polygons: (t, 3) vertex indices, for consumers that need triangles.
-
-    >>> triangulate(np.array([4, 3]), np.array([0, 1, 2, 3, 2, 1, 4])).tolist()
-    [[0, 1, 2], [0, 2, 3], [2, 1, 4]]
-    """
-    counts = np.asarray(counts, dtype=np.int64)
-    indices = np.asarray(indices, dtype=np.int64)
-    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
-    per_face = counts - 2
-    face = np.repeat(np.arange(counts.size), per_face)
-    step = np.arange(face.size) - np.repeat(np.cumsum(per_face) - per_face, per_face)
-    first = starts[face]
-    return np.stack([indices[first], indices[first + step + 1], indices[first + step + 2]], axis=1)
 
 
 def vertex_normals(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
