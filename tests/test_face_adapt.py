@@ -294,6 +294,22 @@ def test_landmark_files(tmp_path: Path) -> None:
         adapt(head, "builtin")
 
 
+def test_landmarks_from_a_finder() -> None:
+    """A landmark finder is called on the head's points and triangles; ``"auto"`` (found on renders) names the finder to pass."""
+    head = HeadMesh(np.eye(3), np.array([3]), np.arange(3))
+    calls = []
+
+    def finder(points: np.ndarray, triangles: np.ndarray) -> dict[str, np.ndarray]:
+        calls.append((points.tolist(), triangles.tolist()))
+        return {"noseTip": points[0], "chin": points[1]}
+
+    with pytest.raises(FaceModelError, match="only 2 of the given landmarks"):
+        adapt(head, "builtin", finder)
+    assert calls == [(np.eye(3).tolist(), [[0, 1, 2]])]
+    with pytest.raises(FaceModelError, match="pass usdface.render.landmarks.auto_landmarks as landmarks"):
+        adapt(head, "builtin", "auto")
+
+
 def test_auto_landmarks_without_the_detector_say_what_to_install(tmp_path: Path, run_cli) -> None:
     if importlib.util.find_spec("dlib") is not None:
         pytest.skip("dlib is installed: tests/test_face_landmarks_auto.py covers --landmarks auto")

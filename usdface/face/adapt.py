@@ -53,30 +53,25 @@ from __future__ import annotations
 import json
 import logging
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 
 from ..errors import FaceModelError, InputFileError
 from .mesh_io import HeadMesh, read_mesh
-from .model import (
-    FaceModel,
-    FacePart,
-    FaceTarget,
-    Inbetween,
-    triangulate,
-    vertex_normals,
-)
+from .model import FaceModel, FacePart, FaceTarget, Inbetween, vertex_normals
 from .photofit_landmarks import EYELIDS, LANDMARK_NAMES, MULTI_PIE
+from .topology import border_edges, edge_neighbours, face_corners, faces_submesh, triangulate, unique_edges
 from .transfer import DEFAULT_TOLERANCE
 
 if TYPE_CHECKING:
     import scipy.sparse as sp
 
+    from .closure import ClosureReport
     from .registration import TriangleSurface
 
 # SciPy (through .registration) is imported where it is used, so ``import usdface.face`` stays quick.
@@ -89,7 +84,8 @@ ICT_RIMS: Mapping[str, tuple[tuple[int, ...], tuple[int, ...]]] = MappingProxyTy
     "Left": ((42, 43, 44, 45), (42, 47, 46, 45)),
 })
 
-#: The ``landmarks`` value that has them found on renders of the head (:mod:`usdface.face.detect`).
+#: The command line's ``--landmarks`` value that has them found on renders of the head
+#: (:func:`usdface.render.landmarks.auto_landmarks`, given to :func:`adapt` as its finder).
 AUTO = "auto"
 #: The registration's source skin is decimated to about this many vertices.
 COARSE_VERTICES = 3000
@@ -126,9 +122,14 @@ def ict_source(directory: str | os.PathLike[str]) -> SourceFace:
     multi_pie = load_ict_arrays(directory)["multi_pie_68"]
     landmarks = {name: int(multi_pie[number]) for name, number in {**MULTI_PIE, **EYELIDS}.items()}
     landmarks.update({f"multiPie{number:02d}": int(vertex) for number, vertex in enumerate(multi_pie)})
-    rims = {side: tuple(tuple(int(multi_pie[number]) for number in rim) for rim in numbers) for side, numbers in ICT_RIMS.items()}
+    rims = {side: (_vertices(multi_pie, upper), _vertices(multi_pie, lower)) for side, (upper, lower) in ICT_RIMS.items()}
     # The eye sockets stay: a head's eye holes need them.
     return SourceFace(model, landmarks, ("Skin",), rims)
+
+
+def _vertices(multi_pie: np.ndarray, numbers: tuple[int, ...]) -> tuple[int, ...]:
+    """The ICT-FaceKit vertices of these Multi-PIE numbers."""
+    return tuple(int(multi_pie[number]) for number in numbers)
 
 
 def builtin_source() -> SourceFace:
@@ -234,10 +235,7 @@ def _units(head: HeadMesh, cm_per_unit: float | None) -> float:
 def skin_mesh(model: FaceModel, parts: list[FacePart]) -> tuple[np.ndarray, np.ndarray]:
     """(vertices, triangles over those vertices) of ``parts`` of ``model``."""
     faces = np.concatenate([model.part_faces(part) for part in parts])
-    mask = np.repeat(np.isin(np.arange(model.face_vertex_counts.size), faces), model.face_vertex_counts)
-    triangles = triangulate(model.face_vertex_counts[np.sort(faces)], model.face_vertex_indices[mask])
-    vertices = np.unique(triangles)
-    return vertices, np.searchsorted(vertices, triangles)
+    return faces_submesh(model.face_vertex_counts, model.face_vertex_indices, faces)
 
 
 def _coarse(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -274,10 +272,66 @@ def _rotations(linear: np.ndarray) -> np.ndarray:
     return u @ vt
 
 
+#: A landmark finder: ``finder(points, triangles)`` of the head mesh -> {landmark name: position in the head's units}.
+LandmarkFinder: TypeAlias = Callable[[np.ndarray, np.ndarray], Mapping[str, np.ndarray]]
+
+
+@dataclass(frozen=True, eq=False)
+class _Head:
+    """The head in the source's frame (Y up, facing +Z, the source's units divided by ``scale``)."""
+
+    mesh: HeadMesh
+    #: Centimetres per unit of the head file.
+    cm: float
+    #: The head's size over the source's: the source's points divided by it lie on the head.
+    scale: float
+    points: np.ndarray
+    triangles: np.ndarray
+    surface: TriangleSurface
+    #: The given landmarks the source has too, in the source's frame.
+    given: Mapping[str, np.ndarray]
+
+
+@dataclass(frozen=True, eq=False)
+class _Skin:
+    """The source's replaced parts (its skin) registered onto the head."""
+
+    parts: tuple[FacePart, ...]
+    #: Source vertices of the skin, and per source vertex its position among them (-1 off the skin).
+    vertices: np.ndarray
+    position: np.ndarray
+    #: The skin at the head's scale, its triangles over skin positions, and one 4×3 affine per skin vertex.
+    rest: np.ndarray
+    triangles: np.ndarray
+    affines: np.ndarray
+    #: The decimated skin the registration ran on, and its affines.
+    coarse: TriangleSurface
+    coarse_affines: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _Fit:
+    """The registered source and where each head vertex lies on its skin."""
+
+    face: SourceFace
+    head: _Head
+    skin: _Skin
+    #: Per head vertex, the skin positions of its closest skin triangle, the barycentric coordinates there and the local rotation.
+    corners: np.ndarray
+    barycentric: np.ndarray
+    rotations: np.ndarray
+    matcher: _GeodesicMatcher
+
+    @property
+    def model(self) -> FaceModel:
+        """The source's face model."""
+        return self.face.model
+
+
 def adapt(
     mesh: str | os.PathLike[str] | HeadMesh,
     source: str | SourceFace = "builtin",
-    landmarks: Mapping[str, int | np.ndarray] | str | os.PathLike[str] | None = None,
+    landmarks: Mapping[str, int | np.ndarray] | str | os.PathLike[str] | LandmarkFinder | None = None,
     ict_dir: str | os.PathLike[str] | None = None,
     units: float | None = None,
     name: str | None = None,
@@ -289,28 +343,50 @@ def adapt(
     :class:`HeadMesh`. ``source``: ``"builtin"``, ``"ict"`` (with
     ``ict_dir``, the FaceXModel folder) or a :class:`SourceFace`.
     ``landmarks``: a JSON file or mapping (:func:`read_landmarks`), at least
-    5 names the source has too, or ``"auto"``: found by a detector on
-    renders of the head (:func:`usdface.face.detect.auto_landmarks`). ``units``: centimetres per unit of the
+    5 names the source has too, or a :data:`LandmarkFinder` called on the
+    head mesh (such as :func:`usdface.render.landmarks.auto_landmarks`,
+    which finds them on renders). ``units``: centimetres per unit of the
     head file when the file does not say (default: guessed from its size).
     ``overlap``: how far closed lips may press past each other after the
     closure correction (:func:`usdface.face.closure.close`): ``"source"``, as
     far as the source's shape does on its own head, or ``"none"``.
     """
     from .closure import OVERLAP_POLICIES
-    from .registration import TriangleSurface, nicp, umeyama
 
     if overlap not in OVERLAP_POLICIES:
         raise FaceModelError(f"overlap must be one of {', '.join(OVERLAP_POLICIES)}, got {overlap!r}")
-    head = mesh if isinstance(mesh, HeadMesh) else read_mesh(mesh)
+    mesh = mesh if isinstance(mesh, HeadMesh) else read_mesh(mesh)
     face = _source(source, ict_dir)
+    triangles = triangulate(mesh.face_vertex_counts, mesh.face_vertex_indices)
+    head = _align(mesh, triangles, face, _head_landmarks(mesh, triangles, landmarks), units)
+    fit = _correspond(face, head, _register(face, head))
+    model = _assemble(fit, name or f"{mesh.name}_adapted")
+    targets, closure = _close(fit, model, overlap)
+    if not closure.shapes:
+        return model.with_changes(targets=targets)
+    log.info("adapt: closure %s", closure.summary())
+    return model.with_changes(targets=targets, metadata={**model.metadata, "adaptClosure": closure.summary()})
+
+
+def _head_landmarks(
+    mesh: HeadMesh, triangles: np.ndarray, landmarks: Mapping[str, int | np.ndarray] | str | os.PathLike[str] | LandmarkFinder | None
+) -> Mapping[str, int | np.ndarray]:
+    """The head's landmarks: given, read from a file (:func:`read_landmarks`) or found by a :data:`LandmarkFinder`."""
     if landmarks is None:
         raise FaceModelError(f"adapting a head needs landmarks: a JSON file naming some of {', '.join(LANDMARK_NAMES)}")
     if isinstance(landmarks, str) and landmarks == AUTO:
-        from .detect import auto_landmarks
+        raise FaceModelError("landmarks='auto' is found on renders: pass usdface.render.landmarks.auto_landmarks as landmarks")
+    if isinstance(landmarks, Mapping):
+        return landmarks
+    if callable(landmarks):
+        return dict(landmarks(mesh.points, triangles))
+    return read_landmarks(landmarks)
 
-        landmarks = auto_landmarks(head.points, triangulate(head.face_vertex_counts, head.face_vertex_indices))
-    elif not isinstance(landmarks, Mapping):
-        landmarks = read_landmarks(landmarks)
+
+def _align(mesh: HeadMesh, triangles: np.ndarray, face: SourceFace, landmarks: Mapping[str, int | np.ndarray], units: float | None) -> _Head:
+    """The head turned and moved into the source's frame by the landmarks they share (step 1)."""
+    from .registration import TriangleSurface, umeyama
+
     model = face.model
     common = [key for key in landmarks if key in face.landmarks]
     if len(common) < 5:
@@ -318,93 +394,98 @@ def adapt(
             f"only {len(common)} of the given landmarks ({', '.join(landmarks) or 'none'}) are known; "
             f"give at least 5 of {', '.join(LANDMARK_NAMES)}"
         )
-    cm = _units(head, units)
-    goal = np.stack([_landmark_point(head, key, landmarks[key]) for key in common]) * cm
+    cm = _units(mesh, units)
+    goal = np.stack([_landmark_point(mesh, key, landmarks[key]) for key in common]) * cm
     scale, rotation, translation = umeyama(goal, model.points[[face.landmarks[key] for key in common]])
-    target_points = (head.points * cm) @ rotation.T + translation / scale
+    points = (mesh.points * cm) @ rotation.T + translation / scale
     goal = goal @ rotation.T + translation / scale
-    source_points = model.points / scale
-    target_triangles = triangulate(head.face_vertex_counts, head.face_vertex_indices)
-    surface = TriangleSurface(target_points, target_triangles)
+    return _Head(mesh, cm, scale, points, triangles, TriangleSurface(points, triangles), dict(zip(common, goal)))
 
-    covered = face.replaced_parts()
-    skin, skin_triangles = skin_mesh(model, covered)
-    rest = source_points[skin]
-    coarse_points, coarse_triangles = _coarse(rest, skin_triangles)
+
+def _register(face: SourceFace, head: _Head) -> _Skin:
+    """The source's skin registered onto the head by non-rigid ICP on its decimated copy (step 2)."""
+    from .registration import TriangleSurface, nicp
+
+    model = face.model
+    source_points = model.points / head.scale
+    parts = tuple(face.replaced_parts())
+    vertices, triangles = skin_mesh(model, list(parts))
+    rest = source_points[vertices]
+    coarse_points, coarse_triangles = _coarse(rest, triangles)
     coarse = TriangleSurface(coarse_points, coarse_triangles)
-    landmark_weights = _barycentric_matrix(coarse, source_points[[face.landmarks[key] for key in common]])
-    registration = nicp(coarse_points, coarse_triangles, surface, landmark_weights, goal)
-    to_coarse = _barycentric_matrix(coarse, rest)
-    affines = (to_coarse @ registration.affines.reshape(-1, 12)).reshape(-1, 4, 3)
+    landmark_weights = _barycentric_matrix(coarse, source_points[[face.landmarks[key] for key in head.given]])
+    registration = nicp(coarse_points, coarse_triangles, head.surface, landmark_weights, np.stack(list(head.given.values())))
+    coarse_affines = registration.affines.reshape(-1, 12)
+    affines = (_barycentric_matrix(coarse, rest) @ coarse_affines).reshape(-1, 4, 3)
     registered = _apply(affines, rest)
-    normals = vertex_normals(registered, skin_triangles)
-    landing = surface.closest(registered, normals, 0.5)
+    normals = vertex_normals(registered, triangles)
+    landing = head.surface.closest(registered, normals, 0.5)
     on_head = (~landing.on_border & (landing.distance < ON_HEAD_DISTANCE * float(np.linalg.norm(np.ptp(rest, axis=0))))
                & (np.einsum("ij,ij->i", landing.normals, normals) >= 0.5))
-    log.info("adapt: registered %d source skin vertices, %.0f%% on the head", skin.size, 100.0 * on_head.mean())
+    log.info("adapt: registered %d source skin vertices, %.0f%% on the head", vertices.size, 100.0 * on_head.mean())
     if on_head.mean() < MIN_ON_HEAD:
         raise FaceModelError(f"only {100.0 * on_head.mean():.0f}% of the source's skin lies on the head after registration: check the landmarks")
-
     position = np.full(model.vertex_count, -1, dtype=np.int64)
-    position[skin] = np.arange(skin.size)
-    kept = [part for part in model.parts if part not in covered]
+    position[vertices] = np.arange(vertices.size)
+    return _Skin(parts, vertices, position, rest, triangles, affines, coarse, coarse_affines)
+
+
+def _correspond(face: SourceFace, head: _Head, skin: _Skin) -> _Fit:
+    """Where each head vertex lies on the registered source skin, and the local rotation there (step 3)."""
+    from .registration import TriangleSurface
+
+    head_normals = vertex_normals(head.points, head.triangles)
+    registered = TriangleSurface(_apply(skin.affines, skin.rest), skin.triangles)
+    closest = registered.closest(head.points, head_normals, 0.5)
+    corners = skin.triangles[closest.triangle]
+    rotations = _rotations(np.einsum("qc,qcij->qij", closest.barycentric, skin.affines[corners][:, :, :3, :]))
+    matcher = _GeodesicMatcher(skin.rest, skin.triangles, corners, closest.barycentric)
+    return _Fit(face, head, skin, corners, closest.barycentric, rotations, matcher)
+
+
+def _assemble(fit: _Fit, name: str) -> FaceModel:
+    """The head with the source's inner parts moved onto it and the source's targets carried over (steps 3 and 4), before closure."""
+    model, head, skin = fit.model, fit.head, fit.skin
+    source_points = model.points / head.scale
+    kept = [part for part in model.parts if part not in skin.parts]
     kept_vertices = np.concatenate([part.vertices for part in kept]) if kept else np.zeros(0, dtype=np.int64)
-    kept_affines = (_barycentric_matrix(coarse, source_points[kept_vertices]) @ registration.affines.reshape(-1, 12)).reshape(-1, 4, 3)
+    kept_affines = (_barycentric_matrix(skin.coarse, source_points[kept_vertices]) @ skin.coarse_affines).reshape(-1, 4, 3)
     kept_points = _apply(kept_affines, source_points[kept_vertices])
     kept_rotations = _rotations(kept_affines[:, :3, :])
-
-    # Where each head vertex lies on the registered source skin.
-    head_normals = vertex_normals(target_points, target_triangles)
-    registered_surface = TriangleSurface(registered, skin_triangles)
-    closest = registered_surface.closest(target_points, head_normals, 0.5)
-    corner_rows = skin_triangles[closest.triangle]
-    head_rotations = _rotations(np.einsum("qc,qcij->qij", closest.barycentric, affines[corner_rows][:, :, :3, :]))
-
-    count = target_points.shape[0]
+    count = head.points.shape[0]
     new_index = np.full(model.vertex_count, -1, dtype=np.int64)
     new_index[kept_vertices] = count + np.arange(kept_vertices.size)
 
     def carry(offsets: np.ndarray) -> np.ndarray:
         """Dense model offsets (source units) -> dense adapted offsets."""
-        offsets = offsets / scale
-        on_skin = np.einsum("qc,qcx->qx", closest.barycentric, offsets[skin][corner_rows])
-        head_offsets = np.einsum("qx,qxy->qy", on_skin, head_rotations)
+        offsets = offsets / head.scale
+        on_skin = np.einsum("qc,qcx->qx", fit.barycentric, offsets[skin.vertices][fit.corners])
+        head_offsets = np.einsum("qx,qxy->qy", on_skin, fit.rotations)
         inner = np.einsum("qx,qxy->qy", offsets[kept_vertices], kept_rotations)
         return np.concatenate([head_offsets, inner])
 
-    targets = tuple(_carry_target(target, model.vertex_count, carry) for target in model.targets)
-    points = np.concatenate([target_points, kept_points])
-    counts = np.concatenate([head.face_vertex_counts, *(model.face_vertex_counts[model.part_faces(part)] for part in kept)])
-    indices = [head.face_vertex_indices]
-    for part in kept:
-        faces = model.part_faces(part)
-        mask = np.repeat(np.isin(np.arange(model.face_vertex_counts.size), faces), model.face_vertex_counts)
-        indices.append(new_index[model.face_vertex_indices[mask]])
-    parts = (FacePart("Skin", "skin", np.arange(count), covered[0].look),
+    counts = np.concatenate([head.mesh.face_vertex_counts, *(model.face_vertex_counts[model.part_faces(part)] for part in kept)])
+    indices = [head.mesh.face_vertex_indices]
+    indices += [new_index[model.face_vertex_indices[face_corners(model.face_vertex_counts, model.part_faces(part))]] for part in kept]
+    parts = (FacePart("Skin", "skin", np.arange(count), skin.parts[0].look),
              *(FacePart(part.name, part.kind, new_index[part.vertices], part.look) for part in kept))
-    matcher = _GeodesicMatcher(rest, skin_triangles, corner_rows, closest.barycentric)
-    labels = _labels(model, face, covered, position, matcher, new_index)
-    given = dict(zip(common, goal))
-    targets, closure = _close(model, face, skin, scale, position, rest, skin_triangles, matcher, target_points, target_triangles, given, targets, labels[0], points.shape[0], overlap)
+    landmarks, regions = _labels(fit, new_index)
     metadata = {
         **dict(model.metadata),
-        "source": f"{model.name} adapted onto {head.name}",
+        "source": f"{model.name} adapted onto {head.mesh.name}",
         "adaptedFrom": model.name,
-        "adaptScale": f"{1.0 / scale:.6g}",
-        "adaptCmPerUnit": f"{cm:g}",
+        "adaptScale": f"{1.0 / head.scale:.6g}",
+        "adaptCmPerUnit": f"{head.cm:g}",
     }
-    if closure.shapes:
-        metadata["adaptClosure"] = closure.summary()
-        log.info("adapt: closure %s", metadata["adaptClosure"])
     return FaceModel(
-        name or f"{head.name}_adapted",
-        points,
+        name,
+        np.concatenate([head.points, kept_points]),
         counts,
         np.concatenate(indices),
         parts=parts,
-        targets=targets,
-        landmarks=labels[0],
-        regions=labels[1],
+        targets=tuple(_carry_target(target, model.vertex_count, carry) for target in model.targets),
+        landmarks=landmarks,
+        regions=regions,
         metadata=metadata,
     )
 
@@ -443,17 +524,11 @@ class _GeodesicMatcher:
     """
 
     def __init__(self, rest: np.ndarray, skin_triangles: np.ndarray, corners: np.ndarray, barycentric: np.ndarray) -> None:
-        import scipy.sparse as sp
-
-        from .registration import edges_of
-
-        edges = edges_of(skin_triangles)
-        lengths = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
-        self.graph = sp.csr_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(rest.shape[0], rest.shape[0]))
+        self.graph = _edge_graph(rest, skin_triangles)
         self.corners = corners
         self.barycentric = barycentric
 
-    def distances(self, positions: np.ndarray, limit: float = np.inf, predecessors: bool = False):
+    def distances(self, positions: np.ndarray | Sequence[int], limit: float = np.inf, predecessors: bool = False):
         """Geodesic distances (len(positions), skin vertices) on the source skin; unreached ones are 1e9."""
         from scipy.sparse.csgraph import dijkstra
 
@@ -477,28 +552,22 @@ class _GeodesicMatcher:
         return np.array(found, dtype=np.int64)
 
 
-def _labels(
-    model: FaceModel,
-    face: SourceFace,
-    covered: list[FacePart],
-    position: np.ndarray,
-    matcher: _GeodesicMatcher,
-    new_index: np.ndarray,
-) -> tuple[dict[str, int], dict[str, np.ndarray]]:
+def _labels(fit: _Fit, new_index: np.ndarray) -> tuple[dict[str, int], dict[str, np.ndarray]]:
     """Landmarks and regions of the adapted model.
 
     A landmark on a replaced part goes to the head vertex whose
     correspondence lies nearest to it along the source surface
     (:class:`_GeodesicMatcher`).
     """
+    model, face = fit.model, fit.face
     replaced = np.zeros(model.vertex_count, dtype=bool)
-    for part in covered:
+    for part in fit.skin.parts:
         replaced[part.vertices] = True
     names = {**dict(model.landmarks), **{key: value for key, value in face.landmarks.items() if key in LANDMARK_NAMES or key in EYELIDS}}
     on_skin = [key for key, vertex in names.items() if replaced[vertex]]
     landmarks = {key: int(new_index[vertex]) for key, vertex in names.items() if not replaced[vertex]}
     if on_skin:
-        for key, vertex in zip(on_skin, matcher.match(position[[names[key] for key in on_skin]])):
+        for key, vertex in zip(on_skin, fit.matcher.match(fit.skin.position[[names[key] for key in on_skin]])):
             landmarks[key] = int(vertex)
     regions = {}
     for key, vertices in model.regions.items():
@@ -530,8 +599,9 @@ def _path(predecessors: np.ndarray, start: int, end: int) -> np.ndarray:
     return np.array(chain[::-1], dtype=np.int64) if chain[-1] == start else np.array([start, end], dtype=np.int64)
 
 
-def _source_lips(model: FaceModel, position: np.ndarray, rest: np.ndarray, matcher: _GeodesicMatcher) -> tuple[np.ndarray, np.ndarray] | None:
+def _source_lips(fit: _Fit) -> tuple[np.ndarray, np.ndarray] | None:
     """Upper and lower inner-lip chains on the source skin (skin positions): corner, samples, centre, samples, corner."""
+    model, position, rest, matcher = fit.model, fit.skin.position, fit.skin.rest, fit.matcher
     names = ("mouthCornerRight", "upperLipCentre", "lowerLipCentre", "mouthCornerLeft")
     if not all(name in model.landmarks and position[model.landmarks[name]] >= 0 for name in names):
         return None
@@ -547,12 +617,7 @@ def _source_lips(model: FaceModel, position: np.ndarray, rest: np.ndarray, match
 
 def _border_loops(triangles: np.ndarray) -> list[np.ndarray]:
     """The open-border loops of a triangle mesh, each an ordered vertex cycle."""
-    edges = np.sort(triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    unique, counts = np.unique(edges, axis=0, return_counts=True)
-    neighbours: dict[int, list[int]] = {}
-    for a, b in unique[counts == 1].tolist():
-        neighbours.setdefault(a, []).append(b)
-        neighbours.setdefault(b, []).append(a)
+    neighbours = edge_neighbours(border_edges(triangles))
     seen: set[int] = set()
     loops = []
     for start, around in neighbours.items():
@@ -608,27 +673,31 @@ def _distinct(chain: np.ndarray) -> np.ndarray:
     return chain[np.r_[True, chain[1:] != chain[:-1]]]
 
 
+def _edge_graph(points: np.ndarray, triangles: np.ndarray) -> sp.csr_matrix:
+    """The triangles' edges as a sparse graph weighted by their lengths (each edge once, smaller vertex first)."""
+    import scipy.sparse as sp
+
+    edges = unique_edges(triangles)
+    lengths = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    return sp.csr_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(points.shape[0], points.shape[0]))
+
+
 def _head_path(points: np.ndarray, triangles: np.ndarray, stops: np.ndarray) -> np.ndarray:
     """The shortest edge path on the head through ``stops`` in order."""
-    import scipy.sparse as sp
     from scipy.sparse.csgraph import dijkstra
 
-    from .registration import edges_of
-
-    edges = edges_of(triangles)
-    lengths = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
-    graph = sp.csr_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(points.shape[0], points.shape[0]))
-    _, predecessors = dijkstra(graph, directed=False, indices=np.asarray(stops[:-1], dtype=np.int64), return_predecessors=True)
+    _, predecessors = dijkstra(_edge_graph(points, triangles), directed=False, indices=np.asarray(stops[:-1], dtype=np.int64), return_predecessors=True)
     pieces = [_path(predecessors[number], int(stops[number]), int(stops[number + 1])) for number in range(len(stops) - 1)]
     return np.concatenate([pieces[0], *(piece[1:] for piece in pieces[1:])])
 
 
-def _source_eyes(face: SourceFace, position: np.ndarray, rest: np.ndarray, matcher: _GeodesicMatcher) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def _source_eyes(fit: _Fit) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per eye side, the upper and lower lid rim on the source skin (skin positions), corner to corner.
 
     They run along the shortest paths on the source skin through the
     source's rim vertices (:attr:`SourceFace.rims`), resampled evenly.
     """
+    face, position, rest, matcher = fit.face, fit.skin.position, fit.skin.rest, fit.matcher
     eyes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for side, rims in face.rims.items():
         if not all(position[vertex] >= 0 for rim in rims for vertex in rim):
@@ -645,32 +714,18 @@ def _source_eyes(face: SourceFace, position: np.ndarray, rest: np.ndarray, match
     return eyes
 
 
-def _close(
-    model: FaceModel,
-    face: SourceFace,
-    skin: np.ndarray,
-    scale: float,
-    position: np.ndarray,
-    rest: np.ndarray,
-    skin_triangles: np.ndarray,
-    matcher: _GeodesicMatcher,
-    head_points: np.ndarray,
-    head_triangles: np.ndarray,
-    head_landmarks: Mapping[str, np.ndarray],
-    targets: tuple[FaceTarget, ...],
-    landmarks: Mapping[str, int],
-    vertex_count: int,
-    overlap: str,
-):
-    """The targets with lips and lids closed explicitly on the head (:mod:`usdface.face.closure`)."""
+def _close(fit: _Fit, adapted: FaceModel, overlap: str) -> tuple[tuple[FaceTarget, ...], ClosureReport]:
+    """The adapted model's targets with lips and lids closed explicitly on the head (:mod:`usdface.face.closure`, step 5)."""
     from .closure import LID_RADIUS, LIP_RADIUS, Contour, close
 
-    limit = 0.25 * float(np.linalg.norm(np.ptp(rest, axis=0)))
+    head_points, head_triangles, head_landmarks = fit.head.points, fit.head.triangles, fit.head.given
+    landmarks = adapted.landmarks
+    limit = 0.25 * float(np.linalg.norm(np.ptp(fit.skin.rest, axis=0)))
     count = head_points.shape[0]
     lips = None
-    chains = _source_lips(model, position, rest, matcher)
+    chains = _source_lips(fit)
     if chains is not None:
-        upper, lower = (matcher.match(chain, limit) for chain in chains)
+        upper, lower = (fit.matcher.match(chain, limit) for chain in chains)
         # The head's own inner-lip line: shortest paths on the head from the corners (as given, else carried)
         # through the carried lip centres, so every head vertex along it is measured.
         for number, key in ((0, "mouthCornerRight"), (-1, "mouthCornerLeft")):
@@ -682,23 +737,23 @@ def _close(
         width = float(np.linalg.norm(head_points[upper[0]] - head_points[upper[-1]]))
         pair = (landmarks.get("upperLipCentre", -1), landmarks.get("lowerLipCentre", -1))
         lips = Contour("lips", upper, lower, LIP_RADIUS * width, pair if pair[0] in upper[1:-1] and 0 <= pair[1] < count else None)
-    corners = {}
+    corners: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for side in ("Left", "Right"):
-        keys = (f"eyeInnerCorner{side}", f"eyeOuterCorner{side}")
-        if all(key in head_landmarks for key in keys):
-            corners[side] = tuple(np.asarray(head_landmarks[key], dtype=np.float64) for key in keys)
-        elif all(key in landmarks and landmarks[key] < count for key in keys):
-            corners[side] = tuple(head_points[landmarks[key]] for key in keys)
+        inner, outer = (f"eyeInnerCorner{side}", f"eyeOuterCorner{side}")
+        if inner in head_landmarks and outer in head_landmarks:
+            corners[side] = (np.asarray(head_landmarks[inner], dtype=np.float64), np.asarray(head_landmarks[outer], dtype=np.float64))
+        elif all(key in landmarks and landmarks[key] < count for key in (inner, outer)):
+            corners[side] = (head_points[landmarks[inner]], head_points[landmarks[outer]])
     # The lid rims: the head's own eye holes, unless the source's eye holes are no lid rims (they stay open
     # on its blink, as ICT-FaceKit's socket borders do); else the source's rims carried onto the head.
     rims = _head_eyes(head_points, head_triangles, corners)
-    for side in _socket_borders(model, face, skin, position, rest, skin_triangles, scale):
+    for side in _socket_borders(fit):
         rims.pop(side, None)
     own_gaps = {}
-    for side, chains in _source_eyes(face, position, rest, matcher).items():
+    for side, (upper_rim, lower_rim) in _source_eyes(fit).items():
         if side not in rims:
-            rims[side] = tuple(_distinct(matcher.match(chain, limit)) for chain in chains)
-            own_gaps[side] = _source_lid_gaps(model, skin, rest, scale, chains)
+            rims[side] = (_distinct(fit.matcher.match(upper_rim, limit)), _distinct(fit.matcher.match(lower_rim, limit)))
+            own_gaps[side] = _source_lid_gaps(fit, (upper_rim, lower_rim))
     eyes = {}
     for side, (upper, lower) in rims.items():
         width = float(np.linalg.norm(head_points[upper[0]] - head_points[upper[-1]]))
@@ -710,44 +765,44 @@ def _close(
         probe = (landmarks["upperLipCentre"], landmarks["lowerLipCentre"])
         if max(probe) >= count:
             probe = None
-    return close(head_points, targets, vertex_count, lips, eyes, probe, _source_gaps(model), overlap)
+    return close(head_points, adapted.targets, adapted.vertex_count, lips, eyes, probe, _source_gaps(fit.model), overlap)
 
 
-def _socket_borders(model: FaceModel, face: SourceFace, skin: np.ndarray, position: np.ndarray, rest: np.ndarray,
-                    skin_triangles: np.ndarray, scale: float) -> set[str]:
+def _socket_borders(fit: _Fit) -> set[str]:
     """The eye sides whose source skin has an eye hole that its own blink leaves open: a socket's border, not the lid rim.
 
     (ICT-FaceKit's skin ends inside the eye socket; the built-in's lids have no border.)
     """
     from .closure import LID_GAP_MAX, blink_shapes
 
-    corners = {}
+    model, face, skin = fit.model, fit.face, fit.skin
+    corners: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for side in ("Left", "Right"):
-        keys = (f"eyeInnerCorner{side}", f"eyeOuterCorner{side}")
-        if all(key in face.landmarks and position[face.landmarks[key]] >= 0 for key in keys):
-            corners[side] = tuple(rest[position[face.landmarks[key]]] for key in keys)
+        inner, outer = (face.landmarks.get(f"eyeInnerCorner{side}"), face.landmarks.get(f"eyeOuterCorner{side}"))
+        if inner is not None and outer is not None and skin.position[inner] >= 0 and skin.position[outer] >= 0:
+            corners[side] = (skin.rest[skin.position[inner]], skin.rest[skin.position[outer]])
     blinks = blink_shapes(model.target_names)
     open_sides = set()
-    for side, (upper, lower) in _head_eyes(rest, skin_triangles, corners).items():
+    for side, (upper, lower) in _head_eyes(skin.rest, skin.triangles, corners).items():
         shape = next((name for name, sides in blinks.items() if side in sides), None)
         if shape is None:
             continue
         target = model.target(shape)
         offsets = np.zeros((model.vertex_count, 3))
         offsets[target.indices] = target.offsets
-        closed = rest + offsets[skin] / scale
+        closed = skin.rest + offsets[skin.vertices] / fit.head.scale
         middle = upper.size // 2
         if closed[upper[middle], 1] - closed[lower[middle], 1] > 10.0 * LID_GAP_MAX:
             open_sides.add(side)
     return open_sides
 
 
-def _source_lid_gaps(model: FaceModel, skin: np.ndarray, rest: np.ndarray, scale: float,
-                     chains: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+def _source_lid_gaps(fit: _Fit, chains: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
     """The gaps (cm, head scale) the source's own blinks leave between these source rims (skin positions),
     by share of the way along them (:attr:`usdface.face.closure.Contour.own_gaps`)."""
     from .closure import Contour, _gaps, along, blink_shapes
 
+    model, skin = fit.model, fit.skin
     shapes = blink_shapes(model.target_names)
     one_sided = [name for name, sides in shapes.items() if len(sides) == 1]
     names = one_sided if len(one_sided) >= 2 else [name for name, sides in shapes.items() if len(sides) == 2][:1]
@@ -757,8 +812,8 @@ def _source_lid_gaps(model: FaceModel, skin: np.ndarray, rest: np.ndarray, scale
     for name in names:
         target = model.target(name)
         offsets[target.indices] += target.offsets
-    posed = rest + offsets[skin] / scale
-    return along(rest, chains[0]), _gaps(posed, Contour("source", chains[0], chains[1], 1.0))
+    posed = skin.rest + offsets[skin.vertices] / fit.head.scale
+    return along(skin.rest, chains[0]), _gaps(posed, Contour("source", chains[0], chains[1], 1.0))
 
 
 def _source_gaps(model: FaceModel) -> dict[str, float]:

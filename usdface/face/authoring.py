@@ -27,7 +27,8 @@ from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..usd.layers import save_layer
 from ..visemes.names import LANDMARK_PREFIX, PART_ATTRIBUTE, REGION_PREFIX
-from .model import FaceModel, FacePart, FaceTarget, triangulate, vertex_normals
+from .model import FaceModel, FacePart, FaceTarget, vertex_normals
+from .topology import face_corners, triangulate
 from .transfer import scale_targets
 
 if TYPE_CHECKING:  # imported where materials are authored: it loads USD's shader registry
@@ -149,7 +150,7 @@ def _first_skin_part(model: FaceModel) -> int:
 
 def _piece(model: FaceModel, part: FacePart, normals: bool) -> _MeshPiece:
     faces = model.part_faces(part)
-    corner_mask = np.repeat(np.isin(np.arange(model.face_vertex_counts.size), faces), model.face_vertex_counts)
+    corner_mask = face_corners(model.face_vertex_counts, faces)
     counts = model.face_vertex_counts[faces]
     indices = np.searchsorted(part.vertices, model.face_vertex_indices[corner_mask])
     points = model.points[part.vertices]
@@ -304,17 +305,18 @@ def _author_blend_shape(stage: Usd.Stage, mesh: UsdGeom.Mesh, piece: _MeshPiece,
     changed[target.indices] = True
     normal_offsets: list[np.ndarray | None] = [None] * len(dense_shapes)
     if piece.computed_normals is not None:
-        normal_offsets = [vertex_normals(piece.points + offsets, piece.triangles) - piece.computed_normals for offsets in dense_shapes]
+        computed = [vertex_normals(piece.points + offsets, piece.triangles) - piece.computed_normals for offsets in dense_shapes]
         if target.normal_offsets is not None:
-            normal_offsets[0] = target.normal_offsets  # the source's own, which match its rest normals
+            computed[0] = target.normal_offsets  # the source's own, which match its rest normals
         elif not any(0.0 < weight < 1.0 for weight, _ in inbetweens):
-            halfway = _normals_inbetween(piece, target.offsets, normal_offsets[0])
+            halfway = _normals_inbetween(piece, target.offsets, computed[0])
             if halfway is not None:
                 inbetweens.append((NORMAL_INBETWEEN, target.offsets * NORMAL_INBETWEEN))
                 dense_shapes.append(inbetweens[-1][1])
-                normal_offsets.append(halfway)
-        for values in normal_offsets:
+                computed.append(halfway)
+        for values in computed:
             changed |= np.abs(values).max(axis=1) > NORMAL_TOLERANCE
+        normal_offsets = list(computed)
     indices = np.flatnonzero(changed)
     shape.CreatePointIndicesAttr().Set(Vt.IntArray.FromNumpy(indices.astype(np.int32)))
     shape.CreateOffsetsAttr().Set(Vt.Vec3fArray.FromNumpy(dense_shapes[0][indices].astype(np.float32)))

@@ -23,6 +23,7 @@ from importlib import resources
 import numpy as np
 
 from .model import FaceModel, FacePart, PartLook
+from .topology import edge_neighbours
 
 DATA = "usdface.face"
 
@@ -705,10 +706,7 @@ def _smooth_borders(spec: HeadSpec, grid: SkinGrid, points: np.ndarray, labels: 
     border = key[pairs][labels[face_of_edge[pairs]] != labels[face_of_edge[pairs + 1]]]
     border = border[(border < grid_count).all(axis=1)]
     slit_row = grid.side != 0
-    neighbours: dict[int, list[int]] = {}
-    for a, b in border.tolist():
-        neighbours.setdefault(a, []).append(b)
-        neighbours.setdefault(b, []).append(a)
+    neighbours = edge_neighbours(border)
     movable = np.array([v for v, near in neighbours.items() if len(near) == 2 and not slit_row[v] and v // columns not in (0, rows - 1)])
     if movable.size == 0:
         return points

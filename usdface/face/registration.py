@@ -27,6 +27,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import FaceModelError
 from .model import vertex_normals
+from .topology import border_edges, unique_edges
 
 log = logging.getLogger(__name__)
 
@@ -131,12 +132,10 @@ class TriangleSurface:
         corners = self.points[self.triangles]
         self.normals = triangle_normals(self.points, self.triangles)
         self._tree = cKDTree(corners.mean(axis=1))
-        edges = np.sort(self.triangles[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
-        keys, counts = np.unique(edges[:, 0] * self.points.shape[0] + edges[:, 1], return_counts=True)
-        self._border_edges = keys[counts == 1]
+        border = border_edges(self.triangles)
+        self._border_edges = border[:, 0] * self.points.shape[0] + border[:, 1]
         border_vertices = np.zeros(self.points.shape[0], dtype=bool)
-        border_vertices[(self._border_edges // self.points.shape[0])] = True
-        border_vertices[(self._border_edges % self.points.shape[0])] = True
+        border_vertices[border.reshape(-1)] = True
         self.border_vertices = border_vertices
 
     def closest(self, query: np.ndarray, query_normals: np.ndarray | None = None, min_cosine: float = 0.0) -> Closest:
@@ -183,12 +182,6 @@ class TriangleSurface:
         at_vertex = zero.sum(axis=1) == 2
         vertex = corners[np.arange(triangle.size), np.argmax(~zero, axis=1)]
         return border | (at_vertex & self.border_vertices[vertex])
-
-
-def edges_of(triangles: np.ndarray) -> np.ndarray:
-    """The unique undirected edges (e, 2) of triangles."""
-    edges = np.sort(np.asarray(triangles)[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
-    return np.unique(edges, axis=0)
 
 
 @dataclass(frozen=True)
@@ -240,7 +233,7 @@ def nicp(
     surface = TriangleSurface((target.points - centre) / size, target.triangles)
     goal_landmarks = (landmark_points - centre) / size
 
-    edges = edges_of(triangles)
+    edges = unique_edges(triangles)
     m = edges.shape[0]
     incidence = sp.csr_matrix(
         (np.r_[np.ones(m), -np.ones(m)], (np.r_[np.arange(m), np.arange(m)], np.r_[edges[:, 0], edges[:, 1]])), shape=(m, n)

@@ -65,6 +65,17 @@ def faces_triangles(counts: np.ndarray, indices: np.ndarray, faces: np.ndarray) 
     return triangulate(*faces_polygons(counts, indices, faces))
 
 
+def faces_submesh(counts: np.ndarray, indices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, triangles) of ``faces``: the mesh vertices they use, sorted, and their triangles over those (indices into it).
+
+    >>> [part.tolist() for part in faces_submesh(np.array([4, 3]), np.array([0, 1, 2, 3, 2, 1, 4]), np.array([1]))]
+    [[1, 2, 4], [[1, 0, 2]]]
+    """
+    triangles = faces_triangles(counts, indices, faces)
+    vertices = np.unique(triangles)
+    return vertices, np.searchsorted(vertices, triangles)
+
+
 def _directed_edges(triangles: np.ndarray) -> np.ndarray:
     """Each triangle's three edges (3t, 2), the smaller vertex first."""
     return np.sort(np.asarray(triangles)[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
