@@ -21,6 +21,7 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from ..errors import FaceModelError, StageError
+from ..usd.baked_weights import read_baked_weights
 from ..visemes.names import PART_ATTRIBUTE
 
 
@@ -130,22 +131,9 @@ class FaceEvaluator:
 
     def animation_weights(self, times: Sequence[float]) -> np.ndarray:
         """(len(times), len(channels)) weights read from the bound SkelAnimation's blendShapeWeights (zeros where unbound)."""
-        times = [float(time) for time in times]
-        result = np.zeros((len(times), len(self.channels)), dtype=np.float32)
         if self._animation is None:
-            return result
-        attribute = self._animation.GetBlendShapeWeightsAttr()
-        for row, time in enumerate(times):
-            values = attribute.Get(time)
-            if values is None:
-                continue
-            values = np.asarray(values, dtype=np.float32)
-            if values.shape != (len(self.channels),):
-                raise StageError(
-                    f"{attribute.GetPath()} has {values.size} weights at time {time} but {len(self.channels)} blendShapes"
-                )
-            result[row] = values
-        return result
+            return np.zeros((len(times), len(self.channels)), dtype=np.float32)
+        return read_baked_weights(self._animation.GetPrim(), times).weights
 
     def rest_points(self) -> dict[str, np.ndarray]:
         """{mesh path: (n, 3) rest points}."""
@@ -318,6 +306,6 @@ def _combine(meshes: list[MeshData], blocks: list[list[tuple[int, list[tuple[flo
     for (channel, weights), rows in keys.items():
         breakpoints = np.array((0.0, *weights))
         row_of = np.array((-1, *rows))
-        order = np.argsort(breakpoints, kind="stable")
-        rules.append(_ShapeRule(channel, breakpoints[order], row_of[order]))
+        ascending = np.argsort(breakpoints, kind="stable")
+        rules.append(_ShapeRule(channel, breakpoints[ascending], row_of[ascending]))
     return matrix, rules

@@ -28,10 +28,13 @@ the UsdPreviewSurface colour, roughness, metallic and opacity.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pygltflib as gl
 from pxr import Usd, UsdGeom, UsdShade, UsdSkel
 
@@ -39,6 +42,7 @@ from .. import __version__
 from ..errors import StageError
 from ..face.model import triangulate, vertex_normals
 from ..fileio import atomic_write_bytes
+from ..usd.baked_weights import BakedWeights, read_baked_weights
 from ..usd.layers import open_stage
 from ..usd.shot import FACE_PRIM, ShotPaths, is_shot_folder
 from ..visemes.names import GLTF_EXTRAS, PART_ATTRIBUTE
@@ -112,16 +116,17 @@ def _look(prim: Usd.Prim, mesh: UsdGeom.Mesh) -> _Look:
     if material:
         shader = material.ComputeSurfaceSource()[0]
         if shader:
-            def value(name: str, default: object) -> object:
+            def value(name: str, default: Any) -> Any:
                 found = shader.GetInput(name)
                 return found.Get() if found and found.Get() is not None else default
 
-            colour = tuple(float(c) for c in value("diffuseColor", colour))
+            red, green, blue = (float(c) for c in value("diffuseColor", colour))
+            colour = (red, green, blue)
             roughness = float(value("roughness", roughness))
             metallic = float(value("metallic", metallic))
             opacity = float(value("opacity", opacity))
     double_sided = bool(mesh.GetDoubleSidedAttr().Get())
-    return _Look(colour, roughness, metallic, opacity, double_sided)  # type: ignore[arg-type]
+    return _Look(colour, roughness, metallic, opacity, double_sided)
 
 
 def _corner_uvs(prim: Usd.Prim, corners: int, point_of_corner: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -142,7 +147,7 @@ def _corner_uvs(prim: Usd.Prim, corners: int, point_of_corner: np.ndarray) -> tu
     return values, per_corner
 
 
-def _dense(count: int, indices: object, offsets: object) -> np.ndarray:
+def _dense(count: int, indices: Sequence[int] | None, offsets: npt.ArrayLike) -> np.ndarray:
     values = np.asarray(offsets, dtype=np.float64).reshape(-1, 3)
     dense = np.zeros((count, 3))
     if indices is None or len(indices) == 0:
@@ -245,25 +250,28 @@ def _parts(stage: Usd.Stage, face: Usd.Prim) -> list[_Part]:
     return parts
 
 
-def _baked_weights(stage: Usd.Stage, face: Usd.Prim) -> tuple[np.ndarray, tuple[str, ...], np.ndarray] | None:
-    """(frames, channel names, (frames, channels) weights) of the face's bound animation, or None."""
+def _bound_animation(stage: Usd.Stage, face: Usd.Prim) -> Usd.Prim | None:
+    """The SkelAnimation of the first Skeleton under ``face`` that has one, or None."""
     for prim in Usd.PrimRange(face):
         if not prim.IsA(UsdSkel.Skeleton):
             continue
         sources = UsdSkel.BindingAPI(prim).GetAnimationSourceRel().GetTargets()
-        animation = UsdSkel.Animation(stage.GetPrimAtPath(sources[0])) if sources else None
-        if not animation:
-            continue
-        attribute = animation.GetBlendShapeWeightsAttr()
-        frames = np.asarray(attribute.GetTimeSamples(), dtype=np.float64)
-        if frames.size == 0:
-            return None
-        channels = tuple(str(n) for n in animation.GetBlendShapesAttr().Get() or ())
-        weights = np.stack([np.asarray(attribute.Get(float(frame)), dtype=np.float32) for frame in frames])
-        if weights.shape[1] != len(channels):
-            raise StageError(f"{animation.GetPath()}: {weights.shape[1]} weights per frame for {len(channels)} blend shapes")
-        return frames, channels, weights
+        animation = stage.GetPrimAtPath(sources[0]) if sources else None
+        if animation and animation.IsA(UsdSkel.Animation):
+            return animation
     return None
+
+
+def _baked_weights(stage: Usd.Stage, face: Usd.Prim, is_shot: bool) -> BakedWeights | None:
+    """The weights of the face's bound animation: a shot must have them, a face asset may."""
+    animation = _bound_animation(stage, face)
+    if animation is None:
+        if is_shot:
+            raise StageError(f"{stage.GetRootLayer().identifier} has no baked weights to export; run 'usdface bake' first")
+        return None
+    if not is_shot and not UsdSkel.Animation(animation).GetBlendShapeWeightsAttr().GetNumTimeSamples():
+        return None
+    return read_baked_weights(animation)
 
 
 class _Builder:
@@ -336,9 +344,7 @@ def glb_bytes(source: str | os.PathLike[str] | Usd.Stage, *, animation: bool = T
     """
     stage, face, is_shot = _open(source)
     parts = _parts(stage, face)
-    baked = _baked_weights(stage, face) if animation else None
-    if animation and is_shot and baked is None:
-        raise StageError(f"{stage.GetRootLayer().identifier} has no baked weights to export; run 'usdface bake' first")
+    baked = _baked_weights(stage, face, is_shot) if animation else None
 
     builder = _Builder()
     gltf = gl.GLTF2(asset=gl.Asset(version="2.0", generator=f"usdface {__version__}"))
@@ -373,17 +379,16 @@ def glb_bytes(source: str | os.PathLike[str] | Usd.Stage, *, animation: bool = T
     gltf.scene = 0
 
     if baked is not None and any(part.target_names for part in parts):
-        frames, channels, weights = baked
-        column = {name: number for number, name in enumerate(channels)}
-        times = builder.accessor((frames / stage.GetTimeCodesPerSecond()).astype(np.float32), gl.SCALAR, bounds=True)
+        column = {name: number for number, name in enumerate(baked.channels)}
+        times = builder.accessor(baked.seconds.astype(np.float32), gl.SCALAR, bounds=True)
         clip = gl.Animation(name=ANIMATION_NAME)
         for node, part in enumerate(parts):
             if not part.target_names:
                 continue
-            values = np.zeros((frames.size, len(part.target_names)), dtype=np.float32)
+            values = np.zeros((baked.time_codes.size, len(part.target_names)), dtype=np.float32)
             for number, name in enumerate(part.target_names):
                 if name in column:
-                    values[:, number] = weights[:, column[name]]
+                    values[:, number] = baked.weights[:, column[name]]
             clip.samplers.append(gl.AnimationSampler(input=times, output=builder.accessor(values.reshape(-1), gl.SCALAR), interpolation="LINEAR"))
             clip.channels.append(gl.AnimationChannel(sampler=len(clip.samplers) - 1, target=gl.AnimationChannelTarget(node=node, path=gl.WEIGHTS)))
         gltf.animations.append(clip)

@@ -28,13 +28,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pxr import Usd, UsdSkel
+from pxr import Usd
 
 from ..errors import InputFileError, StageError
 from ..textfile import read_text_file
 from ..usd.bake import articulation_curve, compute_weights, face_channels, write_anim_layer
+from ..usd.baked_weights import read_baked_weights
 from ..usd.edits import ShotEditor
-from ..usd.shot import ANIM_PRIM, ShotPaths, frame_count, open_shot
+from ..usd.shot import ShotPaths, frame_count, open_shot
 from ..usd.track_prims import read_track
 from ..visemes.recipes import arkit_name
 
@@ -126,14 +127,8 @@ def export_csv(shot: Path) -> bytes:
     fps = int(round(stage.GetTimeCodesPerSecond()))
     if not is_arkit_named(face_channels(stage)):
         return to_csv(ARKIT_CHANNELS, _track_on_arkit_curves(stage, paths), fps).encode()
-    animation = UsdSkel.Animation(stage.GetPrimAtPath(ANIM_PRIM))
-    attribute = animation.GetBlendShapeWeightsAttr() if animation else None
-    frames = attribute.GetTimeSamples() if attribute else []
-    if not frames:
-        raise StageError(f"{shot} has no baked weights to export; run 'usdface bake' first")
-    channels = tuple(str(c) for c in animation.GetBlendShapesAttr().Get())
-    weights = np.stack([np.asarray(attribute.Get(f), dtype=np.float64) for f in frames])
-    return to_csv(channels, weights, fps).encode()
+    baked = read_baked_weights(stage)
+    return to_csv(baked.channels, baked.weights.astype(np.float64), fps).encode()
 
 
 def _track_on_arkit_curves(stage: Usd.Stage, paths: ShotPaths) -> np.ndarray:

@@ -22,13 +22,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pxr import Sdf, UsdMedia, UsdSkel
+from pxr import Sdf, UsdMedia
 
-from ..errors import EditConflictError, EditError, StageError
+from ..errors import EditConflictError, EditError
 from ..phonemes import phoneme_class
 from ..usd.bake import BakeResult, face_channels
+from ..usd.baked_weights import read_baked_weights
 from ..usd.edits import ShotEditor, edits_version, revert_edits
-from ..usd.shot import ANIM_PRIM, AUDIO_PRIM, ShotPaths, open_shot
+from ..usd.shot import AUDIO_PRIM, ShotPaths, open_shot
 from ..usd.track_prims import ComposedTrack, read_track
 from ..visemes import viseme_set
 from .actions import apply_action
@@ -87,15 +88,8 @@ class ShotSession:
                 layer.Reload()
 
     def _baked(self) -> tuple[tuple[str, ...], np.ndarray]:
-        prim = self.stage.GetPrimAtPath(ANIM_PRIM)
-        if not prim:
-            raise StageError(f"{self.paths.shot} has no baked animation at {ANIM_PRIM}; run usdface bake")
-        anim = UsdSkel.Animation(prim)
-        channels = tuple(str(n) for n in anim.GetBlendShapesAttr().Get() or ())
-        attribute = anim.GetBlendShapeWeightsAttr()
-        samples = attribute.GetTimeSamples()
-        weights = np.array([np.asarray(attribute.Get(t), dtype=np.float32) for t in samples], dtype=np.float32)
-        return channels, weights.reshape(len(samples), len(channels))
+        baked = read_baked_weights(self.stage)
+        return baked.channels, baked.weights
 
     def state(self) -> dict[str, Any]:
         """Everything the page shows: track, expressions, words, waveform, weights, version."""
@@ -197,9 +191,9 @@ class ShotSession:
             target.append(source.pop())
             return self._after(result)
 
-    def _after(self, result: BakeResult) -> dict[str, Any]:
+    def _after(self, result: BakeResult | None) -> dict[str, Any]:
         self._refresh()
-        if self._animation_layers():  # a capture layer above the bake wins, as in any other USD reader
+        if result is None or self._animation_layers():  # a capture layer above the bake wins, as in any other USD reader
             return self._describe(*self._baked())
         return self._describe(tuple(result.channels), np.asarray(result.weights, dtype=np.float32))
 
