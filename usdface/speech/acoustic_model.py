@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpeechEngineError
-from . import _scoring
+from ._scoring import exp_below_peak, mix
 
 #: Word positions of a triphone, in the mdef's order.
 POSITIONS = "ibes"
@@ -237,9 +237,9 @@ class _ScoringPlan:
             augmented = np.concatenate([part * part, part, np.ones((frames, 1), np.float32)], axis=1)
             dens = (augmented @ params.T).reshape(frames, self.n_books, self.n_densities)
             peak = np.empty((frames, self.n_books), dtype=np.float32)
-            _scoring.exp_below_peak(dens, peak)  # dens -> exp(dens - peak), peak: each codebook's largest
+            exp_below_peak(dens, peak)  # dens -> exp(dens - peak), peak: each codebook's largest
             peak_total += peak
-            _scoring.mix(dens, self.senone_books, self.senone_rows, weights, out, index > 0)
+            mix(dens, self.senone_books, self.senone_rows, weights, out, index > 0)
         np.log(out, out=out)
         out += np.take(peak_total, self.senone_books, axis=1)
 
@@ -353,9 +353,8 @@ _ARRAY_NAMES = (
 
 
 def _model_from_arrays(arrays: dict[str, np.ndarray]) -> AcousticModel:
-    values = {name: arrays[name] for name in _ARRAY_NAMES}
-    values["ci_phones"] = tuple(str(name) for name in arrays["ci_phones"])
-    return AcousticModel(**values)
+    values = {name: arrays[name] for name in _ARRAY_NAMES if name != "ci_phones"}
+    return AcousticModel(ci_phones=tuple(str(name) for name in arrays["ci_phones"]), **values)
 
 
 def read_model_arrays(directory: str | os.PathLike[str]) -> dict[str, np.ndarray]:

@@ -93,7 +93,7 @@ class _Collector:
         self.blocks: list[bytes] = []
         self.events: list[list] = []
 
-    def __call__(self, wav, count, events) -> int:  # type: ignore[no-untyped-def]
+    def __call__(self, wav: ctypes._Pointer[ctypes.c_short], count: int, events: ctypes._Pointer[_Event]) -> int:
         if wav and count > 0:
             self.blocks.append(ctypes.string_at(wav, count * 2))
         index = 0
@@ -149,7 +149,7 @@ class Library:
         lib.espeak_SetSynthCallback(self._callback)
         self.defaults = {name: lib.espeak_GetParameter(code, 0) for name, code in PARAMETERS.items()}
 
-    def _dispatch(self, wav, count, events) -> int:  # type: ignore[no-untyped-def]
+    def _dispatch(self, wav: ctypes._Pointer[ctypes.c_short], count: int, events: ctypes._Pointer[_Event]) -> int:
         return self.collector(wav, count, events)
 
     def languages(self) -> dict[str, str]:

@@ -11,7 +11,7 @@ import os
 from collections.abc import Sequence
 
 from .. import phonemes
-from ..track import SILENCE, PhonemeSegment, PhonemeTrack, fill_silence
+from ..track import SILENCE, PhonemeSegment, PhonemeTrack, Source, fill_silence
 from . import sphinx
 from .audio import Audio, load_audio
 from .calibration import calibration, corrected_times
@@ -51,7 +51,7 @@ def finish(segments: Sequence[PhonemeSegment], audio: Audio) -> tuple[PhonemeSeg
     return fill_silence(kept, audio.duration)
 
 
-def silent_track(audio: Audio, source: str, transcript: str = "") -> PhonemeTrack:
+def silent_track(audio: Audio, source: Source, transcript: str = "") -> PhonemeTrack:
     """An all-``SIL`` track for audio without speech, with a warning saying so."""
     mode = "allphone" if source == "recognition" else source
     return PhonemeTrack(fill_silence([], audio.duration), audio.duration, source, engine_name(mode),

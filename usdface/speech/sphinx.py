@@ -28,10 +28,11 @@ import tempfile
 import threading
 import time
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import ParamSpec, TypeVar
 
 import numpy as np
 import pocketsphinx
@@ -40,6 +41,9 @@ from .. import phonemes
 from . import g2p
 
 log = logging.getLogger(__name__)
+
+_P = ParamSpec("_P")
+_T = TypeVar("_T")
 
 FRAME_S = 0.01
 # The decoder's options; the allphone search is made with ALLPHONE_OPTIONS.
@@ -248,8 +252,8 @@ def frame_scores(phones: Sequence[Phone], frames: int) -> np.ndarray:
 class InlineExecutor(Executor):
     """Runs each task at once in this process (the serial path)."""
 
-    def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def, override]
-        future: Future = Future()
+    def submit(self, fn: Callable[_P, _T], /, *args: _P.args, **kwargs: _P.kwargs) -> Future[_T]:
+        future: Future[_T] = Future()
         try:
             future.set_result(fn(*args, **kwargs))
         except BaseException as exc:  # noqa: BLE001 - handed to whoever reads the future, as a pool would

@@ -27,7 +27,7 @@ import logging
 import re
 import tomllib
 import unicodedata
-from functools import cache
+from functools import cache, partial
 from pathlib import Path
 from typing import Any
 
@@ -136,6 +136,11 @@ def _clock(match: re.Match[str]) -> str:
     return f"{_spell(hours)} {'oh ' if minutes < 10 else ''}{_spell(minutes)}"
 
 
+def _abbreviation(spoken: str, match: re.Match[str]) -> str:
+    """An abbreviation's ``spoken`` form; one that ends the text keeps its full stop as the sentence's."""
+    return spoken + ("." if match.group(1) is not None else "")
+
+
 def _number(match: re.Match[str]) -> str:
     sign, whole, fraction = match.group(1), match.group(2).replace(",", ""), match.group(3)
     spoken = _digits(whole) if len(whole) > MAX_SPOKEN_DIGITS else _spell(int(whole))
@@ -227,9 +232,7 @@ def _normalise_plain(text: str) -> str:
     for symbol, spoken in tables["symbols"].items():
         text = text.replace(symbol, f" {spoken} ")
     for abbreviation, spoken in tables["abbreviations"].items():
-        # An abbreviation that ends the text keeps its full stop as the sentence's.
-        text = re.sub(rf"(?<![\w.]){re.escape(abbreviation)}(\s*$)?", lambda m, s=spoken: s + ("." if m.group(1) is not None else ""),
-                      text, flags=re.IGNORECASE)
+        text = re.sub(rf"(?<![\w.]){re.escape(abbreviation)}(\s*$)?", partial(_abbreviation, spoken), text, flags=re.IGNORECASE)
     text = _LETTER_THEN_DIGIT.sub(" ", text)
     text = _ORDINAL.sub(lambda m: _spell(int(m.group(1)), to="ordinal") if len(m.group(1)) <= MAX_SPOKEN_DIGITS else _digits(m.group(1)) + " " + m.group(2), text)
     text = _DECADE.sub(_decade, text)

@@ -26,7 +26,7 @@ import numpy as np
 
 from .. import phonemes
 from ..errors import SpeechEngineError
-from . import _viterbi
+from ._viterbi import viterbi as _compiled_viterbi
 from .acoustic_model import AcousticModel, load_model
 from .sphinx import Phone
 
@@ -207,8 +207,8 @@ def search(graph: Graph, scores: StateScores | np.ndarray, beam: float = BEAM) -
     :class:`SpeechEngineError` when no path fits the frames (fewer frames
     than the graph's shortest path).
     """
-    scores = as_state_scores(scores)
-    frames, states = scores.shape
+    readable = as_state_scores(scores)
+    frames, states = readable.shape
     if frames == 0:
         raise SpeechEngineError("no frames to align")
     if not np.isfinite(graph.initial).any():
@@ -217,11 +217,11 @@ def search(graph: Graph, scores: StateScores | np.ndarray, beam: float = BEAM) -
     reach = int(np.max(graph.targets - graph.sources)) + 1 if forward else states
     bounds = np.append(graph.segment_starts, graph.sources.size).astype(np.int64)
     path = np.empty(frames, dtype=np.int64)
-    total = _viterbi.viterbi(np.ascontiguousarray(graph.sources, dtype=np.int64),
-                             np.ascontiguousarray(graph.log_probs, dtype=np.float64), bounds,
-                             np.ascontiguousarray(graph.initial, dtype=np.float64),
-                             np.ascontiguousarray(graph.final, dtype=np.float64),
-                             frames, float(beam), forward, reach, scores.block, path)
+    total = _compiled_viterbi(np.ascontiguousarray(graph.sources, dtype=np.int64),
+                              np.ascontiguousarray(graph.log_probs, dtype=np.float64), bounds,
+                              np.ascontiguousarray(graph.initial, dtype=np.float64),
+                              np.ascontiguousarray(graph.final, dtype=np.float64),
+                              frames, float(beam), forward, reach, readable.block, path)
     if not np.isfinite(total):
         raise SpeechEngineError("no alignment fits the audio (too short for the words)")
     return path, float(total)
