@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import threading
 
+import numpy as np
 import pytest
 import soundfile
 
 from usdface import phonemes
 from usdface.errors import OptionError, SpeechEngineError, TextError, UsdFaceError
-from usdface.speech import engines, get_engine, synthesize
+from usdface.speech import engines, get_engine, synthesis, synthesize
 from usdface.speech.espeak import EspeakEngine
 from usdface.speech.flite import parse_psdur
+from usdface.speech.synthesis import Speech, SpeechEngine, register
 from usdface.speech.text import words
-from usdface.track import SILENCE
+from usdface.track import SILENCE, PhonemeSegment
 
 SENTENCE = "Hello world, the fire is here. I paid $5 for 2 books."
 
@@ -48,6 +50,30 @@ def test_registry_lists_engines_with_voices():
     assert {"slt", "awb", "rms", "kal"} <= set(get_engine("flite").voices())
     with pytest.raises(SpeechEngineError):
         get_engine("sapi")
+
+
+class _ToneEngine(SpeechEngine):
+    """One second of a 220 Hz tone at 8 kHz, said as "AA" from 0.25 s to 0.75 s."""
+
+    name = "tone"
+    default_voice = "sine"
+
+    def voices(self) -> tuple[str, ...]:
+        return ("sine",)
+
+    def speak(self, text: str, voice: str, *, rate: float | None, pitch: float | None, volume: float | None) -> Speech:
+        pcm = (8000 * np.sin(2 * np.pi * 220 * np.arange(8000) / 8000)).astype(np.int16)
+        return Speech(pcm, 8000, [PhonemeSegment("AA", 0.25, 0.75, text, 0, 1)], f"tone voice {voice}", text)
+
+
+def test_a_registered_engine_is_looked_up_and_its_speech_written_and_covered(monkeypatch, tmp_path):
+    monkeypatch.setattr(synthesis, "_registry", dict(engines()))
+    register(_ToneEngine())
+    assert {"espeak-ng", "flite", "tone"} <= set(engines())
+    track = synthesize("ah", tmp_path / "tone.wav", engine="tone")
+    _assert_exact_cover(track)
+    assert [(s.phoneme, s.start, s.end) for s in track] == [("SIL", 0.0, 0.25), ("AA", 0.25, 0.75), ("SIL", 0.75, 1.0)]
+    assert (track.source, track.engine, track.transcript, track.audio) == ("tts", "tone voice sine", "ah", tmp_path / "tone.wav")
 
 
 @pytest.mark.parametrize("fixture", ["espeak_track", "flite_track"])

@@ -45,3 +45,28 @@ def test_out_of_range_variants_are_refused_with_the_variant_list(value):
 
     with pytest.raises(OptionError, match="the built-in variant must be one of 0, 1, 2"):
         parse_face(value)
+
+
+ALIGNER = ("pocketsphinx", "usdface.speech.align", "usdface.speech.sphinx", "usdface.speech.recognize", "usdface.speech.acoustic_model")
+
+
+def _imported_during(script: str) -> set[str]:
+    result = subprocess.run([sys.executable, "-X", "importtime", "-c", script], capture_output=True, text=True, check=True)
+    return {line.rpartition("|")[2].strip() for line in result.stderr.splitlines() if line.startswith("import time:")}
+
+
+@pytest.mark.parametrize("script", ["import usdface.usd.bake, usdface.usd.edits", "import usdface.speech.audio"])
+def test_baking_editing_and_reading_audio_load_no_aligner(script):
+    assert _imported_during(script).isdisjoint(ALIGNER)
+
+
+def test_the_speech_functions_keep_their_names_when_their_modules_load():
+    script = (
+        "import usdface.speech.align, usdface.speech.engines, usdface.speech.recognize\n"
+        "from usdface import speech\n"
+        "from usdface.speech import align, engines, recognize\n"
+        "print(' '.join(f.__module__ + '.' + f.__name__ for f in (align, engines, recognize, speech.align)))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert result.stdout.split() == ["usdface.speech.align.align", "usdface.speech.engines.engines",
+                                     "usdface.speech.recognize.recognize", "usdface.speech.align.align"]

@@ -7,17 +7,22 @@
 - :func:`phonemes_for_audio` picks one of the two.
 
 Every track runs from 0 to the audio's duration with ``SIL`` in the gaps.
+The names load on first use, so importing one module of the package (such
+as :mod:`usdface.speech.audio`) loads neither an engine nor the aligner.
 """
 
 from __future__ import annotations
 
-import os
+import sys
+from importlib import import_module
+from types import ModuleType
+from typing import TYPE_CHECKING
 
-from ..track import PhonemeTrack
-from .align import align, align_audio
-from .audio import Audio, load_audio
-from .engines import Mark, SpeechEngine, Synthesis, engines, get_engine
-from .recognize import recognize, recognize_audio
+if TYPE_CHECKING:
+    from .align import align, phonemes_for_audio
+    from .engines import engines, get_engine, synthesize
+    from .recognize import recognize
+    from .synthesis import Mark, SpeechEngine, Synthesis
 
 __all__ = [
     "Mark",
@@ -31,31 +36,33 @@ __all__ = [
     "synthesize",
 ]
 
-
-def synthesize(
-    text: str,
-    out_wav: str | os.PathLike[str] | None = None,
-    engine: str = "espeak-ng",
-    voice: str | None = None,
-    rate: float | None = None,
-    pitch: float | None = None,
-    volume: float | None = None,
-) -> PhonemeTrack:
-    """Speak ``text`` into ``out_wav`` (a temporary WAV when None) and return its timed phonemes.
-
-    ``rate`` is in words per minute (80–450, 175 normal), ``pitch`` 0–100
-    (50 normal), ``volume`` 0–200 (100 normal); None keeps the engine's
-    default. The durations sum exactly to the audio's length.
-    """
-    return get_engine(engine).synthesize(text, out_wav, voice=voice, rate=rate, pitch=pitch, volume=volume).track
+_LAZY = {
+    "Mark": "synthesis",
+    "SpeechEngine": "synthesis",
+    "Synthesis": "synthesis",
+    "align": "align",
+    "phonemes_for_audio": "align",
+    "engines": "engines",
+    "get_engine": "engines",
+    "synthesize": "engines",
+    "recognize": "recognize",
+}
 
 
-def phonemes_for_audio(audio: str | os.PathLike[str] | Audio, transcript: str | None = None) -> PhonemeTrack:
-    """Align ``audio`` with ``transcript`` when one is given, else recognise its phones.
+def __getattr__(name: str) -> object:
+    """Import the module of a public name on first use."""
+    if name in _LAZY:
+        return getattr(import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
-    ``audio`` is a file, or one already read with :func:`~usdface.speech.audio.load_audio`.
-    """
-    loaded = audio if isinstance(audio, Audio) else load_audio(audio)
-    if transcript is None:
-        return recognize_audio(loaded)
-    return align_audio(loaded, transcript)
+
+class _Package(ModuleType):
+    """Keeps ``align``, ``engines`` and ``recognize`` the functions when their modules of the same name load."""
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if isinstance(value, ModuleType) and _LAZY.get(name) == name:
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

@@ -48,7 +48,7 @@ from .audio import Audio, load_audio
 from .calibration import calibration, corrected_times
 from .chunking import HOP_S, Chunk, has_speech, silent_frames, speech_chunks
 from .features import cepstra, model_features
-from .recognize import engine_name, finish, recognition_segments, silent_track
+from .recognize import engine_name, finish, recognition_segments, recognize_audio, silent_track
 from .refine import refine_segments
 
 log = logging.getLogger(__name__)
@@ -135,6 +135,17 @@ def align_audio(audio: Audio, transcript: str, workers: int | None = None) -> Ph
     return _track(audio, pieces, words, spoken, (os.cpu_count() or 1) if workers is None else workers)
 
 
+def phonemes_for_audio(audio: str | os.PathLike[str] | Audio, transcript: str | None = None) -> PhonemeTrack:
+    """Align ``audio`` with ``transcript`` when one is given, else recognise its phones.
+
+    ``audio`` is a file, or one already read with :func:`~usdface.speech.audio.load_audio`.
+    """
+    loaded = audio if isinstance(audio, Audio) else load_audio(audio)
+    if transcript is None:
+        return recognize_audio(loaded)
+    return align_audio(loaded, transcript)
+
+
 def transcript_match_sums(audio: Audio, transcript: str) -> tuple[float, float, int] | None:
     """(alignment score, recognition score, frames) over the match test's sample of ``audio``; None when nothing aligns.
 
@@ -175,7 +186,7 @@ def _track(audio: Audio, pieces: Sequence[_Piece], words: Sequence[str], spoken:
         end = piece.chunk.end / audio.sample_rate
         warnings.append(f"the transcript did not match the audio from {piece.chunk.offset:.2f} s to {end:.2f} s; "
                         "phones there were recognised without it")
-    refined = refine_segments(audio.samples, audio.sample_rate, finish(segments, audio))
+    refined = tuple(refine_segments(audio.samples, audio.sample_rate, finish(segments, audio)))
     return PhonemeTrack(refined, audio.duration, "alignment", engine_name("alignment"),
                         spoken, audio.path, tuple(warnings))
 

@@ -1,8 +1,8 @@
-"""The text-to-speech engine interface and its registry.
+"""Text-to-speech engines by name, and speaking with one.
 
-An engine turns text into a WAV file plus the :class:`~usdface.track.PhonemeTrack`
-of what it said, timed from the engine itself. Engines register by name;
-:func:`engines` lists them and :func:`get_engine` picks one.
+Engines register themselves (:func:`~usdface.speech.synthesis.register`);
+the first lookup loads the built-in ones (:data:`BUILTIN_MODULES`), so
+importing this module loads no engine.
 
 >>> sorted(engines())
 ['espeak-ng', 'flite']
@@ -13,80 +13,22 @@ of what it said, timed from the engine itself. Engines register by name;
 from __future__ import annotations
 
 import os
-import tempfile
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from pathlib import Path
-from types import MappingProxyType
-from typing import Protocol, runtime_checkable
-
-import numpy as np
-import soundfile
+from collections.abc import Mapping
+from importlib import import_module
 
 from ..errors import SpeechEngineError
-from ..fileio import atomic_path
-from ..track import PhonemeSegment, PhonemeTrack, fill_silence
+from ..track import PhonemeTrack
+from .synthesis import SpeechEngine, registered
 
-
-@dataclass(frozen=True)
-class Mark:
-    """An SSML ``<mark name="..."/>`` reached at ``time`` seconds into the audio."""
-
-    name: str
-    time: float
-
-
-@dataclass(frozen=True)
-class Synthesis:
-    """What an engine produced: the timed phonemes (``track.audio`` is the WAV) and marks."""
-
-    track: PhonemeTrack
-    sample_rate: int
-    marks: tuple[Mark, ...] = ()
-
-
-@runtime_checkable
-class SpeechEngine(Protocol):
-    """What every text-to-speech engine offers."""
-
-    name: str
-
-    def synthesize(
-        self,
-        text: str,
-        out_wav: str | os.PathLike[str] | None = None,
-        *,
-        voice: str | None = None,
-        rate: float | None = None,
-        pitch: float | None = None,
-        volume: float | None = None,
-    ) -> Synthesis:
-        """Speak ``text`` into ``out_wav`` (a temporary file when None)."""
-        ...
-
-    def voices(self) -> tuple[str, ...]:
-        """The voice names :meth:`synthesize` accepts."""
-        ...
-
-
-_REGISTRY: dict[str, SpeechEngine] = {}
-
-
-def register(engine: SpeechEngine) -> SpeechEngine:
-    """Add (or replace) an engine under its ``name``."""
-    _REGISTRY[engine.name] = engine
-    return engine
+#: The modules of this package that register the built-in engines when they load.
+BUILTIN_MODULES = ("espeak", "flite")
 
 
 def engines() -> Mapping[str, SpeechEngine]:
-    """The registered engines by name (the built-in ones register on first use)."""
-    if not _REGISTRY:
-        from .espeak import EspeakEngine
-        from .flite import FliteEngine
-
-        register(EspeakEngine())
-        register(FliteEngine())
-    return MappingProxyType(_REGISTRY)
+    """The registered engines by name (the built-in ones load on first use)."""
+    for module in BUILTIN_MODULES:
+        import_module(f".{module}", __package__)
+    return registered()
 
 
 def get_engine(name: str) -> SpeechEngine:
@@ -97,31 +39,19 @@ def get_engine(name: str) -> SpeechEngine:
     return known[name]
 
 
-def output_path(out_wav: str | os.PathLike[str] | None, prefix: str) -> Path:
-    """``out_wav`` as a path, or a new temporary ``.wav`` file the caller owns."""
-    if out_wav is not None:
-        return Path(out_wav)
-    fd, name = tempfile.mkstemp(prefix=f"usdface-{prefix}-", suffix=".wav")
-    os.close(fd)
-    return Path(name)
+def synthesize(
+    text: str,
+    out_wav: str | os.PathLike[str] | None = None,
+    engine: str = "espeak-ng",
+    voice: str | None = None,
+    rate: float | None = None,
+    pitch: float | None = None,
+    volume: float | None = None,
+) -> PhonemeTrack:
+    """Speak ``text`` into ``out_wav`` (a temporary WAV when None) and return its timed phonemes.
 
-
-def write_wav(path: Path, pcm: np.ndarray, sample_rate: int) -> Path:
-    """Write 16-bit mono PCM samples to ``path`` atomically."""
-    with atomic_path(path) as tmp:
-        soundfile.write(tmp, np.asarray(pcm, dtype=np.int16), sample_rate, subtype="PCM_16", format="WAV")
-    return path
-
-
-def cover(segments: Sequence[PhonemeSegment], duration: float) -> tuple[PhonemeSegment, ...]:
-    """Segments with ``SIL`` in every gap so they run exactly from 0 to ``duration``.
-
-    Adjacent silences merge and empty segments go.
+    ``rate`` is in words per minute (80–450, 175 normal), ``pitch`` 0–100
+    (50 normal), ``volume`` 0–200 (100 normal); None keeps the engine's
+    default. The durations sum exactly to the audio's length.
     """
-    merged: list[PhonemeSegment] = []
-    for segment in fill_silence([s for s in segments if s.end > s.start], duration, min_gap=0.0):
-        if merged and segment.is_silence and merged[-1].is_silence:
-            merged[-1] = PhonemeSegment(merged[-1].phoneme, merged[-1].start, segment.end)
-        else:
-            merged.append(segment)
-    return tuple(merged)
+    return get_engine(engine).synthesize(text, out_wav, voice=voice, rate=rate, pitch=pitch, volume=volume).track

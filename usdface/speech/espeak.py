@@ -34,11 +34,11 @@ import numpy as np
 
 from .. import phonemes
 from ..errors import ConfigurationError, OptionError, SpeechEngineError, TextError
-from ..track import NO_STRESS, SILENCE, PhonemeSegment, PhonemeTrack
+from ..track import NO_STRESS, SILENCE, PhonemeSegment
 from . import espeak_native
 from . import text as text_module
-from .engines import Mark, Synthesis, cover, output_path, write_wav
 from .matching import matched_pairs
+from .synthesis import Mark, Speech, SpeechEngine, register
 
 log = logging.getLogger(__name__)
 
@@ -200,10 +200,14 @@ def _split_stress(token: str) -> tuple[str, int | None]:
     return token, stress
 
 
-class EspeakEngine:
-    """The espeak-ng text-to-speech engine (voices: English espeak-ng languages, ``+variant`` allowed)."""
+class EspeakEngine(SpeechEngine):
+    """The espeak-ng text-to-speech engine (voices: English espeak-ng languages, ``+variant`` allowed).
+
+    ``rate`` is in words per minute (80–450), ``pitch`` 0–100, ``volume`` 0–200.
+    """
 
     name = "espeak-ng"
+    default_voice = DEFAULT_VOICE
 
     @cached_property
     def version(self) -> str:
@@ -215,37 +219,17 @@ class EspeakEngine:
             languages = library().languages()
         return tuple(sorted(code for code in languages if code.split("-")[0] == "en"))
 
-    def synthesize(
-        self,
-        text: str,
-        out_wav: str | os.PathLike[str] | None = None,
-        *,
-        voice: str | None = None,
-        rate: float | None = None,
-        pitch: float | None = None,
-        volume: float | None = None,
-    ) -> Synthesis:
-        """Speak ``text``; rate in words per minute (80–450), pitch 0–100, volume 0–200."""
-        voice = voice or DEFAULT_VOICE
+    def speak(self, text: str, voice: str, *, rate: float | None, pitch: float | None, volume: float | None) -> Speech:
         plain = text_module.normalise(text)
         spoken = text_module.normalise_keeping_marks(text)
         has_marks = bool(text_module.MARK_PATTERN.search(spoken))
-        raw = raw_synthesis(spoken if has_marks else plain, voice, has_marks, rate=rate, pitch=pitch, volume=volume)
+        said = spoken if has_marks else plain
+        raw = raw_synthesis(said, voice, has_marks, rate=rate, pitch=pitch, volume=volume)
         if raw.pcm.size == 0:
             raise TextError(f"espeak-ng produced no audio for {text!r}")
-        stress_words = text_to_phonemes(plain, voice)
-        path = write_wav(output_path(out_wav, "espeak"), raw.pcm, raw.sample_rate)
-        duration = raw.pcm.size / raw.sample_rate
-        track = PhonemeTrack(
-            cover(track_segments(raw, spoken if has_marks else plain, stress_words, voice), duration),
-            duration,
-            "tts",
-            engine=f"espeak-ng {raw.version} voice {voice}",
-            transcript=plain,
-            audio=path,
-        )
+        segments = track_segments(raw, said, text_to_phonemes(plain, voice), voice)
         marks = tuple(Mark(e.value, e.sample / raw.sample_rate) for e in raw.events if e.kind == "mark")
-        return Synthesis(track, raw.sample_rate, marks)
+        return Speech(raw.pcm, raw.sample_rate, segments, f"espeak-ng {raw.version} voice {voice}", plain, marks)
 
 
 def track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple[str, int | None]]],
@@ -334,9 +318,10 @@ def _owners(mnemonics: list[str], words: list[tuple[int, str]], voice: str) -> l
     for event, position in matched_pairs(mnemonics, reference):
         if first[owner[position]] is None:
             first[owner[position]] = event
-    count, total, starts, offset = len(mnemonics), max(len(reference), 1), [], 0
-    for k, pronunciation in enumerate(pronunciations):
-        starts.append(first[k] if first[k] is not None else round(offset / total * count))
+    count, total, offset = len(mnemonics), max(len(reference), 1), 0
+    starts: list[int] = []
+    for found, pronunciation in zip(first, pronunciations):
+        starts.append(round(offset / total * count) if found is None else found)
         offset += len(pronunciation)
     starts[0] = 0
     for k in range(1, len(starts)):
@@ -356,3 +341,6 @@ def _stresses(event_mnemonics: list[str], stress_words: list[list[tuple[str, int
         stress = reference[reference_index][1]
         stresses[event_index] = 0 if stress is None else stress
     return stresses
+
+
+register(EspeakEngine())

@@ -25,10 +25,10 @@ import soundfile
 
 from .. import phonemes
 from ..errors import ConfigurationError, OptionError, SpeechEngineError, TextError
-from ..track import SILENCE, PhonemeSegment, PhonemeTrack
+from ..track import SILENCE, PhonemeSegment
 from . import g2p
 from . import text as text_module
-from .engines import Synthesis, cover, output_path, write_wav
+from .synthesis import Speech, SpeechEngine, register
 
 log = logging.getLogger(__name__)
 
@@ -66,10 +66,14 @@ def parse_psdur(output: str) -> list[tuple[str, float]]:
     return pairs
 
 
-class FliteEngine:
-    """The flite text-to-speech engine (voices slt, awb, rms, kal, kal16)."""
+class FliteEngine(SpeechEngine):
+    """The flite text-to-speech engine (voices slt, awb, rms, kal, kal16).
+
+    ``rate`` is in words per minute (175 normal), ``pitch`` 0–100 (50 normal), ``volume`` 0–200.
+    """
 
     name = "flite"
+    default_voice = DEFAULT_VOICE
 
     @cached_property
     def version(self) -> str:
@@ -88,18 +92,7 @@ class FliteEngine:
     def voices(self) -> tuple[str, ...]:
         return self._voices
 
-    def synthesize(
-        self,
-        text: str,
-        out_wav: str | os.PathLike[str] | None = None,
-        *,
-        voice: str | None = None,
-        rate: float | None = None,
-        pitch: float | None = None,
-        volume: float | None = None,
-    ) -> Synthesis:
-        """Speak ``text``; rate in words per minute (175 normal), pitch 0–100 (50 normal), volume 0–200."""
-        voice = voice or DEFAULT_VOICE
+    def speak(self, text: str, voice: str, *, rate: float | None, pitch: float | None, volume: float | None) -> Speech:
         if voice not in self.voices():
             raise OptionError(f"flite has no voice {voice!r}; known: {', '.join(self.voices())}")
         if volume is not None and not 0 <= volume <= 200:
@@ -122,17 +115,8 @@ class FliteEngine:
             pcm = np.clip(np.round(pcm.astype(np.float64) * volume / 100.0), -32768, 32767).astype(np.int16)
         if pcm.size == 0 or not any(p != "pau" for p, _ in phones):
             raise TextError(f"flite produced no speech for {text!r}")
-        path = write_wav(output_path(out_wav, "flite"), pcm, sample_rate)
-        duration = pcm.size / sample_rate
-        track = PhonemeTrack(
-            cover(track_segments(phones, plain, sample_rate, pcm.size), duration),
-            duration,
-            "tts",
-            engine=f"flite {self.version} voice {voice}",
-            transcript=plain,
-            audio=path,
-        )
-        return Synthesis(track, sample_rate)
+        segments = track_segments(phones, plain, sample_rate, pcm.size)
+        return Speech(pcm, sample_rate, segments, f"flite {self.version} voice {voice}", plain)
 
     @staticmethod
     def _run(command: list[str], text: str) -> tuple[np.ndarray, int, list[tuple[str, float]]]:
@@ -194,3 +178,6 @@ def track_segments(phones: list[tuple[str, float]], plain: str, sample_rate: int
                 segments.append(PhonemeSegment(name, start / sample_rate, end / sample_rate, word, word_index, stress))
         start = end
     return segments
+
+
+register(FliteEngine())
