@@ -1,11 +1,10 @@
 """Adapting a head that no usdface code produced: MediaPipe's canonical face model.
 
-The head is ``canonical-face-model.obj`` (MediaPipe's canonical face mesh,
-Apache-2.0: 468 points, 898 triangles, centimetres, Y up, facing +Z) as it
-ships inside the npm package ``mind-ar`` 1.2.5 (MIT; a 3.8 MB tarball,
-``src/face-target/face-geometry/``). The test fetches that tarball with
-``npm pack`` into the git-ignored ``.cache/outside-heads/`` once, keeps the
-OBJ and the package's licence, and skips without npm or a registry.
+The head is ``tests/fixtures/mediapipe/canonical_face_model.obj``
+(MediaPipe's canonical face mesh, Apache-2.0: 468 points, 898 triangles,
+centimetres, Y up, facing +Z), vendored unmodified from the MediaPipe
+repository with its licence and a NOTICE of its origin beside it, so the
+test needs no network.
 
 The canonical mesh is a face mask: one open border (the face oval), no back
 of the head, no inner mouth, and its mouth and eyes are filled (triangles
@@ -19,10 +18,7 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
-import tarfile
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -40,15 +36,10 @@ from usdface.testing import assert_stage_valid
 from usdface.usd.layers import open_stage
 from usdface.visemes.recipes import recipes_for_channels
 
-from .conftest import REPO, usdface_command
+from .conftest import usdface_command
 
-PACKAGE = "mind-ar@1.2.5"
-#: Files kept from the package tarball: its licence, then the head.
-MEMBERS = {
-    "package/LICENSE": "mind-ar-LICENSE",
-    "package/src/face-target/face-geometry/canonical-face-model.obj": "canonical-face-model.obj",
-}
-CACHE = REPO / ".cache" / "outside-heads"
+#: MediaPipe's canonical face model (Apache-2.0; origin and licence in the same folder).
+CANONICAL_HEAD = Path(__file__).parent / "fixtures" / "mediapipe" / "canonical_face_model.obj"
 
 #: The PhotoFit landmarks as vertex ids of MediaPipe's canonical face mesh (its 468-point face-mesh numbering;
 #: left and right are the subject's, who looks along +Z, so the right eye lies at -X).
@@ -79,28 +70,8 @@ def _usdface(*args: str) -> str:
 
 @pytest.fixture(scope="session")
 def canonical_head() -> Path:
-    """MediaPipe's canonical face model OBJ from the npm package mind-ar (cached under .cache/); skips without npm."""
-    head = CACHE / MEMBERS["package/src/face-target/face-geometry/canonical-face-model.obj"]
-    if head.is_file():
-        return head
-    npm = shutil.which("npm")
-    if not npm:
-        pytest.skip(f"npm is needed to fetch the outside head (MediaPipe's canonical face model in the npm package {PACKAGE})")
-    CACHE.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=CACHE) as folder:
-        try:
-            done = subprocess.run([npm, "pack", "--silent", "--pack-destination", folder, PACKAGE], capture_output=True, text=True, timeout=300, check=False)
-        except subprocess.TimeoutExpired:
-            pytest.skip(f"npm could not fetch {PACKAGE} within 5 minutes")
-        tarballs = sorted(Path(folder).glob("*.tgz"))
-        if done.returncode != 0 or not tarballs:
-            pytest.skip(f"npm could not fetch {PACKAGE}: {done.stderr.strip().splitlines()[-1:]}")
-        with tarfile.open(tarballs[0]) as archive:
-            for member, name in MEMBERS.items():  # the head last, through a rename: a cached head is a whole one
-                data = archive.extractfile(member).read()
-                (Path(folder) / name).write_bytes(data)
-                os.replace(Path(folder) / name, CACHE / name)
-    return head
+    """MediaPipe's canonical face model OBJ, vendored in tests/fixtures/mediapipe/."""
+    return CANONICAL_HEAD
 
 
 def _cut(head: Path, path: Path, *contours: tuple[int, ...], removed: int) -> Path:
