@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import ctypes
-import os
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
@@ -222,33 +220,9 @@ def test_every_call_starts_a_fresh_front_end(goforward):
     np.testing.assert_array_equal(cepstra(goforward), first)
 
 
-def _resident_bytes() -> int:
-    return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
-
-
-@pytest.mark.skipif(not Path("/proc/self/statm").is_file(), reason="needs Linux /proc")
-def test_nothing_leaks():
-    samples = (np.random.default_rng(2).standard_normal(4_800) * 3_000).astype(np.int16)
-    for _ in range(100):
-        cepstra(samples)
-    before = _resident_bytes()
-    for _ in range(2_000):
-        cepstra(samples)
-    # A front end and its configuration are about 50 kB: leaking them would add about 100 MB.
-    assert _resident_bytes() - before < 8_000_000
-
-
-def test_a_minute_of_audio_is_fast():
+def test_a_minute_of_audio_gives_a_frame_every_10_ms():
+    # Its speed, and the memory 2,000 calls leave behind, are measured by benchmarks/bench_speech_speed.py.
     samples = (np.random.default_rng(3).standard_normal(60 * 16_000) * 3_000).astype(np.int16)
-    cepstra(samples[:16_000])
-    front, feats = [], []
-    for _ in range(3):
-        start = time.perf_counter()
-        cep = cepstra(samples)
-        front.append(time.perf_counter() - start)
-        start = time.perf_counter()
-        model_features(cep)
-        feats.append(time.perf_counter() - start)
+    cep = cepstra(samples)
     assert cep.shape == (5_999, 13)
-    # About 27 ms and 1 ms on one core of the development machine; loose bounds for a busy one.
-    assert min(front) < 0.2 and min(feats) < 0.05
+    assert model_features(cep).shape == (5_999, 39)
