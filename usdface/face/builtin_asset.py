@@ -28,7 +28,7 @@ _SOURCES = (
     "face/builtin.py", "face/builtin_asset.py", "face/builtin_geometry.py", "face/builtin_targets.py",
     "face/model.py", "visemes/names.py", "face/transfer.py", "face/authoring.py",
 )
-_DATA_FILES = ("builtin_head.toml", "builtin_targets.toml", "builtin_variants.toml")
+_DATA_FILES = ("builtin_head.toml", "builtin_sculpt.toml", "builtin_targets.toml", "builtin_variants.toml")
 SUFFIX = ".usdc"
 
 

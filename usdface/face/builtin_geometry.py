@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 
@@ -110,6 +111,12 @@ def head_spec() -> HeadSpec:
     )
 
 
+@functools.cache
+def sculpt() -> dict:
+    """The sculpt shipped with usdface (``data/builtin_sculpt.toml``): detail fields, part outlines, inner parts, looks."""
+    return tomllib.loads((resources.files(DATA) / "data" / "builtin_sculpt.toml").read_text(encoding="utf-8"))
+
+
 # -- signed distances ---------------------------------------------------------------------------
 
 
@@ -137,17 +144,19 @@ def _smooth_min(a: np.ndarray, b: np.ndarray, k: float) -> np.ndarray:
 BOTTOM_ROUNDING = 1.5
 
 
+def _primitive_distance(prim: Primitive, points: np.ndarray) -> np.ndarray:
+    """Signed distance of ``points`` to one primitive."""
+    if prim.shape == "ellipsoid":
+        return _ellipsoid(points, prim.centre, prim.radii)
+    return _capsule(points, prim.centre, prim.b, prim.radius)
+
+
 def head_distance(spec: HeadSpec, points: np.ndarray) -> np.ndarray:
     """Signed distance (negative inside) of ``points`` (..., 3) to the head shape."""
-    distance = None
-    for prim in spec.primitives:
-        if prim.shape == "ellipsoid":
-            value = _ellipsoid(points, prim.centre, prim.radii)
-        else:
-            value = _capsule(points, prim.centre, prim.b, prim.radius)
-        if distance is None:
-            distance = value
-        elif prim.subtract:
+    distance = _primitive_distance(spec.primitives[0], points)
+    for prim in spec.primitives[1:]:
+        value = _primitive_distance(prim, points)
+        if prim.subtract:
             distance = -_smooth_min(-distance, value, prim.blend)
         else:
             distance = _smooth_min(distance, value, prim.blend)
@@ -199,6 +208,11 @@ def smoothstep(edge0: float, edge1: float, x: np.ndarray) -> np.ndarray:
     return t * t * (3.0 - 2.0 * t)
 
 
+def _ramp(edges: Sequence[float], x: np.ndarray) -> np.ndarray:
+    """:func:`smoothstep` between a sculpt pair ``[edge0, edge1]``."""
+    return smoothstep(edges[0], edges[1], x)
+
+
 def mouth_profile(u: np.ndarray, power: float = 0.6) -> np.ndarray:
     """1 at the mouth centre, falling to 0 at the corners (|u| = 1) and beyond."""
     return np.clip(1.0 - np.asarray(u) ** 2, 0.0, None) ** power
@@ -215,10 +229,17 @@ def eye_coordinates(spec: HeadSpec, points: np.ndarray) -> tuple[np.ndarray, np.
     dx = np.abs(points[:, 0]) - abs(spec.eye_centre[0])
     dy = points[:, 1] - centres[:, 1] - spec.eye_tilt * dx
     u = dx / spec.eye_half_width
-    upper = spec.eye_upper * np.clip(1.0 - u * u, 0.0, None) ** 0.7 - 0.06 * u
-    lower = -spec.eye_lower * np.clip(1.0 - u * u, 0.0, None) ** 0.9 - 0.04 * u
-    s = np.minimum(np.minimum(upper - dy, dy - lower), (1.0 - np.abs(u)) * spec.eye_half_width * 0.5)
+    shape = sculpt()["eye_opening"]
+    upper = _upper_lid_margin(spec, u)
+    lower = -spec.eye_lower * np.clip(1.0 - u * u, 0.0, None) ** shape["lower_power"] - shape["lower_slant"] * u
+    s = np.minimum(np.minimum(upper - dy, dy - lower), (1.0 - np.abs(u)) * spec.eye_half_width * shape["corner_share"])
     return eye, dx, dy, s
+
+
+def _upper_lid_margin(spec: HeadSpec, u: np.ndarray) -> np.ndarray:
+    """The upper lid margin's height above the eye centre (before the eye's tilt) at ``u`` across the eye."""
+    shape = sculpt()["eye_opening"]
+    return spec.eye_upper * np.clip(1.0 - u * u, 0.0, None) ** shape["upper_power"] - shape["upper_slant"] * u
 
 
 def _ray_sphere_far(origin: np.ndarray, directions: np.ndarray, centre: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -262,23 +283,26 @@ def _skin_grid(spec: HeadSpec) -> SkinGrid:
     columns, rows = spec.columns, spec.rows
     eye_theta = np.arctan2(spec.eye_centre[0], spec.eye_centre[2] - spec.centre[2])
 
-    def theta_density(theta):
-        face = 1.0 + 4.2 * np.exp(-0.5 * (theta / 0.62) ** 4)
-        eyes = 0.9 * (np.exp(-0.5 * ((theta - eye_theta) / 0.12) ** 2) + np.exp(-0.5 * ((theta + eye_theta) / 0.12) ** 2))
-        return face + eyes + 1.2 * np.exp(-0.5 * (theta / 0.2) ** 2)
+    density = sculpt()["density"]
+    c, r = density["columns"], density["rows"]
+
+    def theta_density(theta: np.ndarray) -> np.ndarray:
+        face = c["base"] + c["face"] * np.exp(-0.5 * (theta / c["face_width"]) ** 4)
+        eyes = c["eyes"] * (np.exp(-0.5 * ((theta - eye_theta) / c["eye_width"]) ** 2) + np.exp(-0.5 * ((theta + eye_theta) / c["eye_width"]) ** 2))
+        return face + eyes + c["front"] * np.exp(-0.5 * (theta / c["front_width"]) ** 2)
 
     theta = _warped_angles(columns, -np.pi, np.pi, theta_density, endpoint=False)
     theta -= theta[columns // 2]  # column columns/2 looks straight ahead (x = 0)
-    mouth_phi = np.arctan2(spec.mouth_y - spec.centre[1], 11.0 - spec.centre[2])
-    eye_phi = np.arctan2(spec.eye_centre[1] - spec.centre[1], spec.eye_centre[2] + 1.3 - spec.centre[2])
+    mouth_phi = np.arctan2(spec.mouth_y - spec.centre[1], r["mouth_front_z"] - spec.centre[2])
+    eye_phi = np.arctan2(spec.eye_centre[1] - spec.centre[1], spec.eye_centre[2] + r["eye_front"] - spec.centre[2])
 
-    def phi_density(phi):
-        face = 0.55 + 3.0 * smoothstep(-1.05, -0.8, phi) * smoothstep(0.75, 0.5, phi)
-        lips = 2.8 * np.exp(-0.5 * ((phi - mouth_phi) / 0.05) ** 2) + 2.0 * np.exp(-0.5 * ((phi - mouth_phi) / 0.012) ** 2)
-        eyes = 1.6 * np.exp(-0.5 * ((phi - eye_phi) / 0.075) ** 2)
+    def phi_density(phi: np.ndarray) -> np.ndarray:
+        face = r["base"] + r["face"] * _ramp(r["chin_edge"], phi) * _ramp(r["brow_edge"], phi)
+        lips = r["lips"] * np.exp(-0.5 * ((phi - mouth_phi) / r["lips_width"]) ** 2) + r["lip_line"] * np.exp(-0.5 * ((phi - mouth_phi) / r["lip_line_width"]) ** 2)
+        eyes = r["eyes"] * np.exp(-0.5 * ((phi - eye_phi) / r["eye_width"]) ** 2)
         return face + lips + eyes
 
-    limit = np.pi / 2 - 0.02
+    limit = np.pi / 2 - r["pole_margin"]
     whole = np.concatenate([[0.0], np.cumsum(phi_density(np.linspace(-limit, limit, 4001)))])
     share = np.interp(mouth_phi, np.linspace(-limit, limit, 4002), whole) / whole[-1]
     below = int(round(share * (rows - 1)))
@@ -307,7 +331,7 @@ def _skin_grid(spec: HeadSpec) -> SkinGrid:
     points = np.concatenate([points, points[grid_index[slit_row, slit_columns]]])
     lower_of = dict(zip(slit_columns.tolist(), duplicates.tolist()))
 
-    faces = []
+    bands = []
     next_column = (np.arange(columns) + 1) % columns
     for row in range(rows - 1):
         low_ids = grid_index[row].copy()
@@ -315,10 +339,10 @@ def _skin_grid(spec: HeadSpec) -> SkinGrid:
         if row + 1 == slit_row:
             for column, duplicate in lower_of.items():
                 high_ids[column] = duplicate
-        faces.append(np.stack([low_ids, low_ids[next_column], high_ids[next_column], high_ids], axis=1))
+        bands.append(np.stack([low_ids, low_ids[next_column], high_ids[next_column], high_ids], axis=1))
     bottom = np.stack([np.full(columns, bottom_pole), grid_index[0][next_column], grid_index[0], np.full(columns, -1)], axis=1)
     top = np.stack([np.full(columns, top_pole), grid_index[-1], grid_index[-1][next_column], np.full(columns, -1)], axis=1)
-    faces = np.concatenate([bottom, *faces, top])
+    faces = np.concatenate([bottom, *bands, top])
 
     uv_column = np.concatenate([np.tile((theta + np.pi) / (2 * np.pi), rows), [0.5, 0.5]])
     uv_row = np.concatenate([np.repeat((phi + np.pi / 2) / np.pi, columns), [0.0, 1.0]])
@@ -350,21 +374,23 @@ def _detail_eyes(spec: HeadSpec, points: np.ndarray, directions: np.ndarray, rad
     """Wrap the lids over the eyeballs and open the almond-shaped eye openings."""
     eye, dx, dy, s = eye_coordinates(spec, points)
     centres = spec.eye_centres()
+    shape = sculpt()["eye_lids"]
     lid = np.empty_like(radii)
     behind = np.empty_like(radii)
     reach = np.zeros_like(radii)
     covered = np.zeros(radii.shape, dtype=bool)
     for number in (0, 1):
         mine = eye == number
-        far_lid, hit_lid = _ray_sphere_far(spec.centre, directions[mine], centres[number], spec.eye_radius + 0.1)
+        far_lid, hit_lid = _ray_sphere_far(spec.centre, directions[mine], centres[number], spec.eye_radius + shape["lid_gap"])
         far_eye, _ = _ray_sphere_far(spec.centre, directions[mine], centres[number], spec.eye_radius)
         lid[mine] = np.where(hit_lid, far_lid, radii[mine])
         covered[mine] = hit_lid
-        behind[mine] = np.where(hit_lid, far_eye - 0.3, radii[mine])
-        lateral = np.hypot(points[mine, 0] - centres[number, 0], (points[mine, 1] - centres[number, 1]) * 1.15)
-        reach[mine] = hit_lid * smoothstep(spec.eye_radius * 1.02, spec.eye_radius * 0.7, lateral)
-    conform = reach * smoothstep(-1.0, -0.15, s)
-    opening = reach * smoothstep(-0.04, 0.09, s)
+        behind[mine] = np.where(hit_lid, far_eye - shape["behind"], radii[mine])
+        lateral = np.hypot(points[mine, 0] - centres[number, 0], (points[mine, 1] - centres[number, 1]) * shape["lateral_squash"])
+        start, full = shape["reach"]
+        reach[mine] = hit_lid * smoothstep(spec.eye_radius * start, spec.eye_radius * full, lateral)
+    conform = reach * _ramp(shape["conform"], s)
+    opening = reach * _ramp(shape["opening"], s)
     new = np.where(covered, np.maximum(radii, lid), radii)
     new = new + (lid - new) * conform
     new = new + (behind - new) * opening
@@ -458,7 +484,8 @@ class _Builder:
     fields: dict[str, list[np.ndarray]]
     count: int = 0
 
-    def add(self, name: str, kind: str, look: PartLook, points: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None = None, **fields: np.ndarray) -> np.ndarray:
+    def add(self, name: str, kind: str, look: PartLook, points: np.ndarray, faces: np.ndarray, uvs: np.ndarray | None = None,
+            **fields: np.ndarray | float) -> np.ndarray:
         """Append a part; returns the global indices of its vertices."""
         n = points.shape[0]
         indices = np.arange(self.count, self.count + n)
@@ -497,20 +524,11 @@ def _planar_uvs(points: np.ndarray) -> np.ndarray:
 # -- looks -----------------------------------------------------------------------------------------
 
 
-LOOKS = {
-    "Skin": PartLook((0.78, 0.52, 0.42), 0.45),
-    "Lips": PartLook((0.66, 0.30, 0.30), 0.35),
-    "Brows": PartLook((0.23, 0.15, 0.10), 0.7),
-    "MouthSocket": PartLook((0.10, 0.025, 0.025), 0.6),
-    "UpperTeeth": PartLook((0.86, 0.83, 0.76), 0.3),
-    "LowerTeeth": PartLook((0.86, 0.83, 0.76), 0.3),
-    "Gums": PartLook((0.72, 0.36, 0.38), 0.35),
-    "Tongue": PartLook((0.66, 0.26, 0.28), 0.4),
-    "EyeWhites": PartLook((0.88, 0.87, 0.84), 0.08, clearcoat=1.0),
-    "Irises": PartLook((0.30, 0.20, 0.12), 0.15, clearcoat=1.0),
-    "Pupils": PartLook((0.01, 0.01, 0.01), 0.1, clearcoat=1.0),
-    "Lashes": PartLook((0.03, 0.02, 0.015), 0.6),
-}
+def _look(name: str) -> PartLook:
+    """The review look of part ``name`` (``[looks]`` of the sculpt)."""
+    entry = sculpt()["looks"][name]
+    red, green, blue = entry["diffuse"]
+    return PartLook((red, green, blue), entry["roughness"], clearcoat=entry.get("clearcoat", 0.0))
 
 
 # -- assembly ---------------------------------------------------------------------------------------
@@ -537,17 +555,18 @@ def head_geometry() -> HeadGeometry:
     skin_fields = _skin_fields(spec, grid, skin_points)
     sources, local_faces = _split_faces(grid.faces, labels, skin_points.shape[0])
     names = {0: "Skin", 1: "Lips", 2: "Brows"}
-    new_index = {}
+    new_index: dict[str, dict[int, int]] = {}
     for label, source, faces in zip(np.unique(labels), sources, local_faces):
         name = names[int(label)]
         indices = builder.add(
-            name, "skin", LOOKS[name], skin_points[source], faces, grid.uvs[source],
+            name, "skin", _look(name), skin_points[source], faces, grid.uvs[source],
             **{key: value[source] for key, value in skin_fields.items()},
         )
         new_index[name] = dict(zip(source.tolist(), indices.tolist()))
 
     def global_of(vertex: int) -> int:
-        return new_index["Lips"].get(vertex, new_index["Skin"].get(vertex))
+        lips = new_index["Lips"]
+        return lips[vertex] if vertex in lips else new_index["Skin"][vertex]
 
     rim_points = skin_points[np.concatenate([grid.rim_upper, grid.rim_lower[1:-1][::-1]])]
     rim_fields = {key: value[np.concatenate([grid.rim_upper, grid.rim_lower[1:-1][::-1]])] for key, value in skin_fields.items()}
@@ -598,40 +617,43 @@ def _mouth_coordinates(spec: HeadSpec, grid: SkinGrid, points: np.ndarray) -> tu
 
 def _detail_mouth(spec: HeadSpec, grid: SkinGrid) -> np.ndarray:
     """Lips, the lip contact groove, philtrum, chin fold, mouth corners and nostrils."""
+    m, n = sculpt()["mouth_detail"], sculpt()["nostrils"]
     points = grid.points.copy()
     u, dv = _mouth_coordinates(spec, grid, points)
     x = points[:, 0]
-    front = smoothstep(4.0, 8.0, points[:, 2])
-    near = front * smoothstep(3.5, 1.5, np.abs(dv)) * smoothstep(2.2, 1.0, np.abs(u))
-    width = mouth_profile(u * 0.97, 0.55)
-    upper = 0.30 * np.exp(-(((dv - 0.40) / 0.30) ** 2)) * width
-    lower = 0.40 * np.exp(-(((dv + 0.50) / 0.34) ** 2)) * width
-    groove = -0.40 * np.exp(-((dv / 0.13) ** 2)) * mouth_profile(u, 0.35)
-    corners = -0.16 * np.exp(-(((np.abs(u) - 1.0) * spec.mouth_half_width / 0.35) ** 2 + (dv / 0.35) ** 2))
-    philtrum = (-0.07 * np.exp(-((x / 0.3) ** 2)) + 0.03 * np.exp(-(((np.abs(x) - 0.42) / 0.15) ** 2))) * smoothstep(0.75, 1.0, dv) * smoothstep(2.4, 1.9, dv)
-    chin_fold = -0.16 * np.exp(-(((dv + 1.55) / 0.38) ** 2)) * np.exp(-((x / 1.7) ** 2))
+    front = _ramp(m["front"], points[:, 2])
+    near = front * _ramp(m["near_dv"], np.abs(dv)) * _ramp(m["near_u"], np.abs(u))
+    width = mouth_profile(u * m["width_scale"], m["width_power"])
+    upper = m["upper"] * np.exp(-(((dv - m["upper_dv"]) / m["upper_width"]) ** 2)) * width
+    lower = m["lower"] * np.exp(-(((dv + m["lower_dv"]) / m["lower_width"]) ** 2)) * width
+    groove = m["groove"] * np.exp(-((dv / m["groove_width"]) ** 2)) * mouth_profile(u, m["groove_power"])
+    corners = m["corners"] * np.exp(-(((np.abs(u) - 1.0) * spec.mouth_half_width / m["corner_width"]) ** 2 + (dv / m["corner_height"]) ** 2))
+    philtrum = ((m["philtrum"] * np.exp(-((x / m["philtrum_width"]) ** 2)) + m["pillars"] * np.exp(-(((np.abs(x) - m["pillar_x"]) / m["pillar_width"]) ** 2)))
+                * _ramp(m["philtrum_bottom"], dv) * _ramp(m["philtrum_top"], dv))
+    chin_fold = m["chin_fold"] * np.exp(-(((dv + m["chin_fold_dv"]) / m["chin_fold_height"]) ** 2)) * np.exp(-((x / m["chin_fold_width"]) ** 2))
     points[:, 2] += near * (upper + lower + groove + corners + philtrum + chin_fold)
     nostril = np.zeros(points.shape[0])
     for sign in (-1.0, 1.0):
-        nostril += np.exp(-(((x - sign * 0.55) / 0.22) ** 2 + ((points[:, 1] + 0.35) / 0.16) ** 2 + ((points[:, 2] - 11.9) / 0.5) ** 2))
+        nostril += np.exp(-(((x - sign * n["x"]) / n["x_width"]) ** 2 + ((points[:, 1] + n["y"]) / n["y_width"]) ** 2 + ((points[:, 2] - n["z"]) / n["z_width"]) ** 2))
     radial = points - spec.centre
     radial /= np.linalg.norm(radial, axis=1, keepdims=True)
-    points -= 0.28 * nostril[:, None] * radial
+    points -= n["depth"] * nostril[:, None] * radial
     return points
 
 
 def _skin_fields(spec: HeadSpec, grid: SkinGrid, points: np.ndarray) -> dict[str, np.ndarray]:
+    j = sculpt()["jaw"]
     u, dv = _mouth_coordinates(spec, grid, points)
     side = grid.side.astype(float)
     above = np.where(side != 0, side > 0, dv >= 0)
-    corner_share = 0.5 * smoothstep(0.45, 1.0, np.abs(u))
-    decay = 0.22 + 0.9 * np.clip(np.abs(u), 0, 1) ** 2 + 1.4 * np.clip(np.abs(u) - 1.0, 0, None)
+    corner_share = j["corner_share"] * _ramp(j["corner_edge"], np.abs(u))
+    decay = j["decay"] + j["decay_u"] * np.clip(np.abs(u), 0, 1) ** 2 + j["decay_beyond"] * np.clip(np.abs(u) - 1.0, 0, None)
     jaw = np.where(above, corner_share * np.exp(-np.maximum(dv, 0) / decay), 1.0 - corner_share * np.exp(np.minimum(dv, 0) / decay))
     hinge = spec.hinge
-    jaw *= smoothstep(hinge[2] + 0.5, hinge[2] + 4.5, points[:, 2])  # behind the hinge nothing turns
-    jaw *= smoothstep(-11.5, -8.6, points[:, 1])  # the neck below the chin stays
-    jaw *= smoothstep(spec.mouth_y + 4.0, spec.mouth_y + 2.0, points[:, 1])  # and so does the face above the nose
-    lip_region = smoothstep(5.0, 8.5, points[:, 2]) * smoothstep(3.2, 1.6, np.abs(u)) * smoothstep(4.0, 2.0, np.abs(dv))
+    jaw *= smoothstep(hinge[2] + j["hinge"][0], hinge[2] + j["hinge"][1], points[:, 2])  # behind the hinge nothing turns
+    jaw *= _ramp(j["neck"], points[:, 1])  # the neck below the chin stays
+    jaw *= smoothstep(spec.mouth_y + j["above"][0], spec.mouth_y + j["above"][1], points[:, 1])  # and so does the face above the nose
+    lip_region = _ramp(j["lip_region_z"], points[:, 2]) * _ramp(j["lip_region_u"], np.abs(u)) * _ramp(j["lip_region_dv"], np.abs(dv))
     return {"side": side, "jaw": jaw, "lip_region": lip_region, "mouth_dv": dv, "skin": np.ones_like(dv)}
 
 
@@ -640,20 +662,21 @@ def _skin_labels(spec: HeadSpec, grid: SkinGrid, points: np.ndarray) -> np.ndarr
     real = np.where(grid.faces >= 0, grid.faces, grid.faces[:, :1])
     centroid = points[real].mean(axis=1)
     centre_dv = (points[real, 1] - grid.column_slit_y[real]).mean(axis=1)
+    lip, brow = sculpt()["lips_outline"], sculpt()["brows"]
     x = centroid[:, 0]
     u = x / spec.mouth_half_width
-    bow = 0.62 + 0.12 * np.exp(-(((np.abs(x) - 0.42) / 0.32) ** 2)) - 0.09 * np.exp(-((x / 0.2) ** 2))
-    upper_height = bow * np.clip(1.0 - np.abs(u) ** 2.2, 0.0, None) ** 0.45
-    lower_height = 0.88 * np.clip(1.0 - np.abs(u) ** 2.0, 0.0, None) ** 0.5
-    front = centroid[:, 2] > 6.0
-    lips = front & (np.abs(u) < 1.02) & (centre_dv < upper_height) & (centre_dv > -lower_height)
+    bow = lip["bow"] + lip["peak"] * np.exp(-(((np.abs(x) - lip["peak_x"]) / lip["peak_width"]) ** 2)) - lip["dip"] * np.exp(-((x / lip["dip_width"]) ** 2))
+    upper_height = bow * np.clip(1.0 - np.abs(u) ** lip["upper_u_power"], 0.0, None) ** lip["upper_power"]
+    lower_height = lip["lower"] * np.clip(1.0 - np.abs(u) ** lip["lower_u_power"], 0.0, None) ** lip["lower_power"]
+    front = centroid[:, 2] > lip["front_z"]
+    lips = front & (np.abs(u) < lip["max_u"]) & (centre_dv < upper_height) & (centre_dv > -lower_height)
     lips &= (centre_dv >= 0) | (centre_dv > -lower_height)
     eye = np.where(x >= 0, 0, 1)
     centres = spec.eye_centres()[eye]
     bx = np.abs(x) - abs(spec.eye_centre[0])
-    arch = centres[:, 1] + 1.32 + 0.32 * np.clip(1.0 - ((bx + 0.15) / 1.9) ** 2, 0.0, None) - 0.05 * bx
-    half = 0.26 * smoothstep(2.1, -1.2, bx) + 0.06
-    brows = (centroid[:, 2] > 5.0) & (bx > -1.75) & (bx < 2.05) & (np.abs(centroid[:, 1] - arch) < half)
+    arch = centres[:, 1] + brow["lift"] + brow["arch"] * np.clip(1.0 - ((bx + brow["arch_shift"]) / brow["arch_half_width"]) ** 2, 0.0, None) - brow["slope"] * bx
+    half = brow["half_height"] * _ramp(brow["taper"], bx) + brow["min_half_height"]
+    brows = (centroid[:, 2] > brow["front_z"]) & (bx > brow["inner"]) & (bx < brow["outer"]) & (np.abs(centroid[:, 1] - arch) < half)
     labels = np.zeros(grid.faces.shape[0], dtype=np.int64)
     labels[lips] = 1
     labels[brows & ~lips] = 2
@@ -730,30 +753,31 @@ def _smooth_borders(spec: HeadSpec, grid: SkinGrid, points: np.ndarray, labels: 
 
 def _add_mouth_socket(builder: _Builder, spec: HeadSpec, rim: np.ndarray, rim_fields: dict[str, np.ndarray], upper_count: int) -> None:
     """A bag from the lip slit's rim back into the head: the dark mouth interior."""
+    bag = sculpt()["mouth_socket"]
     loop = rim.shape[0]
-    rings = 9
+    rings = bag["rings"]
     angle = np.empty(loop)
     angle[:upper_count] = np.linspace(np.pi, 0.0, upper_count)  # rim runs -X corner -> +X corner along the upper lip
     angle[upper_count:] = np.linspace(0.0, -np.pi, loop - upper_count + 2)[1:-1]  # then back along the lower lip
     depth = np.linspace(0.0, 1.0, rings + 1)[1:]
     cy = spec.mouth_y
-    points = [rim]
+    rings_points = [rim]
     fields: dict[str, list[np.ndarray]] = {key: [value] for key, value in rim_fields.items()}
     fields["bag_depth"] = [np.zeros(loop)]
     fields["bag_loop"] = [np.arange(loop, dtype=float)]
     for t in depth:
-        ease = smoothstep(0.0, 0.35, t)
-        half_width = spec.mouth_half_width * (0.88 + 0.42 * smoothstep(0.2, 0.6, t)) * (1.0 - 0.45 * t**3)
-        up = 0.35 + 1.05 * np.sin(np.pi * min(t * 1.2, 1.0) / 2) * (1.0 - 0.5 * t**2)
-        down = 0.45 + 1.35 * np.sin(np.pi * min(t * 1.2, 1.0) / 2) * (1.0 - 0.5 * t**2)
+        ease = _ramp(bag["ease"], t)
+        half_width = spec.mouth_half_width * (bag["width"] + bag["widen"] * _ramp(bag["widen_edge"], t)) * (1.0 - bag["narrow"] * t**3)
+        up = bag["up"] + bag["up_gain"] * np.sin(np.pi * min(t * bag["open_rate"], 1.0) / 2) * (1.0 - bag["settle"] * t**2)
+        down = bag["down"] + bag["down_gain"] * np.sin(np.pi * min(t * bag["open_rate"], 1.0) / 2) * (1.0 - bag["settle"] * t**2)
         ellipse = np.stack([
             np.cos(angle) * half_width,
             cy + np.where(np.sin(angle) >= 0, up, down) * np.sin(angle),
-            np.full(loop, 10.6 - 6.2 * t) - 0.8 * np.cos(angle) ** 2 * t,
+            np.full(loop, bag["front_z"] - bag["depth"] * t) - bag["curve"] * np.cos(angle) ** 2 * t,
         ], axis=1)
         ring = rim + (ellipse - rim) * ease
-        ring[:, 2] = np.minimum(ring[:, 2], rim[:, 2] - 0.25 * t - 0.05)
-        points.append(ring)
+        ring[:, 2] = np.minimum(ring[:, 2], rim[:, 2] - bag["clearance"] * t - bag["margin"])
+        rings_points.append(ring)
         lower_share = np.clip(0.5 - 0.5 * np.sin(angle), 0.0, 1.0)
         for key, value in rim_fields.items():
             if key == "jaw":
@@ -764,74 +788,66 @@ def _add_mouth_socket(builder: _Builder, spec: HeadSpec, rim: np.ndarray, rim_fi
                 fields[key].append(value)
         fields["bag_depth"].append(np.full(loop, t))
         fields["bag_loop"].append(np.arange(loop, dtype=float))
-    points = np.concatenate(points)
-    back_centre = np.array([[0.0, cy - 0.2, 10.6 - 6.2 - 0.3]])
-    points = np.concatenate([points, back_centre])
+    back_centre = np.array([[0.0, cy - bag["back_drop"], bag["front_z"] - bag["depth"] - bag["back_inset"]]])
+    points = np.concatenate([*rings_points, back_centre])
     ids = np.arange(loop * (rings + 1)).reshape(rings + 1, loop)
     nxt = (np.arange(loop) + 1) % loop
     faces = [np.stack([ids[r], ids[r][nxt], ids[r + 1][nxt], ids[r + 1]], axis=1) for r in range(rings)]
     back = points.shape[0] - 1
     faces.append(np.stack([ids[-1], ids[-1][nxt], np.full(loop, back), np.full(loop, -1)], axis=1))
-    faces = np.concatenate(faces)
-    faces = _orient_away(points, faces, np.array([0.0, cy, 14.0]))  # normals face the cavity's open side
+    bag_faces = _orient_away(points, np.concatenate(faces), np.array([0.0, cy, bag["open_side_z"]]))  # normals face the cavity's open side
     extra = {key: np.concatenate(value + [value[-1][:1]]) for key, value in fields.items()}
-    extra["jaw"][-1] = 0.5
+    extra["jaw"][-1] = bag["back_jaw"]
     extra["bag_depth"][-1] = 1.0
-    builder.add("MouthSocket", "mouth", LOOKS["MouthSocket"], points, faces, **extra)
-
-
-#: (name, width along the arch, crown height, depth front-to-back) from the midline outward.
-_TEETH = (
-    ("central_incisor", 0.86, 1.02, 0.62),
-    ("lateral_incisor", 0.66, 0.88, 0.6),
-    ("canine", 0.76, 0.95, 0.75),
-    ("first_premolar", 0.70, 0.78, 0.85),
-    ("second_premolar", 0.68, 0.74, 0.88),
-    ("first_molar", 1.0, 0.7, 1.0),
-    ("second_molar", 0.95, 0.66, 0.98),
-)
+    builder.add("MouthSocket", "mouth", _look("MouthSocket"), points, bag_faces, **extra)
 
 
 def _arch(spec: HeadSpec, front_z: float, length: float, half_width: float, samples: int = 200) -> tuple[np.ndarray, np.ndarray]:
     """A dental arch: points (x, z) along it from the midline to one end and their arc length."""
-    angle = np.linspace(0.0, np.pi / 2 * 1.05, samples)
+    teeth = sculpt()["teeth"]
+    angle = np.linspace(0.0, np.pi / 2 * teeth["arch_reach"], samples)
     x = half_width * np.sin(angle)
-    z = front_z - length * (1.0 - np.cos(angle)) ** 1.15
+    z = front_z - length * (1.0 - np.cos(angle)) ** teeth["arch_power"]
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(z)))])
     return np.stack([x, z], axis=1), arc
 
 
 def _tooth(centre: np.ndarray, tangent: np.ndarray, width: float, height: float, depth: float, down: bool) -> tuple[np.ndarray, np.ndarray]:
     """A rounded box tooth: crown toward -Y (upper teeth) or +Y (lower teeth)."""
-    local, faces = _sphere(np.zeros(3), np.ones(3), 10, 7, axis_forward=False)
-    local = np.sign(local) * np.abs(local) ** 0.55  # square the unit sphere off into a rounded box
+    teeth = sculpt()["teeth"]
+    local, faces = _sphere(np.zeros(3), np.ones(3), teeth["segments"], teeth["rings"], axis_forward=False)
+    local = np.sign(local) * np.abs(local) ** teeth["squareness"]  # square the unit sphere off into a rounded box
     axis_x = np.array([tangent[0], 0.0, tangent[1]])
     axis_z = np.cross(axis_x, np.array([0.0, 1.0, 0.0]))
-    if axis_z @ np.array([centre[0], 0.0, centre[2] - 4.0]) < 0:
+    if axis_z @ np.array([centre[0], 0.0, centre[2] - teeth["inner_z"]]) < 0:
         axis_z = -axis_z
-    taper = 1.0 - 0.25 * ((local[:, 1] * (-1 if down else 1)) < 0) * np.abs(local[:, 1])
+    taper = 1.0 - teeth["taper"] * ((local[:, 1] * (-1 if down else 1)) < 0) * np.abs(local[:, 1])
     scaled = np.stack([local[:, 0] * width * 0.5 * taper, local[:, 1] * height * 0.5, local[:, 2] * depth * 0.5 * taper], axis=1)
     points = centre + scaled[:, 0:1] * axis_x + scaled[:, 1:2] * np.array([0.0, 1.0, 0.0]) + scaled[:, 2:3] * axis_z
     return points, _orient_outward(points, faces, centre)
 
 
 def _teeth_row(spec: HeadSpec, upper: bool) -> tuple[np.ndarray, np.ndarray]:
-    front_z = 10.05 if upper else 9.85
-    arch, arc = _arch(spec, front_z, 5.4 if upper else 5.3, 2.55 if upper else 2.35)
-    points, faces, offset = [], [], 0
-    edge = spec.mouth_y - 0.12 if upper else spec.mouth_y + 0.05
+    teeth = sculpt()["teeth"]
+    row = teeth["upper" if upper else "lower"]
+    arch, arc = _arch(spec, row["front_z"], row["length"], row["half_width"])
+    points: list[np.ndarray] = []
+    faces: list[np.ndarray] = []
+    offset = 0
+    edge = spec.mouth_y + row["edge"]
     for sign in (1.0, -1.0):
-        position = 0.02
-        for _, width, height, depth in _TEETH:
-            width *= 0.96 if not upper else 1.0
+        position = teeth["start"]
+        for tooth in teeth["tooth"]:
+            width, height, depth = tooth["width"], tooth["height"], tooth["depth"]
+            width *= teeth["lower_width"] if not upper else 1.0
             middle = position + width / 2
             xz = np.array([np.interp(middle, arc, arch[:, 0]), np.interp(middle, arc, arch[:, 1])])
-            ahead = np.array([np.interp(middle + 0.05, arc, arch[:, 0]), np.interp(middle + 0.05, arc, arch[:, 1])])
+            ahead = np.array([np.interp(middle + teeth["step"], arc, arch[:, 0]), np.interp(middle + teeth["step"], arc, arch[:, 1])])
             tangent = (ahead - xz) / np.linalg.norm(ahead - xz)
             tangent = tangent * np.array([sign, 1.0])
             centre_y = edge + height / 2 if upper else edge - height / 2
             centre = np.array([sign * xz[0], centre_y, xz[1]])
-            tooth_points, tooth_faces = _tooth(centre, tangent, width * 0.94, height, depth, down=upper)
+            tooth_points, tooth_faces = _tooth(centre, tangent, width * teeth["gap"], height, depth, down=upper)
             points.append(tooth_points)
             faces.append(_shift(tooth_faces, offset))
             offset += tooth_points.shape[0]
@@ -841,64 +857,68 @@ def _teeth_row(spec: HeadSpec, upper: bool) -> tuple[np.ndarray, np.ndarray]:
 
 def _gum_band(spec: HeadSpec, upper: bool) -> tuple[np.ndarray, np.ndarray]:
     """A half-tube along the arch covering the tooth roots."""
-    arch, arc = _arch(spec, 9.98 if upper else 9.8, 5.4 if upper else 5.3, 2.55 if upper else 2.35)
-    along = np.linspace(-arc[-1] * 0.93, arc[-1] * 0.93, 48)
-    around = np.linspace(-np.pi * 0.55, np.pi * 0.55, 9)
-    level = spec.mouth_y + (0.92 if upper else -0.92)
-    points = []
+    gums = sculpt()["gums"]
+    row = sculpt()["teeth"]["upper" if upper else "lower"]
+    arch, arc = _arch(spec, row["gum_front_z"], row["length"], row["half_width"])
+    along = np.linspace(-arc[-1] * gums["span"], arc[-1] * gums["span"], gums["along"])
+    around = np.linspace(-np.pi * gums["sweep"], np.pi * gums["sweep"], gums["around"])
+    level = spec.mouth_y + (gums["level"] if upper else -gums["level"])
+    ring_points = []
     for s in along:
         x = np.sign(s) * np.interp(abs(s), arc, arch[:, 0])
         z = np.interp(abs(s), arc, arch[:, 1])
-        ahead_x = np.sign(s + 1e-9) * np.interp(abs(s) + 0.05, arc, arch[:, 0])
-        ahead_z = np.interp(abs(s) + 0.05, arc, arch[:, 1])
+        ahead_x = np.sign(s + 1e-9) * np.interp(abs(s) + sculpt()["teeth"]["step"], arc, arch[:, 0])
+        ahead_z = np.interp(abs(s) + sculpt()["teeth"]["step"], arc, arch[:, 1])
         tangent = np.array([ahead_x - x, 0.0, ahead_z - z]) * (1 if s >= 0 else -1)
         tangent /= max(np.linalg.norm(tangent), 1e-9)
         outward = np.cross(np.array([0.0, 1.0, 0.0]), tangent)
-        if outward @ np.array([x, 0.0, z - 5.0]) < 0:
+        if outward @ np.array([x, 0.0, z - gums["arch_z"]]) < 0:
             outward = -outward
         up = np.array([0.0, 1.0 if upper else -1.0, 0.0])
         for a in around:
-            points.append(np.array([x, level, z]) + 0.5 * np.cos(a) * up * 0.9 + 0.42 * np.sin(a) * outward)
-    points = np.array(points)
+            ring_points.append(np.array([x, level, z]) + gums["height"] * np.cos(a) * up * gums["squash"] + gums["thickness"] * np.sin(a) * outward)
+    points = np.array(ring_points)
     ids = np.arange(points.shape[0]).reshape(along.size, around.size)
     faces = np.concatenate([np.stack([ids[i, :-1], ids[i, 1:], ids[i + 1, 1:], ids[i + 1, :-1]], axis=1) for i in range(along.size - 1)])
-    return points, _orient_away(points, faces, np.array([0.0, level, 6.0]))
+    return points, _orient_away(points, faces, np.array([0.0, level, gums["inner_z"]]))
 
 
 def _add_teeth_and_gums(builder: _Builder, spec: HeadSpec) -> None:
     points, faces = _teeth_row(spec, upper=True)
-    builder.add("UpperTeeth", "teeth", LOOKS["UpperTeeth"], points, faces)
+    builder.add("UpperTeeth", "teeth", _look("UpperTeeth"), points, faces)
     points, faces = _teeth_row(spec, upper=False)
-    builder.add("LowerTeeth", "teeth", LOOKS["LowerTeeth"], points, faces, jaw=1.0)
+    builder.add("LowerTeeth", "teeth", _look("LowerTeeth"), points, faces, jaw=1.0)
     upper_points, upper_faces = _gum_band(spec, upper=True)
     lower_points, lower_faces = _gum_band(spec, upper=False)
     points = np.concatenate([upper_points, lower_points])
     faces = np.concatenate([upper_faces, _shift(lower_faces, upper_points.shape[0])])
     jaw = np.concatenate([np.zeros(upper_points.shape[0]), np.ones(lower_points.shape[0])])
-    builder.add("Gums", "tongue", LOOKS["Gums"], points, faces, jaw=jaw)
+    builder.add("Gums", "tongue", _look("Gums"), points, faces, jaw=jaw)
 
 
 def _add_tongue(builder: _Builder, spec: HeadSpec) -> None:
-    centre = np.array([0.0, spec.mouth_y - 0.95, 7.4])
-    points, faces = _sphere(centre, np.array([1.75, 0.62, 2.45]), 18, 12)
+    tongue = sculpt()["tongue"]
+    centre = np.array([0.0, spec.mouth_y - tongue["drop"], tongue["z"]])
+    points, faces = _sphere(centre, np.array(tongue["radii"]), tongue["segments"], tongue["rings"])
     below = points[:, 1] < centre[1]
-    points[below, 1] = centre[1] - (centre[1] - points[below, 1]) * 0.5
-    s = np.clip((points[:, 2] - (centre[2] - 2.45)) / 4.9, 0.0, 1.0)
-    points[:, 1] += 0.18 * np.sin(np.pi * s) - 0.12 * s**2  # a gently domed tongue, tip slightly lower
-    builder.add("Tongue", "tongue", LOOKS["Tongue"], points, faces, jaw=1.0, tongue_s=s)
+    points[below, 1] = centre[1] - (centre[1] - points[below, 1]) * tongue["underside"]
+    s = np.clip((points[:, 2] - (centre[2] - tongue["back"])) / tongue["length"], 0.0, 1.0)
+    points[:, 1] += tongue["dome"] * np.sin(np.pi * s) - tongue["tip_drop"] * s**2  # a gently domed tongue, tip slightly lower
+    builder.add("Tongue", "tongue", _look("Tongue"), points, faces, jaw=1.0, tongue_s=s)
 
 
 def _add_eyes(builder: _Builder, spec: HeadSpec) -> None:
     """Eyeballs (sclera), irises and pupils: spheres and caps on them, looking along +Z."""
-    layers = {"EyeWhites": [], "Irises": [], "Pupils": []}
+    eyes = sculpt()["eyes"]
+    layers: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {"EyeWhites": [], "Irises": [], "Pupils": []}
     for centre in spec.eye_centres():
-        layers["EyeWhites"].append(_sphere(centre, np.full(3, spec.eye_radius), 28, 18))
-        layers["Irises"].append(_cap(centre, spec.eye_radius + 0.012, 0.12, 0.52))
-        layers["Pupils"].append(_cap(centre, spec.eye_radius + 0.02, 0.0, 0.2))
+        layers["EyeWhites"].append(_sphere(centre, np.full(3, spec.eye_radius), eyes["segments"], eyes["rings"]))
+        layers["Irises"].append(_cap(centre, spec.eye_radius + eyes["iris_lift"], eyes["iris_inner"], eyes["iris_outer"]))
+        layers["Pupils"].append(_cap(centre, spec.eye_radius + eyes["pupil_lift"], 0.0, eyes["pupil_outer"]))
     for name, pieces in layers.items():
         (first, first_faces), (second, second_faces) = pieces
         faces = np.concatenate([first_faces, _shift(second_faces, first.shape[0])])
-        builder.add(name, "eyes", LOOKS[name], np.concatenate([first, second]), faces)
+        builder.add(name, "eyes", _look(name), np.concatenate([first, second]), faces)
 
 
 def _cap(centre: np.ndarray, radius: float, inner: float, outer: float, segments: int = 28, rings: int = 4) -> tuple[np.ndarray, np.ndarray]:
@@ -910,34 +930,36 @@ def _cap(centre: np.ndarray, radius: float, inner: float, outer: float, segments
     points = centre + radius * np.stack([np.sin(pt) * np.cos(tt), np.sin(pt) * np.sin(tt), np.cos(pt)], axis=-1).reshape(-1, 3)
     ids = np.arange(points.shape[0]).reshape(rings, segments)
     nxt = (np.arange(segments) + 1) % segments
-    faces = [np.stack([ids[r], ids[r][nxt], ids[r + 1][nxt], ids[r + 1]], axis=1) for r in range(rings - 1)]
+    bands = [np.stack([ids[r], ids[r][nxt], ids[r + 1][nxt], ids[r + 1]], axis=1) for r in range(rings - 1)]
     if inner <= 0:
         points = np.concatenate([points, centre + [[0.0, 0.0, radius]]])
         apex = points.shape[0] - 1
-        faces.append(np.stack([np.full(segments, apex), ids[0][nxt], ids[0], np.full(segments, -1)], axis=1))
-    faces = np.concatenate(faces)
-    return points, _orient_outward(points, faces, centre)
+        bands.append(np.stack([np.full(segments, apex), ids[0][nxt], ids[0], np.full(segments, -1)], axis=1))
+    return points, _orient_outward(points, np.concatenate(bands), centre)
 
 
 def _add_lashes(builder: _Builder, spec: HeadSpec, skin: np.ndarray) -> None:
     """Upper lashes: a strip of quads along each upper lid margin, curling up and out."""
-    points, faces = [], []
-    samples, steps = 22, 3
+    lash = sculpt()["lashes"]
+    points: list[np.ndarray] = []
+    faces: list[np.ndarray] = []
+    samples, steps = lash["samples"], lash["steps"]
     for number, centre in enumerate(spec.eye_centres()):
         sign = 1.0 if number == 0 else -1.0
-        u = np.linspace(-0.92, 0.95, samples)
+        u = np.linspace(lash["u"][0], lash["u"][1], samples)
         dx = u * spec.eye_half_width
-        margin_y = spec.eye_upper * np.clip(1.0 - u * u, 0.0, None) ** 0.7 - 0.06 * u
-        y = centre[1] + margin_y + spec.eye_tilt * dx + 0.02
+        margin_y = _upper_lid_margin(spec, u)
+        y = centre[1] + margin_y + spec.eye_tilt * dx + lash["lift"]
         x = sign * (abs(spec.eye_centre[0]) + dx)
         rel = np.stack([x - centre[0], y - centre[1]], axis=1)
-        z = centre[2] + np.sqrt(np.clip((spec.eye_radius + 0.12) ** 2 - (rel**2).sum(axis=1), 0.0, None))
+        z = centre[2] + np.sqrt(np.clip((spec.eye_radius + lash["gap"]) ** 2 - (rel**2).sum(axis=1), 0.0, None))
         base = np.stack([x, y, z], axis=1)
-        length = 0.55 * np.clip(1.0 - u * u, 0.15, None) ** 0.4
+        length = lash["length"] * np.clip(1.0 - u * u, lash["min_share"], None) ** lash["power"]
         rows = []
         for step in range(steps + 1):
             t = step / steps
-            rows.append(base + np.stack([sign * 0.12 * t * u, length * (0.15 * t + 0.55 * t * t), length * (0.8 * t - 0.2 * t * t)], axis=1))
+            rows.append(base + np.stack([sign * lash["spread"] * t * u, length * (lash["rise"] * t + lash["curl"] * t * t),
+                                         length * (lash["reach"] * t - lash["droop"] * t * t)], axis=1))
         strip = np.concatenate(rows)
         ids = np.arange(strip.shape[0]).reshape(steps + 1, samples)
         strip_faces = np.concatenate([np.stack([ids[r, :-1], ids[r, 1:], ids[r + 1, 1:], ids[r + 1, :-1]], axis=1) for r in range(steps)])
@@ -945,4 +967,4 @@ def _add_lashes(builder: _Builder, spec: HeadSpec, skin: np.ndarray) -> None:
             strip_faces = strip_faces[:, ::-1]
         faces.append(_shift(strip_faces, sum(p.shape[0] for p in points)))
         points.append(strip)
-    builder.add("Lashes", "lashes", LOOKS["Lashes"], np.concatenate(points), np.concatenate(faces), lash=1.0)
+    builder.add("Lashes", "lashes", _look("Lashes"), np.concatenate(points), np.concatenate(faces), lash=1.0)
