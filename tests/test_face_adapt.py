@@ -272,14 +272,14 @@ def test_closure_leaves_lips_that_are_one_surface() -> None:
     target = FaceTarget("MBP", np.arange(points.shape[0]), offsets)
     (kept,), report = close(points, (target,), points.shape[0], lips, {})
     assert np.array_equal(kept.offsets, target.offsets)
-    assert "one surface" in report.shapes["MBP"]["note"] and "one surface" in report.summary()
+    assert "one surface" in str(report.shapes["MBP"]["note"]) and "one surface" in report.summary()
 
 
 def test_landmark_files(tmp_path: Path) -> None:
     good = tmp_path / "good.json"
     good.write_text(json.dumps({"noseTip": 12, "chin": [0, -1.5, 2]}), encoding="utf-8")
     marks = read_landmarks(good)
-    assert marks["noseTip"] == 12 and marks["chin"].tolist() == [0.0, -1.5, 2.0]
+    assert marks["noseTip"] == 12 and np.asarray(marks["chin"]).tolist() == [0.0, -1.5, 2.0]
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"landmarks": {"noseTip": [1, 2]}}), encoding="utf-8")
     with pytest.raises(InputFileError, match="noseTip"):

@@ -15,8 +15,7 @@ def grid_model(name: str = "grid", size: int = 5, targets: tuple = ()) -> FaceMo
     xs, ys = np.meshgrid(np.arange(size, dtype=float), np.arange(size, dtype=float))
     sheet = np.stack([xs.ravel(), ys.ravel(), np.zeros(size * size)], axis=1)
     points = np.concatenate([sheet, sheet + [0.0, 0.0, -1.0]])
-    quads = [[j * size + i, j * size + i + 1, (j + 1) * size + i + 1, (j + 1) * size + i] for j in range(size - 1) for i in range(size - 1)]
-    quads = np.array(quads)
+    quads = np.array([[j * size + i, j * size + i + 1, (j + 1) * size + i + 1, (j + 1) * size + i] for j in range(size - 1) for i in range(size - 1)])
     faces = np.concatenate([quads, quads + size * size])
     n = size * size
     return FaceModel(
@@ -49,8 +48,8 @@ def test_valid_model_queries():
         ({"face_vertex_indices": np.tile([0, 0, 1, 2], 32)}, "degenerate"),
         ({"parts": (FacePart("Skin", "skin", np.arange(25)),)}, "belong to no part"),
         ({"parts": (FacePart("Skin", "skin", np.arange(30)), FacePart("Teeth", "teeth", np.arange(30, 50)))}, "spans two parts"),
-        ({"targets": (FaceTarget("a", [1], [[0, 0, 1]]), FaceTarget("a", [2], [[0, 0, 1]]))}, "two targets named a"),
-        ({"targets": (FaceTarget("a", [80], [[0, 0, 1]]),)}, "outside"),
+        ({"targets": (FaceTarget("a", np.array([1]), np.array([[0, 0, 1]])), FaceTarget("a", np.array([2]), np.array([[0, 0, 1]])))}, "two targets named a"),
+        ({"targets": (FaceTarget("a", np.array([80]), np.array([[0, 0, 1]])),)}, "outside"),
         ({"landmarks": {"upperLipCentre": 500}}, "landmark"),
         ({"uvs": np.zeros((3, 2))}, "per-vertex uvs"),
     ],
