@@ -307,7 +307,7 @@ def test_ict_shapes_close_the_lips_and_lids_of_the_outside_head(canonical_head: 
 def test_auto_landmarks_find_the_outside_face(canonical_head: Path) -> None:
     pytest.importorskip("dlib", reason="automatic landmarks need dlib (the dlib-bin package)")
     pytest.importorskip("face_recognition_models", reason="automatic landmarks need dlib's 68-point model (face-recognition-models)")
-    from usdface.face.detect import auto_landmarks
+    from usdface.render.landmarks import auto_landmarks
 
     head = read_mesh(canonical_head)
     found = auto_landmarks(head.points, head.face_vertex_indices.reshape(-1, 3))
