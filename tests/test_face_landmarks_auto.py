@@ -13,10 +13,11 @@ import trimesh
 pytest.importorskip("dlib", reason="automatic landmarks need dlib (the dlib-bin package)")
 pytest.importorskip("face_recognition_models", reason="automatic landmarks need dlib's 68-point model (face-recognition-models)")
 
+from usdface.render.landmarks import auto_landmarks
+
 from usdface.face import import_ict
 from usdface.face.adapt import ict_source
 from usdface.face.adapt_quality import compare, remesh_skin
-from usdface.face.detect import auto_landmarks
 from usdface.face.photofit_landmarks import MULTI_PIE
 from usdface.testing import assert_stage_valid
 from usdface.visemes.names import FD16_VISEMES
@@ -62,7 +63,7 @@ def test_adapt_with_auto_landmarks_cli(ict_dir: Path, ict_head, tmp_path: Path, 
     run_cli("face", "adapt", str(path), "--source", "ict", "--ict-dir", str(ict_dir), "--landmarks", "auto", "-o", str(output))
     assert_stage_valid(output)
     source = ict_source(ict_dir)
-    model = adapt(path, source, "auto")
+    model = adapt(path, source, auto_landmarks)
     recipes = recipes_for_channels(specific.target_names)
     shapes = {"jawOpen": {"jawOpen": 1.0}, **{name: recipes[name] for name in FD16_VISEMES}}
     mouth = specific.points[[source.landmarks[f"multiPie{number:02d}"] for number in range(48, 68)]]
@@ -72,6 +73,7 @@ def test_adapt_with_auto_landmarks_cli(ict_dir: Path, ict_head, tmp_path: Path, 
 
 
 def test_importing_the_face_package_leaves_dlib_alone() -> None:
-    code = "import sys, usdface.face, usdface.face.detect; print('dlib' in sys.modules, 'mitsuba' in sys.modules)"
+    code = ("import sys, usdface.face, usdface.face.detect, usdface.face.photofit, usdface.render.landmarks; "
+            "print('dlib' in sys.modules, 'mitsuba' in sys.modules)")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.split() == ["False", "False"]

@@ -13,9 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from usdface.render.photofit_embedding import HeadRenderer, landmark_model
 
 from usdface.errors import ConfigurationError, FaceModelError, InputFileError
-from usdface.face.photofit import fit_photo, read_photo, rodrigues
+from usdface.face.detect import detect_or_fail
+from usdface.face.photofit import INNER, fit_photo
+from usdface.face.photofit_camera import axis_angle, rodrigues, turn_y
+from usdface.face.photofit_identity import FACE_VERTICES, identity_model
+from usdface.face.photofit_outline import Outline, front_outline_problem
+from usdface.face.photofit_photo import read_photo
 
 HAVE_DLIB = importlib.util.find_spec("dlib") is not None and importlib.util.find_spec("face_recognition_models") is not None
 needs_dlib = pytest.mark.skipif(not HAVE_DLIB, reason="fitting photographs needs dlib and its 68-point model (the [detect] extra: dlib-bin, face-recognition-models)")
@@ -67,18 +73,16 @@ def test_without_the_ict_asset_the_error_says_where_to_point(tmp_path: Path, run
 def test_unknown_model_and_bad_options_are_refused(tmp_path: Path) -> None:
     image = np.full((64, 64, 3), 128, np.uint8)
     with pytest.raises(FaceModelError, match="model must be one of"):
-        fit_photo(image, model="bfm")
+        fit_photo(image, model="bfm", landmark_model=landmark_model)
     with pytest.raises(FaceModelError, match="outline"):
-        fit_photo(image, outline="hair")
+        fit_photo(image, outline="hair", landmark_model=landmark_model)
     with pytest.raises(FaceModelError, match="field of view"):
-        fit_photo(image, fov=0.0)
+        fit_photo(image, fov=0.0, landmark_model=landmark_model)
     with pytest.raises(InputFileError, match="RGB"):
-        fit_photo(np.zeros((4, 4)))
+        fit_photo(np.zeros((4, 4)), landmark_model=landmark_model)
 
 
 def test_rotation_helpers_agree() -> None:
-    from usdface.face.photofit import axis_angle
-
     vector = np.array([0.1, -0.4, 0.25])
     assert np.allclose(axis_angle(rodrigues(vector)), vector)
 
@@ -108,13 +112,6 @@ def test_a_photograph_without_a_face_is_refused(tmp_path: Path, run_cli, ict_dir
 @pytest.fixture(scope="module")
 def photographed(ict_dir: Path):
     """A random ICT head (seeded, c ~ N(0, 1)) turned a little, rendered from the front and from its left side."""
-    from usdface.face.photofit import (
-        HeadRenderer,
-        identity_model,
-        landmark_model,
-        turn_y,
-    )
-
     identity = identity_model(ict_dir)
     landmark_model(identity)
     rng = np.random.default_rng(11)
@@ -126,8 +123,6 @@ def photographed(ict_dir: Path):
 
 
 def _face_rms_mm(points: np.ndarray, truth: np.ndarray) -> float:
-    from usdface.face.photofit import FACE_VERTICES
-
     return 10.0 * float(np.sqrt(((points[:FACE_VERTICES] - truth[:FACE_VERTICES]) ** 2).sum(axis=1).mean()))
 
 
@@ -137,7 +132,7 @@ def test_a_fit_to_a_front_render_beats_the_mean_head(ict_dir: Path, photographed
     from usdface.testing import assert_stage_valid
 
     identity, truth, front, _ = photographed
-    result = fit_photo(front, ict_dir=ict_dir)
+    result = fit_photo(front, ict_dir=ict_dir, landmark_model=landmark_model)
     fitted, mean = _face_rms_mm(result.points, truth), _face_rms_mm(identity.neutral, truth)
     assert fitted < 0.8 * mean, (fitted, mean)
     assert result.residuals_px["front_landmarks"] < 4.0 and result.residuals_px["front_outline"] < 2.0, result.residuals_px
@@ -188,8 +183,6 @@ def _portrait(width: int, head_width: int, background: np.ndarray | None = None)
 
 
 def test_a_front_outline_is_used_only_where_the_head_stands_out() -> None:
-    from usdface.face.photofit import Outline, front_outline_problem
-
     head, marks = _portrait(300, 110)  # 1.8 times the eye span: a head
     assert front_outline_problem(head, Outline.of(head), marks) is None
     wide, marks = _portrait(400, 260)  # hair or background joins it: 4.3 times the eye span
@@ -204,10 +197,8 @@ def test_a_front_outline_is_used_only_where_the_head_stands_out() -> None:
 def test_a_real_photograph_with_hair_and_a_busy_background_gives_a_plausible_head(ict_dir: Path, tmp_path: Path) -> None:
     """The NASA portrait scikit-image ships (public domain): its outline is refused, the landmarks fit, the head renders as a face."""
     data = pytest.importorskip("skimage.data", reason="the photograph comes with scikit-image")
-    from usdface.face.photofit import INNER, HeadRenderer, detect_or_fail
-
     photo = np.ascontiguousarray(data.astronaut()[:, :, :3])
-    result = fit_photo(photo, ict_dir=ict_dir)
+    result = fit_photo(photo, ict_dir=ict_dir, landmark_model=landmark_model)
     assert any("front outline was not used" in note for note in result.notes), result.notes
     assert result.residuals_px["front_landmarks"] < 4.0, result.residuals_px
     assert np.abs(result.coefficients).max() < 3.0, result.coefficients  # within three prior standard deviations
@@ -224,4 +215,4 @@ def test_a_real_photograph_with_hair_and_a_busy_background_gives_a_plausible_hea
     assert float(np.sqrt(((projected - detected) ** 2).sum(axis=1).mean())) < 6.0
     # Without the prior the coefficients run off to fit the detector's noise: a failed fit is refused, saying why.
     with pytest.raises(FaceModelError, match="beyond the model's range"):
-        fit_photo(photo, ict_dir=ict_dir, prior_weight=0.0)
+        fit_photo(photo, ict_dir=ict_dir, prior_weight=0.0, landmark_model=landmark_model)

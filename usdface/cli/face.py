@@ -165,7 +165,12 @@ def adapt(
     from .params import usd_output_file
 
     output = usd_output_file(output, "'--output' / '-o'")
-    model = adapt_head(head, source, AUTO if landmarks == AUTO else Path(landmarks), ict_dir=ict_dir, units=units, overlap=overlap)
+    if landmarks == AUTO:
+        from ..render.landmarks import auto_landmarks
+
+        model = adapt_head(head, source, auto_landmarks, ict_dir=ict_dir, units=units, overlap=overlap)
+    else:
+        model = adapt_head(head, source, Path(landmarks), ict_dir=ict_dir, units=units, overlap=overlap)
     written = write_face_asset(model, output, modifier=modifier)
     closure = model.metadata.get("adaptClosure")
     if closure:
@@ -188,10 +193,11 @@ def fit_photo(
     """Fit a head to photographs (detected landmarks and outlines) and write it with its expression shapes."""
     from ..face import write_face_asset
     from ..face.photofit import fit_photo as fit
+    from ..render.photofit_embedding import landmark_model
     from .params import usd_output_file
 
     output = usd_output_file(output, "'--output' / '-o'")
-    result = fit(front, profile, model=model, ict_dir=ict_dir, fov=fov, outline=outline, visemes=visemes)
+    result = fit(front, profile, model=model, ict_dir=ict_dir, fov=fov, outline=outline, visemes=visemes, landmark_model=landmark_model)
     path = write_face_asset(result.model, output, modifier=modifier)
     for note in result.notes:
         typer.echo(f"note: {note}", err=True)
