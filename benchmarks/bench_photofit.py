@@ -41,15 +41,10 @@ def run(quick: bool) -> list[Row]:
         return [Row("photofit", "skipped", note=f"ICT-FaceKit asset not present at {ICT_DIR}")]
     if importlib.util.find_spec("dlib") is None or importlib.util.find_spec("face_recognition_models") is None:
         return [Row("photofit", "skipped", note="needs the [detect] extra (dlib-bin, face-recognition-models)")]
-    from usdface.face.photofit import (
-        FACE_VERTICES,
-        SKIN_VERTICES,
-        HeadRenderer,
-        fit_photo,
-        identity_model,
-        landmark_model,
-        turn_y,
-    )
+    from usdface.face.photofit import fit_photo
+    from usdface.face.photofit_camera import turn_y
+    from usdface.face.photofit_identity import FACE_VERTICES, SKIN_VERTICES, identity_model
+    from usdface.render.photofit_embedding import HeadRenderer, landmark_model
 
     identity = identity_model(ICT_DIR)
     landmark_model(identity)  # embedded once (cached), not timed with the fits
@@ -62,7 +57,7 @@ def run(quick: bool) -> list[Row]:
     for label, with_profile in (("front", False), ("front + profile", True)):
         fit_face, fit_head, mean_face, mean_head, seconds, per_head = [], [], [], [], [], []
         for truth, front, profile in photos:
-            result = fit_photo(front, profile if with_profile else None, ict_dir=ICT_DIR)
+            result = fit_photo(front, profile if with_profile else None, ict_dir=ICT_DIR, landmark_model=landmark_model)
             fit_face.append(rms_mm(result.points, truth, FACE_VERTICES))
             fit_head.append(rms_mm(result.points, truth, SKIN_VERTICES))
             mean_face.append(rms_mm(identity.neutral, truth, FACE_VERTICES))

@@ -168,6 +168,7 @@ def _rig(renderer):
 def _update_vs_reload(shot: Path, out: Path, width: int, height: int, spp: int, frames: int) -> Row:
     """Per-frame cost of moving vertices through params.update() vs loading the scene again."""
     import drjit as dr
+
     from usdface.render.pipeline import FrameRenderer
     from usdface.render.scene import FaceScene, PartMesh
 
@@ -228,9 +229,8 @@ def _update_vs_reload(shot: Path, out: Path, width: int, height: int, spp: int, 
 
 
 def _frames_per_minute(shot: Path, out: Path, quick: bool) -> list[Row]:
-    from usdface.render.pipeline import FrameRenderer
-
     from usdface import mitsuba_setup
+    from usdface.render.pipeline import FrameRenderer
 
     rows = []
     usable = mitsuba_setup.available_variants()
