@@ -12,7 +12,9 @@ the boundary. Each class has a small linear model of the correction:
 
 (frame counts capped so long pauses do not extrapolate; the correction is
 capped at 40 ms). Recognised phones carry no states and use the intercept.
-The numbers live in ``data/alignment.toml`` with how they were measured.
+The numbers live in ``data/alignment.toml`` with how they were measured
+(fitted by :mod:`usdface.speech.calibration_fit`; ``python -m
+usdface.speech.calibrate`` measures and rewrites them).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from functools import cache
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 from .. import phonemes
 from .sphinx import FRAME_S, Phone
@@ -103,7 +105,7 @@ def calibration(path: Path = DATA_FILE) -> Calibration:
     with path.open("rb") as handle:
         data = tomllib.load(handle)
     return Calibration(
-        start_models={mode: _models(data[mode]["start_correction"]) for mode in ("alignment", "recognition")},
+        start_models={mode: _models(data[mode]["start_correction"]) for mode in get_args(Mode)},
         min_score_gap=float(data["match"]["min_score_gap"]),
         min_match_score=float(data["match"]["min_match_score"]),
         recognition_scale_power=float(data["match"]["recognition_scale_power"]),

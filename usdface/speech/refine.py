@@ -11,8 +11,8 @@ aligner put it, on a 2.5 ms hop, and moves it to the strongest such change
 
 What is looked for depends on the class of the phone that starts at the
 boundary (:class:`BoundaryModel`, one per class, in ``data/refine.toml``,
-fitted by ``benchmarks/bench_speech_accuracy.py`` on TTS voices whose own
-phone times are the truth). A boundary never moves more than
+fitted by :mod:`usdface.speech.calibrate` on TTS voices whose own phone
+times are the truth). A boundary never moves more than
 :data:`MAX_SHIFT_S`, and never past the midpoint to either neighbouring
 boundary, so the order of the phones is kept and each phone keeps at least
 :data:`MIN_PHONE_S` unless it was shorter to begin with.
@@ -49,6 +49,7 @@ MAX_SHIFT_S = 0.03
 BLOCK_S = 10.0
 MARGIN_S = 0.25
 MIN_PHONE_S = 0.005
+PENALTY_STEP_S = 0.01  # a model's movement penalty is per this much movement
 HIGH_HZ = 3500.0
 LOW_HZ = 400.0
 _TOTAL = 16  # 16 log bands; in _band_masks the total, high and low band follow them
@@ -193,8 +194,16 @@ def boundaries(segments: Sequence[PhonemeSegment]) -> list[int]:
     return [i for i in range(1, len(segments)) if abs(segments[i].start - segments[i - 1].end) < 1e-9]
 
 
-def _limits(segments: Sequence[PhonemeSegment], index: int) -> tuple[float, float]:
-    """The range the start of ``segments[index]`` may move in: its cell between the neighbouring boundaries."""
+def boundary_limits(segments: Sequence[PhonemeSegment], index: int) -> tuple[float, float]:
+    """The range the start of ``segments[index]`` may move in: its cell between the neighbouring boundaries.
+
+    At most :data:`MAX_SHIFT_S` either way, and short of the midpoints to the
+    previous segment's start and this segment's end by half of
+    :data:`MIN_PHONE_S`.
+
+    >>> boundary_limits([PhonemeSegment("AA", 0.0, 0.05), PhonemeSegment("M", 0.05, 0.08)], 1)
+    (0.0275, 0.0625)
+    """
     start = segments[index].start
     previous = segments[index - 1].start
     following = segments[index].end
@@ -214,6 +223,39 @@ def boundary_key(previous: PhonemeSegment, segment: PhonemeSegment) -> tuple[str
     return f"{before}>{after}", after
 
 
+def candidate_hops(feats: Features, start: float, low: float, high: float, search_s: float) -> np.ndarray:
+    """The hops a boundary at ``start`` may move to: within ``search_s`` of it, ``low`` to ``high`` and inside ``feats``.
+
+    >>> feats = features(np.zeros(1600))
+    >>> candidate_hops(feats, 0.05, 0.045, 0.06, 0.01).tolist()
+    [18, 19, 20, 21, 22, 23, 24]
+    """
+    first = max(int(math.ceil((max(start - search_s, low)) / HOP_S - 1e-9)), feats.first_hop)
+    last = min(int(math.floor((min(start + search_s, high)) / HOP_S + 1e-9)), feats.first_hop + feats.hops - 1)
+    return np.arange(first, last + 1)
+
+
+def pick_candidates(values: np.ndarray, times: np.ndarray, starts: np.ndarray, penalty: float,
+                    allowed: np.ndarray | None = None) -> np.ndarray:
+    """Per boundary (row), the candidate time whose detector value less the movement penalty is largest.
+
+    ``values`` and ``times`` are (boundaries, candidates), ``starts`` where
+    each boundary lies now; ``penalty`` is charged per :data:`PENALTY_STEP_S`
+    moved. Only the ``allowed`` candidates count (default: all); a boundary
+    with none keeps its start. Ties go to the earliest candidate.
+
+    >>> pick_candidates(np.array([[0.0, 3.0, 2.5]]), np.array([[0.1, 0.11, 0.12]]), np.array([0.1]), 0.0).tolist()
+    [0.11]
+    """
+    distance = np.abs(times - starts[:, None])
+    score = values - penalty * distance / PENALTY_STEP_S
+    if allowed is not None:
+        score = np.where(allowed, score, -np.inf)
+    pick = np.argmax(score, axis=1)
+    rows = np.arange(pick.size)
+    return np.where(np.isfinite(score[rows, pick]), times[rows, pick], starts)
+
+
 def _model_for(previous: PhonemeSegment, segment: PhonemeSegment, models: Mapping[str, BoundaryModel]) -> BoundaryModel | None:
     pair, single = boundary_key(previous, segment)
     return models.get(pair) or models.get(single)
@@ -229,19 +271,16 @@ def refined_starts(feats: Features, segments: Sequence[PhonemeSegment], models: 
         if model is None:
             continue
         start = segments[index].start
-        low, high = _limits(segments, index)
+        low, high = boundary_limits(segments, index)
         target = start
         if model.detector != "none" and feats.hops:
             key = (model.detector, model.context_s)
             if key not in curves:
                 curves[key] = detector_curve(feats, model.detector, model.context_s)
-            curve = curves[key]
-            first = max(int(math.ceil((max(start - model.search_s, low)) / HOP_S - 1e-9)), feats.first_hop)
-            last = min(int(math.floor((min(start + model.search_s, high)) / HOP_S + 1e-9)), feats.first_hop + feats.hops - 1)
-            if last >= first:
-                hops = np.arange(first, last + 1)
-                score = curve[hops - feats.first_hop] - model.penalty * np.abs(hops * HOP_S - start) / 0.01
-                target = float(hops[int(np.argmax(score))] * HOP_S)
+            hops = candidate_hops(feats, start, low, high, model.search_s)
+            if hops.size:
+                values = curves[key][hops - feats.first_hop]
+                target = float(pick_candidates(values[None], (hops * HOP_S)[None], np.array([start]), model.penalty)[0])
         moved[index] = min(max(target + model.offset_s, low), high)
     return moved
 
