@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import random
+import select
 import shutil
 import signal
 import subprocess
@@ -186,10 +187,8 @@ def test_ctrl_c_leaves_no_partial_or_temporary_files(tmp_path):
     with subprocess.Popen([*usdface_command(), "speak", text, "-o", str(folder)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as process:
         # The shot folder appears once speak has started its work, before the
         # synthesis of the whole text, the face, the layers and the bake.
-        deadline = time.monotonic() + 120
-        while not folder.is_dir() and process.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert folder.is_dir() and process.poll() is None, "speak ended or never started its work"
+        assert _wait_for(folder.is_dir, process, 120), "speak never started its work"
+        assert process.poll() is None, "speak ended before it could be interrupted"
         process.send_signal(signal.SIGINT)
         _, err = process.communicate(timeout=60)
     assert process.returncode == 130, err
@@ -211,25 +210,71 @@ def _children(pid: int) -> set[int]:
     return found
 
 
-def _running(pid: int) -> bool:
-    """Whether ``pid`` still runs (a zombie no longer does: it only waits to be reaped)."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
+def _wait_for(condition, process: subprocess.Popen, timeout: float) -> bool:
+    """Whether ``condition()`` holds within ``timeout`` seconds while ``process`` runs.
 
-
-def _wait_for(condition, timeout: float) -> bool:
+    Between checks (every 10 ms) it waits on the process itself, so it stops
+    as soon as the process ends, and then checks once more.
+    """
     deadline = time.monotonic() + timeout
     while not condition():
-        if time.monotonic() > deadline:
+        left = deadline - time.monotonic()
+        if left <= 0:
             return False
-        time.sleep(0.02)
+        try:
+            process.wait(timeout=min(0.01, left))
+        except subprocess.TimeoutExpired:
+            continue
+        return bool(condition())  # it ended: what it left is all there will be
     return True
 
 
+def _pidfds(pids) -> list[int]:
+    """A pidfd of each of ``pids`` still there (one already gone has ended), to wait on its end."""
+    fds = []
+    for pid in pids:
+        try:
+            fds.append(os.pidfd_open(pid))
+        except ProcessLookupError:
+            continue
+    return fds
+
+
+def _all_end(fds: list[int], timeout: float) -> bool:
+    """Whether every process behind ``fds`` ends within ``timeout`` seconds; closes the pidfds.
+
+    A pidfd turns readable when its process ends, reaped or still a zombie
+    (which only waits for its parent), so this blocks on the ends themselves.
+    """
+    poller = select.poll()
+    for fd in fds:
+        poller.register(fd, select.POLLIN)
+    pending = set(fds)
+    deadline = time.monotonic() + timeout
+    try:
+        while pending and (left := deadline - time.monotonic()) > 0:
+            for fd, _ in poller.poll(left * 1000):
+                pending.discard(fd)
+                poller.unregister(fd)
+        return not pending
+    finally:
+        for fd in fds:
+            os.close(fd)
+
+
+def _pidfd_works() -> bool:
+    try:
+        os.close(os.pidfd_open(os.getpid()))
+    except (AttributeError, OSError):
+        return False
+    return True
+
+
+PIDFD = pytest.mark.skipif(not Path("/proc/self/stat").is_file() or not _pidfd_works(), reason="reads processes from /proc and waits on pidfds (Linux)")
+
+
 @pytest.mark.slow
-@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads processes from /proc")
+@PIDFD
 def test_decoder_workers_exit_when_sync_is_killed(tmp_path):
     """kill -9 of a sync whose transcript does not match: the phone-recognition pool's workers go too."""
     recording = speak("The map was on the table by the window, and nobody had folded it. " * 50, tmp_path / "spoken").parent / "dialogue.wav"
@@ -237,15 +282,16 @@ def test_decoder_workers_exit_when_sync_is_killed(tmp_path):
     argv = [*usdface_command(), "sync", str(recording), "--transcript", transcript, "-o", str(tmp_path / "shot")]
     with subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) as process:
         # Recognition starts the pool once alignment has failed to match.
-        assert _wait_for(lambda: _children(process.pid) or process.poll() is not None, 300)
+        _wait_for(lambda: _children(process.pid), process, 300)
         workers = _children(process.pid)
         assert workers and process.poll() is None, "sync ended before its decoder pool started"
+        watched = _pidfds(workers)  # opened before the kill, so a reused pid is never mistaken for a worker
         process.send_signal(signal.SIGKILL)
         process.wait(timeout=30)
-    assert _wait_for(lambda: not any(_running(pid) for pid in workers), 30), f"decoder workers {sorted(workers)} outlived sync"
+    assert _all_end(watched, 30), f"decoder workers {sorted(workers)} outlived sync"
 
 
-@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads processes from /proc")
+@PIDFD
 def test_a_worker_without_prctl_notices_its_parent_is_gone():
     """The portable watch: a forked child running it exits once its parent has."""
     script = (
@@ -257,7 +303,7 @@ def test_a_worker_without_prctl_notices_its_parent_is_gone():
     )
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, check=True)
     child = int(result.stdout)
-    assert _wait_for(lambda: not _running(child), 30), "the orphaned worker kept running"
+    assert _all_end(_pidfds([child]), 30), "the orphaned worker kept running"
 
 
 @pytest.mark.slow

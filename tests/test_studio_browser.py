@@ -1,10 +1,12 @@
 """The studio in a real browser (Playwright driving chromium, WebGL on SwiftShader).
 
-One shot, one server and one page for the module: drag, delete and undo,
-a refused overlap, a CLI edit underneath (409), and the face's mouth moving
-between a closed (MBP) and an open (AA) frame while the forehead stays put.
-The last test takes a screenshot of the studio; with ``USDFACE_DOCS_SCREENSHOT=1``
-it replaces ``docs/images/studio.png`` (otherwise it stays in the test's folder).
+The line is spoken once for the module; each test gets its own copy of that
+shot, its own server and its own page in the module's one browser, so the
+tests pass in any order: drag, delete and undo, a refused overlap, a CLI edit
+underneath (409), and the face's mouth moving between a closed (MBP) and an
+open (AA) frame while the forehead stays put. The face test takes a screenshot
+of the studio; with ``USDFACE_DOCS_SCREENSHOT=1`` it replaces
+``docs/images/studio.png`` (otherwise it stays in the test's folder).
 """
 
 from __future__ import annotations
@@ -32,31 +34,52 @@ CHROMIUM_ARGS = [
 LINE = "Bob and Pam met by the palm bay. Maybe papa is on the farm."
 SCREENSHOT = REPO / "docs" / "images" / "studio.png"
 
+pytestmark = pytest.mark.browser
+
 sync_api = pytest.importorskip("playwright.sync_api", reason="Playwright for Python is not installed")
 if not CHROMIUM.is_file() and shutil.which("chromium") is None:
     pytest.skip("no chromium browser installed (apt-get install chromium)", allow_module_level=True)
 
 
 @pytest.fixture(scope="module")
-def shot(tmp_path_factory):
+def spoken_shot(tmp_path_factory) -> Path:
+    """The line spoken once for the module; tests edit copies of it (``shot``)."""
     folder = tmp_path_factory.mktemp("studio_browser") / "shot"
     subprocess.run([*usdface_command(), "speak", LINE, "-o", str(folder)], check=True, capture_output=True, timeout=300)
     return folder
 
 
+@pytest.fixture
+def shot(spoken_shot, tmp_path) -> Path:
+    """This test's own copy of the spoken shot, unedited."""
+    folder = tmp_path / "studio-shot"
+    shutil.copytree(spoken_shot, folder)
+    return folder
+
+
 @pytest.fixture(scope="module")
-def page(shot):
+def browser():
     executable = str(CHROMIUM) if CHROMIUM.is_file() else shutil.which("chromium")
-    with Studio(shot) as studio, sync_api.sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
+    with sync_api.sync_playwright() as playwright:
+        launched = playwright.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
+        yield launched
+        launched.close()
+
+
+@pytest.fixture
+def page(browser, shot):
+    """A fresh page on this test's own studio server for its own shot; no page error may happen on it."""
+    with Studio(shot) as studio:
         tab = browser.new_page(viewport={"width": 1400, "height": 760})
         errors: list[str] = []
         tab.on("pageerror", lambda error: errors.append(str(error)))
-        tab.goto(studio.url)
-        tab.wait_for_function("window.usdfaceStudio && window.usdfaceStudio.ready", timeout=60_000)
-        yield tab
-        browser.close()
-        assert not errors, errors
+        try:
+            tab.goto(studio.url)
+            tab.wait_for_function("window.usdfaceStudio && window.usdfaceStudio.ready", timeout=60_000)
+            yield tab
+        finally:
+            tab.close()
+    assert not errors, errors
 
 
 def state(page) -> dict:
@@ -162,6 +185,8 @@ def test_dragging_on_the_ruler_scrubs_the_face(page):
 
 
 def test_the_keyboard_steps_frames_after_the_menu_and_the_trim_box_are_used(page, shot):
+    posted: list[str] = []
+    page.on("request", lambda request: posted.append(request.url.rsplit("/", 1)[-1]) if request.method == "POST" else None)
     marker = spoken(page, 4)
     block(page, marker["name"]).click()
     before = edit_count(page)
@@ -171,7 +196,7 @@ def test_the_keyboard_steps_frames_after_the_menu_and_the_trim_box_are_used(page
     frame = page.evaluate("window.usdfaceStudio.frame")
     page.keyboard.press("ArrowRight")  # steps a frame; does not pick the next viseme in the menu
     assert page.evaluate("window.usdfaceStudio.frame") == frame + 1
-    page.wait_for_timeout(500)
+    assert page.input_value("#viseme-select") == other, "the arrow key picked another viseme in the menu"
     assert edit_count(page) == before + 1
     page.uncheck("#trim")
     page.keyboard.press("Space")  # plays; does not flip the box back
@@ -183,6 +208,8 @@ def test_the_keyboard_steps_frames_after_the_menu_and_the_trim_box_are_used(page
     page.keyboard.press("Control+z")
     assert wait_for_edit(page, before)["status"] == 200
     assert track_json(shot)[marker["name"]]["viseme"] == marker["viseme"]
+    # the undo's reply came after every request sent before it: the page sent the replace and the undo, nothing else
+    assert posted == ["edit", "undo"], posted
 
 
 def test_dragging_a_marker_and_its_edge_retimes_it(page, shot):
@@ -329,13 +356,13 @@ def test_the_face_shows_the_baked_weights_of_the_frame(page, tmp_path):
     assert target.stat().st_size > 10_000
 
 
-def test_edits_for_markers_the_track_no_longer_has_are_reported(page, tmp_path):
+def test_edits_for_markers_the_track_no_longer_has_are_reported(browser, tmp_path):
     folder = tmp_path / "shot"
     subprocess.run([*usdface_command(), "speak", "Map it.", "-o", str(folder)], check=True, capture_output=True, timeout=300)
     edits = folder / "edits.usda"
     edits.write_text(edits.read_text() + '\nover "Shot"\n{\n    over "VisemeTrack"\n    {\n        over "w099_p00"\n        {\n            double intensity = 0.5\n        }\n    }\n}\n')
     with Studio(folder) as studio:
-        tab = page.context.browser.new_page()
+        tab = browser.new_page()
         try:
             tab.goto(studio.url)
             tab.wait_for_function("window.usdfaceStudio && window.usdfaceStudio.ready", timeout=60_000)
