@@ -31,8 +31,8 @@ if TYPE_CHECKING:
     from .builtin_geometry import HeadSpec
 
 #: The modules (in this package) the generic head is generated from, besides this one.
-_SOURCES = ("builtin_geometry.py", "builtin_targets.py", "model.py", "transfer.py")
-_DATA_FILES = ("builtin_head.toml", "builtin_targets.toml")
+_SOURCES = ("builtin_geometry.py", "builtin_targets.py", "model.py", "topology.py", "transfer.py", "../visemes/names.py")
+_DATA_FILES = ("builtin_head.toml", "builtin_sculpt.toml", "builtin_targets.toml")
 
 
 @functools.cache
@@ -64,7 +64,7 @@ def _cache_key() -> str:
     """Changes whenever the code or data the head is generated from changes."""
     digest = hashlib.sha1()
     here = Path(__file__)
-    for source in (*(here.with_name(name) for name in _SOURCES), here):
+    for source in (*(here.parent / name for name in _SOURCES), here):
         digest.update(source.read_bytes())
     for name in _DATA_FILES:
         digest.update((resources.files("usdface.face") / "data" / name).read_bytes())

@@ -26,7 +26,7 @@ log = logging.getLogger(__name__)
 #: The modules (paths in the usdface package) the built-in face asset's bytes depend on.
 _SOURCES = (
     "face/builtin.py", "face/builtin_asset.py", "face/builtin_geometry.py", "face/builtin_targets.py",
-    "face/model.py", "visemes/names.py", "face/transfer.py", "face/authoring.py",
+    "face/model.py", "face/topology.py", "visemes/names.py", "face/transfer.py", "face/authoring.py",
 )
 _DATA_FILES = ("builtin_head.toml", "builtin_sculpt.toml", "builtin_targets.toml", "builtin_variants.toml")
 SUFFIX = ".usdc"
