@@ -64,7 +64,6 @@ from usdface.visemes import viseme_set
 
 from .harness import Row
 
-HARVARD = list(calibrate.harvard_lists().values())
 TEST_LISTS = (2, 4)
 TRAIN = calibrate.sentences(calibrate.FIT_LISTS)
 TEST = calibrate.sentences(TEST_LISTS)

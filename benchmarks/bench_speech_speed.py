@@ -22,11 +22,11 @@ import numpy as np
 import soundfile
 
 from usdface.speech import synthesize
+from usdface.speech.calibrate import harvard_lists
 
-from .bench_speech_accuracy import HARVARD
 from .harness import Row, best_time
 
-SENTENCES = [s for group in HARVARD for s in group]
+SENTENCES = [s for group in harvard_lists().values() for s in group]
 SECONDS_PER_SENTENCE = 2.15  # flite slt, with its pauses
 
 
