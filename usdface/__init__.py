@@ -1,5 +1,8 @@
 """usdface: speech to facial animation authored as Pixar USD.
 
+It follows Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis,
+DigiPen Institute of Technology, 2008 (cited as "the thesis" throughout).
+
 Importing the package registers the usdface USD schema plugin first, before
 anything can build USD's schema registry without it.
 """

@@ -11,6 +11,8 @@ the inventory. The tables live in ``speech/data/phonemes.toml``.
 ('AH', 0)
 >>> [p for p, _ in from_espeak("aI3")]
 ['AY', 'ER']
+
+The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, DigiPen Institute of Technology, 2008.
 """
 
 from __future__ import annotations

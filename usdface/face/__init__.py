@@ -7,6 +7,8 @@
 - :func:`write_face_asset` — a face model as a UsdSkel asset (BlendShapes per part)
 - :class:`FaceEvaluator` — deformed points for many frames from a face stage
 - :mod:`usdface.visemes.recipes` — fd16 visemes and expressions as ARKit weights
+
+The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, DigiPen Institute of Technology, 2008.
 """
 
 from __future__ import annotations

@@ -46,6 +46,8 @@ closed surface gets the transferred offsets all the same, so its lips
 stretch instead of parting. A head whose mouth is filled (triangles join
 its inner-lip contours) still has its lips closed on MBP: the filling
 stretches shut with them.
+
+The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, DigiPen Institute of Technology, 2008.
 """
 
 from __future__ import annotations

@@ -7,6 +7,8 @@ targets transferred onto it by the thesis's eq. 7.3 (same offsets, scaled
 by M). All variants share one topology, so landmarks and regions carry over.
 The generic model is kept in the user cache folder, keyed by the code and
 data it is generated from, so it is built once per installation.
+
+The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, DigiPen Institute of Technology, 2008.
 """
 
 from __future__ import annotations

@@ -4,6 +4,8 @@
 (8, 'tip of the nose')
 >>> list(MULTI_PIE) == list(LANDMARK_NAMES)
 True
+
+The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, DigiPen Institute of Technology, 2008.
 """
 
 from __future__ import annotations

@@ -11,6 +11,8 @@ and a specific head of the same topology with neutral V_s,N gets (eq. 7.3)::
 
 which is what a UsdSkel BlendShape with offsets O_p · M does at weight 1.
 Offsets are kept sparse: only vertices that move more than a tolerance.
+
+The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, DigiPen Institute of Technology, 2008.
 """
 
 from __future__ import annotations

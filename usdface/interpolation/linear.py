@@ -7,6 +7,8 @@ the next viseme: each marker begins fully on its viseme and blends toward
 the next over its duration (SAPI reports the current viseme, its duration and
 the next one, and the thesis interpolates exactly so). After the last key the
 weights return to rest; before the first they are rest.
+
+The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, DigiPen Institute of Technology, 2008.
 """
 
 from __future__ import annotations

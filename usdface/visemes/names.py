@@ -4,6 +4,8 @@ Viseme targets follow the Flemming–Dobbs 16-viseme set ("fd16") of the
 thesis's Fig. 2.2; silence/rest (``sil``) has no shape (all weights 0).
 The expression shapes are the thesis's non-viseme targets. Landmark and
 region names label vertices that tests and tools query (lip gap, teeth).
+
+The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, DigiPen Institute of Technology, 2008.
 """
 
 from __future__ import annotations

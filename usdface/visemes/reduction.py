@@ -45,6 +45,8 @@ at least ``min_plosive`` seconds. Both markers record the transfer in their
 baking.)
 
 The phoneme classes are those of the inventory, :mod:`usdface.phonemes`.
+
+The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, DigiPen Institute of Technology, 2008.
 """
 
 from __future__ import annotations
