@@ -77,7 +77,10 @@ def _shrink(rgb: np.ndarray, width: int) -> np.ndarray:
 
     height = max(1, round(rgb.shape[0] * width / rgb.shape[1]))
     resized = ImageBufAlgo.resize(oiio.ImageBuf(rgb.astype(np.float32) / 255.0), roi=oiio.ROI(0, width, 0, height, 0, 1, 0, 3))
-    return np.clip(np.rint(resized.get_pixels(oiio.FLOAT) * 255.0), 0, 255).astype(np.uint8)
+    pixels = resized.get_pixels(oiio.FLOAT)
+    if pixels is None:
+        raise OutputError(f"cannot resize a frame to {width}x{height} for the contact sheet: {resized.geterror()}")
+    return np.clip(np.rint(pixels * 255.0), 0, 255).astype(np.uint8)
 
 
 def write_contact_sheet(

@@ -122,21 +122,26 @@ def write_movie(
     with atomic_path(target) as tmp:
         command = ffmpeg_command(width, height, fps, last - first + 1, tmp, audio, first / fps)
         process = subprocess.Popen(command, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+        stdin, stderr = process.stdin, process.stderr
+        if stdin is None or stderr is None:  # never: both were asked for as pipes
+            process.kill()
+            process.wait()
+            raise OutputError(f"ffmpeg started without its input and error pipes; cannot write {target}")
         try:
             for frame in range(first, last + 1):
                 if frame != first and frame in available:
                     image = frame_image(frame)
                 if image.shape[:2] != (height, width):
                     raise OutputError(f"frame {frame} is {image.shape[1]}x{image.shape[0]}, the movie is {width}x{height}")
-                process.stdin.write(np.ascontiguousarray(image[..., :3], dtype=np.uint8).tobytes())
-            process.stdin.close()
+                stdin.write(np.ascontiguousarray(image[..., :3], dtype=np.uint8).tobytes())
+            stdin.close()
         except BrokenPipeError:
             pass
         except BaseException:
             process.kill()
             process.wait()
             raise
-        errors = process.stderr.read().decode(errors="replace")
+        errors = stderr.read().decode(errors="replace")
         if process.wait() != 0:
             raise OutputError(f"ffmpeg failed to write {target}: {errors.strip()}")
     return target

@@ -86,7 +86,10 @@ def draw_label(rgb: np.ndarray, text: str, size: int | None = None) -> np.ndarra
     ImageBufAlgo.fill(buffer, (0.0, 0.0, 0.0), oiio.ROI(0, width, max(0, height - band), height))
     if not ImageBufAlgo.render_text(buffer, max(2, size // 3), height - band // 3 - 1, text, size, FONT, (1.0, 1.0, 1.0)):
         raise OutputError(f"cannot draw label text with font {FONT}: {oiio.geterror()}")
-    return np.clip(np.rint(buffer.get_pixels(oiio.FLOAT) * 255.0), 0, 255).astype(np.uint8)
+    pixels = buffer.get_pixels(oiio.FLOAT)
+    if pixels is None:
+        raise OutputError(f"cannot read back the labelled image: {buffer.geterror()}")
+    return np.clip(np.rint(pixels * 255.0), 0, 255).astype(np.uint8)
 
 
 def write_image(path: str | os.PathLike[str], rgb: np.ndarray, quality: int = 92) -> Path:

@@ -200,7 +200,8 @@ class FaceScene:
         else:
             import drjit as dr
 
-            values = [int(dr.reinterpret_array(self.mi.UInt32, self.mi.ShapePtr(shape))[0]) for shape in shapes]
+            # drjit's stub says reinterpret_array returns object; it returns an instance of its first argument (a UInt32 array).
+            values = [int(dr.reinterpret_array(self.mi.UInt32, self.mi.ShapePtr(shape))[0]) for shape in shapes]  # type: ignore[index]
         lookup = np.zeros(max(values, default=0) + 1, dtype=np.float32)
         for value, shape in zip(values, shapes):
             lookup[value] = part_of.get(shape.id(), 0)

@@ -184,7 +184,7 @@ def _shot_options(row: BatchRow, shared_face: str | None):
     from .pipeline import BUILTIN, ShotOptions
 
     cells = dict(row.options)
-    converters = {"fps": int, "reduction": int, "modifier": float, "seed": int, "expressions": _boolean}
+    converters: dict[str, Callable[[str], object]] = {"fps": int, "reduction": int, "modifier": float, "seed": int, "expressions": _boolean}
     values: dict[str, object] = {}
     for column in ("face", "fps", "visemes", "reduction", "interp", "modifier", "seed", "expressions"):
         if column in cells:
@@ -277,8 +277,8 @@ def run_batch(
             pending.append(row)
     if pending:
         face = _shared_builtin_face(out, pending)
-        run = _run_distributed if scheduler else _run_local
-        for result in run(pending, face, workers, scheduler):
+        run = _run_distributed(pending, face, scheduler) if scheduler else _run_local(pending, face, workers)
+        for result in run:
             results[result.index] = result
             report(result)
     ordered = tuple(results[row.index] for row in rows)
@@ -299,7 +299,7 @@ def _audio_seconds(row: BatchRow) -> float:
         return 0.0
 
 
-def _run_local(rows: Sequence[BatchRow], face: str | None, workers: int, scheduler: str | None) -> Iterator[RowResult]:
+def _run_local(rows: Sequence[BatchRow], face: str | None, workers: int) -> Iterator[RowResult]:
     if workers == 1:
         for row in rows:
             yield run_row(row, face)
@@ -314,7 +314,7 @@ def _run_local(rows: Sequence[BatchRow], face: str | None, workers: int, schedul
                 future.cancel()
 
 
-def _run_distributed(rows: Sequence[BatchRow], face: str | None, workers: int, scheduler: str | None) -> Iterator[RowResult]:
+def _run_distributed(rows: Sequence[BatchRow], face: str | None, scheduler: str) -> Iterator[RowResult]:
     client = dask_client(scheduler)
     from distributed import as_completed as completed
 

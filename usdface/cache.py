@@ -71,7 +71,8 @@ def store_entry(key: str, arrays: dict[str, np.ndarray]) -> Path | None:
     path = cache_dir() / f"{key}.npz"
     try:
         with atomic_path(path) as temporary:
-            np.savez(temporary, **arrays)
+            # The keys are array names, never savez's allow_pickle (numpy 1.26 has no such parameter to pass instead).
+            np.savez(temporary, **arrays)  # type: ignore[arg-type]  # the stub matches **arrays against allow_pickle: bool
     except (OSError, OutputError) as exc:  # a cache that cannot be written never fails the caller
         log.warning("cannot write cache entry %s: %s", path, exc)
         return None

@@ -99,7 +99,7 @@ def generate_blinks(
 ) -> tuple[ExpressionKey, ...]:
     """Blinks over ``duration`` seconds: gaps of the minimum plus a gamma-distributed extra, log-normal lengths."""
     rng = np.random.default_rng(seed)
-    keys = []
+    keys: list[ExpressionKey] = []
     time = rng.uniform(0.3, 1.0) * mean_interval
     while True:
         length = float(np.clip(duration_median * math.exp(rng.normal(0.0, 0.35)), *duration_range))
@@ -143,7 +143,7 @@ def generate_brow_raises(
             if chosen and moment - BROW_LEAD - last >= low:
                 starts.append(max(moment - BROW_LEAD, 0.0))
                 last = starts[-1]
-    keys = []
+    keys: list[ExpressionKey] = []
     for start in starts:
         length = float(rng.uniform(*duration_range))
         if start + length <= duration:

@@ -137,7 +137,7 @@ def remove_stale_temporaries(folder: str | os.PathLike[str]) -> list[Path]:
     >>> [p.name for p in remove_stale_temporaries(folder)]
     ['.edits.999999999.abc.tmp.usda']
     """
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(Path(folder).iterdir())
     except OSError:

@@ -18,6 +18,7 @@ import tempfile
 import time
 import traceback
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
@@ -32,6 +33,9 @@ from . import phonemes as _phonemes
 from . import render as _render
 from . import shot as _shot
 from . import studio as _studio
+
+if TYPE_CHECKING:
+    from rich.progress import TaskID
 
 app = typer.Typer(
     name="usdface",
@@ -103,7 +107,7 @@ class TerminalProgress:
 
         self._progress = Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                                   TimeElapsedColumn(), console=Console(stderr=True), transient=True)
-        self._tasks: list[object] = []
+        self._tasks: list[TaskID] = []
 
     def begin(self, description: str, total: int | None) -> None:
         if not self._tasks:
@@ -142,7 +146,10 @@ def run(argv: list[str] | None = None) -> int:
     except typer.Exit as exc:
         return exc.exit_code
     except typer.TyperException as exc:  # usage errors: a missing argument, a bad option value
-        exc.show()
+        if hasattr(exc, "show"):  # click's exceptions (all that typer raises) print themselves as usage errors
+            exc.show()
+        else:
+            typer.echo(f"usdface: error: {exc.format_message()}", err=True)
         return exc.exit_code
     except Exception as exc:  # the boundary: anything unexpected is a bug, reported with a log
         if _verbosity >= 2:

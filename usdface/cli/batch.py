@@ -46,7 +46,7 @@ def _reporter(jsonl: bool, bar: bool) -> Iterator[tuple]:
         if result.status == "failed":
             failed += 1
             typer.echo(f"usdface: row {result.index} ({result.name}) failed: {result.error}", err=True)
-        if progress is not None:
+        if progress is not None and task is not None:  # on_start sets both
             progress.update(task, advance=1, failed=f"{failed} failed" if failed else "")
 
     try:

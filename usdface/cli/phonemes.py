@@ -39,16 +39,16 @@ def phonemes(
         for name in speech.get_engine(engine).voices():
             typer.echo(name)
         return
-    if (text is None) == (audio is None):
-        raise typer.BadParameter("give either --text or an AUDIO file (not both)")
-    if text is not None:
+    if text is not None and audio is None:
         if transcript is not None:
             raise typer.BadParameter("--transcript goes with an AUDIO file, not with --text")
         track = speech.synthesize(text, output, engine=engine, voice=voice, rate=rate, pitch=pitch, volume=volume)
-    else:
+    elif audio is not None and text is None:
         if output is not None:
             raise typer.BadParameter("-o/--output goes with --text; a recording is read, not written")
         track = speech.phonemes_for_audio(audio, params.transcript_text(transcript) if transcript is not None else None)
+    else:
+        raise typer.BadParameter("give either --text or an AUDIO file (not both)")
     for warning in track.warnings:
         typer.echo(f"usdface: warning: {warning}", err=True)
     typer.echo(track.to_json() if output_format is OutputFormat.json else track.to_tsv().rstrip("\n"))

@@ -55,7 +55,8 @@ def read_gltf_head(path: str | os.PathLike[str]) -> tuple[tuple[ShapedMesh, ...]
     """The meshes of the glTF file at ``path`` with their morph targets, in centimetres, and the part kinds its nodes state."""
     path = Path(path)
     document = load_gltf(path)
-    meshes, kinds = [], {}
+    meshes: list[ShapedMesh] = []
+    kinds: dict[str, str] = {}
     try:
         reader = _Reader(document, path)
         for node, world in reader.mesh_nodes():
@@ -152,7 +153,8 @@ def _json_document(path: Path, data: bytes) -> GltfObject:
         parsed = json.loads(data.decode("utf-8-sig"), object_hook=GltfObject)
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise InputFileError(f"{path} is neither a GLB file nor glTF JSON ({exc.__class__.__name__})") from exc
-    if not isinstance(parsed, dict) or "asset" not in parsed:
+    # object_hook makes every JSON object a GltfObject: anything else at the top is a list, string or number.
+    if not isinstance(parsed, GltfObject) or "asset" not in parsed:
         raise InputFileError(f"{path} is JSON but not a glTF document (no 'asset')")
     return parsed
 
@@ -327,7 +329,7 @@ class _Reader:
         return values
 
     def _read(self, view_index: int, offset: int, component_type: int, components: int, count: int, normalized: bool) -> np.ndarray:
-        dtype = np.dtype(COMPONENT_TYPES[component_type]).newbyteorder("<")
+        dtype: np.dtype[Any] = np.dtype(COMPONENT_TYPES[component_type]).newbyteorder("<")
         view = (self.document.bufferViews or [])[view_index] if 0 <= view_index < len(self.document.bufferViews or []) else None
         data = self.view(view_index)
         element = dtype.itemsize * components
@@ -386,8 +388,6 @@ class _Reader:
         attributes = _attributes(primitive)
         draco = (primitive.extensions or {}).get(DRACO)
         decoded = self._draco(name, draco) if draco else {}
-        if "POSITION" not in attributes and "POSITION" not in decoded:
-            raise self._fail(f"mesh {name} has no POSITION attribute")
 
         def attribute(key: str) -> np.ndarray | None:
             if key in decoded:
@@ -395,6 +395,8 @@ class _Reader:
             return self.accessor(int(attributes[key])) if key in attributes else None
 
         points = attribute("POSITION")
+        if points is None:
+            raise self._fail(f"mesh {name} has no POSITION attribute")
         count = points.shape[0]
         if "indices" in decoded:
             indices = decoded["indices"]
@@ -424,7 +426,7 @@ class _Reader:
             MeshShape(
                 label,
                 np.einsum("nij,nj->ni", linear, offsets) * CENTIMETRES_PER_METRE,
-                None if normal_offsets is None else _turned_normals(normal_matrix, normals, normal_offsets),
+                None if normal_offsets is None or normals is None else _turned_normals(normal_matrix, normals, normal_offsets),
             )
             for label, offsets, normal_offsets in shapes
         )
@@ -453,7 +455,10 @@ class _Reader:
         mode = material.alphaMode or "OPAQUE"
         cutoff = float(material.alphaCutoff) if material.alphaCutoff is not None else 0.5
         opacity = alpha if mode == "BLEND" else (float(alpha >= cutoff) if mode == "MASK" else 1.0)
-        return PartLook(tuple(min(max(v, 0.0), 1.0) for v in colour[:3]), min(max(roughness, 0.0), 1.0), min(max(opacity, 0.0), 1.0))
+        if len(colour) < 3:
+            raise self._fail(f"material {index}: baseColorFactor has {len(colour)} values, not 4")
+        red, green, blue = (min(max(v, 0.0), 1.0) for v in colour[:3])
+        return PartLook((red, green, blue), min(max(roughness, 0.0), 1.0), min(max(opacity, 0.0), 1.0))
 
     def _pose(self, node: GltfObject, world: np.ndarray, attribute: Callable[[str], np.ndarray | None], count: int) -> np.ndarray:
         """Per vertex 4x4 matrices: the node's world matrix, or the skin's bind pose for a skinned mesh."""

@@ -230,7 +230,13 @@ def _model(path: Path, meshes: list[ShapedMesh], kinds: list[str], recognition: 
 
 def _kind_look(table: Mapping[str, object]) -> PartLook:
     """A part kind's look from ``data/head_import.toml``, for meshes the file gives no material."""
-    return PartLook(tuple(float(v) for v in table["diffuse"]), float(table["roughness"]))
+    diffuse, roughness = table["diffuse"], table["roughness"]
+    numbers = (int, float)
+    if not (isinstance(diffuse, list) and len(diffuse) == 3 and all(isinstance(v, numbers) for v in diffuse)
+            and isinstance(roughness, numbers)):
+        raise FaceModelError(f"data/head_import.toml: a look needs diffuse = [red, green, blue] and a number roughness, not {dict(table)!r}")
+    red, green, blue = (float(v) for v in diffuse)
+    return PartLook((red, green, blue), float(roughness))
 
 
 def _uvs(meshes: list[ShapedMesh]) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -254,7 +260,10 @@ def _uvs(meshes: list[ShapedMesh]) -> tuple[np.ndarray | None, np.ndarray | None
 
 def _target(name: str, source: str, meshes: list[ShapedMesh], starts: np.ndarray) -> FaceTarget:
     """One target from the shapes called ``source`` on every mesh (global vertex indices)."""
-    indices, offsets, normals, inbetween_offsets = [], [], [], {}
+    indices: list[np.ndarray] = []
+    offsets: list[np.ndarray] = []
+    normals: list[np.ndarray] = []
+    inbetween_offsets: dict[float, list[np.ndarray]] = {}
     with_normals = True
     weights = sorted({weight for mesh in meshes for shape in mesh.shapes if shape.name == source for weight, _ in shape.inbetweens})
     for mesh, start in zip(meshes, starts):

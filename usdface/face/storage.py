@@ -52,7 +52,7 @@ def model_to_arrays(model: FaceModel) -> dict[str, np.ndarray]:
 def model_from_arrays(arrays: dict[str, np.ndarray]) -> FaceModel:
     """The face model :func:`model_to_arrays` stored (validated again)."""
     parts = tuple(
-        FacePart(str(name), str(kind), arrays[f"part:{name}"], PartLook(tuple(float(v) for v in look[:3]), float(look[3]), float(look[4]), float(look[5])))
+        FacePart(str(name), str(kind), arrays[f"part:{name}"], PartLook((float(look[0]), float(look[1]), float(look[2])), float(look[3]), float(look[4]), float(look[5])))
         for name, kind, look in zip(arrays["part_names"], arrays["part_kinds"], arrays["part_looks"])
     )
     targets = tuple(

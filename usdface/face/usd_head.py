@@ -104,6 +104,9 @@ def _look(prim: Usd.Prim) -> PartLook | None:
     look = bound_surface_look(prim)
     if look is None:
         return None
-    colour = tuple(min(max(c, 0.0), 1.0) for c in look.diffuse) if look.diffuse is not None else PartLook().diffuse
+    colour = PartLook().diffuse
+    if look.diffuse is not None:
+        red, green, blue = (min(max(c, 0.0), 1.0) for c in look.diffuse)
+        colour = (red, green, blue)
     roughness = look.roughness if look.roughness is not None else PartLook().roughness
     return PartLook(colour, min(max(roughness, 0.0), 1.0), min(max(look.opacity, 0.0), 1.0))

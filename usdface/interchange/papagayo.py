@@ -153,8 +153,8 @@ def read_pgo(path: Path) -> ImportedTrack:
             entries.append((fields[0], first, last, len(entries), sorted(phonemes)))
 
     duration = max([duration_frames / fps, *((last + 1) / fps for _, _, last, _, _ in entries)])
-    audio = Path(sound) if Path(sound).is_absolute() else path.parent / sound
-    audio = audio if sound and audio.is_file() else None
+    sound_path = Path(sound) if Path(sound).is_absolute() else path.parent / sound
+    audio = sound_path if sound and sound_path.is_file() else None
     mouths = set(sets.viseme_set(SET).visemes)
     names = {name for *_, phonemes in entries for _, name in phonemes}
     if names <= mouths:

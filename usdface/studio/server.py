@@ -61,6 +61,11 @@ class Studio:
 
     def bind(self) -> str:
         """Open the listening socket (a free port when ``port`` is 0); returns the URL."""
+        self._bind()
+        return self.url
+
+    def _bind(self) -> tuple[uvicorn.Server, socket.socket]:
+        """Open the listening socket and make the server that will serve it; returns both."""
         family = socket.AF_INET6 if ":" in self.host else socket.AF_INET
         sock = socket.socket(family, socket.SOCK_STREAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -74,23 +79,27 @@ class Studio:
         self.port = sock.getsockname()[1]
         self._hosts = frozenset(self._host_names())
         config = uvicorn.Config(self.app, log_level="warning", access_log=False, lifespan="off")
-        self._server = uvicorn.Server(config)
-        return self.url
+        server = uvicorn.Server(config)
+        self._server = server
+        return server, sock
 
     def _host_names(self) -> set[str]:
         names = {"localhost", LOOPBACK, "[::1]"} if is_loopback(self.host) else {self.host.lower(), f"[{self.host}]", "localhost", LOOPBACK}
         if self.host in ("0.0.0.0", "::"):
             names |= {socket.gethostname().lower(), socket.getfqdn().lower()}
             try:
-                names |= {info[4][0] for info in socket.getaddrinfo(socket.gethostname(), None)}
+                names |= {str(info[4][0]) for info in socket.getaddrinfo(socket.gethostname(), None)}  # str: the stubs allow an int
             except OSError:
                 pass
         return {f"{name}:{self.port}" for name in names}
 
     def start(self, timeout: float = 10.0) -> str:
         """Serve in a background thread; returns the URL once the server answers."""
-        url = self.bind() if self._server is None else self.url
-        server, sock = self._server, self._socket
+        if self._server is None or self._socket is None:
+            server, sock = self._bind()
+        else:
+            server, sock = self._server, self._socket
+        url = self.url
         self._thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name="usdface-studio", daemon=True)
         self._thread.start()
         deadline = time.monotonic() + timeout
@@ -102,10 +111,10 @@ class Studio:
 
     def run(self, on_ready: Callable[[str], None] | None = None) -> None:
         """Serve in this thread until interrupted (Ctrl+C)."""
-        url = self.bind()
+        server, sock = self._bind()
         if on_ready is not None:
-            on_ready(url)
-        self._server.run(sockets=[self._socket])
+            on_ready(self.url)
+        server.run(sockets=[sock])
 
     def stop(self) -> None:
         """Stop a server started with :meth:`start` and close its socket."""

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 from pxr import Usd, UsdShade
 
@@ -38,9 +40,12 @@ def bound_surface_look(prim: Usd.Prim) -> SurfaceLook | None:
         alpha = fallback.Get() if fallback else None
     else:
         alpha = constant("opacity")
-    colour, roughness = constant("diffuseColor"), constant("roughness")
+    # The schema's types: diffuseColor is a color3f (a Gf.Vec3f), roughness and opacity are floats.
+    colour = cast("Sequence[float] | None", constant("diffuseColor"))
+    roughness = cast("float | None", constant("roughness"))
+    opacity_value = cast("float | None", alpha)
     return SurfaceLook(
-        tuple(float(c) for c in colour) if colour is not None else None,  # type: ignore[arg-type]
+        (float(colour[0]), float(colour[1]), float(colour[2])) if colour is not None else None,
         float(roughness) if roughness is not None else None,
-        float(alpha) if alpha is not None else 1.0,
+        float(opacity_value) if opacity_value is not None else 1.0,
     )

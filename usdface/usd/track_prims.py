@@ -19,18 +19,22 @@ import struct
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import get_args
 
 from pxr import Sdf, Usd
 
 from .. import schema
 from ..errors import StageError
-from ..expressions import ExpressionKey
-from ..visemes.markers import VisemeMarker
+from ..expressions import ExpressionKey, Origin
+from ..visemes.markers import ReductionState, VisemeMarker
 from . import usda_text
 from .layers import save_layer, save_layer_text
 from .shot import SHOT_PRIM, TRACK_PRIM
 
 REDUCTION_TOKENS = ("first", "second", "third", "fourth")
+#: The values a marker's ``reduction`` and an expression key's ``origin`` may hold.
+_REDUCTION_STATES: tuple[ReductionState, ...] = get_args(ReductionState)
+_ORIGINS: tuple[Origin, ...] = get_args(Origin)
 
 
 def reduction_token(level: int) -> str:
@@ -282,24 +286,33 @@ def _duration(track: Usd.Prim) -> float:
 def read_marker(prim: Usd.Prim) -> VisemeMarker:
     """The composed values of one marker prim (:class:`StageError` for a value of the wrong type)."""
     phonemes = _get(prim, "phonemes") or ()
-    if isinstance(phonemes, str) or not all(isinstance(p, str) for p in phonemes):
+    if isinstance(phonemes, str) or not isinstance(phonemes, Iterable):
         raise _wrong_value(prim, "phonemes", phonemes, "a token array")
+    tokens = tuple(phonemes)
+    if not all(isinstance(p, str) for p in tokens):
+        raise _wrong_value(prim, "phonemes", phonemes, "a token array")
+    reduction = _text(prim, "reduction")
+    if reduction not in _REDUCTION_STATES:
+        raise _wrong_value(prim, "reduction", reduction, f"one of {', '.join(_REDUCTION_STATES)}")
     return VisemeMarker(
         name=prim.GetName(),
         viseme=_text(prim, "viseme"),
         start=_number(prim, "start", "a time in seconds"),
         duration=_number(prim, "duration", "a duration in seconds"),
-        phonemes=tuple(phonemes),
+        phonemes=tokens,
         word=_text(prim, "word"),
         word_index=_integer(prim, "wordIndex"),
         intensity=_number(prim, "intensity", "a number within 0..1"),
-        reduction=_text(prim, "reduction"),
+        reduction=reduction,
         reason=_text(prim, "reason"),
     )
 
 
 def read_expression_key(prim: Usd.Prim) -> ExpressionKey:
     """The composed values of one expression-key prim (:class:`StageError` for a value of the wrong type)."""
+    origin = _text(prim, "origin")
+    if origin not in _ORIGINS:
+        raise _wrong_value(prim, "origin", origin, f"one of {', '.join(_ORIGINS)}")
     return ExpressionKey(
         name=prim.GetName(),
         expression=_text(prim, "expression"),
@@ -307,7 +320,7 @@ def read_expression_key(prim: Usd.Prim) -> ExpressionKey:
         duration=_number(prim, "duration", "a duration in seconds"),
         weight=_number(prim, "weight", "a weight within 0..1"),
         ramp=_number(prim, "ramp", "a ramp time in seconds"),
-        origin=_text(prim, "origin"),
+        origin=origin,
     )
 
 

@@ -100,10 +100,10 @@ def resolve_recipe(recipe: Mapping[str, float], channels: Iterable[str]) -> dict
 
     for key, value in recipe.items():
         canonical = arkit_name(key)
-        halves = [by_name.get(canonical + side) for side in ("Left", "Right")]
+        halves = [half for side in ("Left", "Right") if (half := by_name.get(canonical + side))]
         if canonical in by_name:
             add(by_name[canonical], value)
-        elif all(halves):
+        elif len(halves) == 2:
             for half in halves:
                 add(half, value)
         elif canonical.endswith(("Left", "Right")) and canonical.removesuffix("Left").removesuffix("Right") in by_name:
