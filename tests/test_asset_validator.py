@@ -27,6 +27,9 @@ from usdface.testing import assert_stage_valid
 
 from .conftest import REPO
 
+#: The first run installs the validator from PyPI (later runs use the cached virtual environment).
+pytestmark = pytest.mark.network
+
 VALIDATOR_REQUIREMENT = "usd-validation-nvidia[usd]==1.23.0"
 COMMAND = "nvidia_usd_validate"
 

@@ -419,6 +419,9 @@ def _prepare(case: Case, template: Path, inputs: Path, tmp_path: Path, fillers: 
 
 
 CASES = _cases()
+#: The cases that take seconds (flite speaking hundreds of words): in the full suite only (the slow marker).
+SLOW_CASES = {"phonemes-flite-long_sentence", "phonemes-flite-nines_400", "phonemes-flite-ones_400", "phonemes-flite-decimal_long",
+              "speak-flite-nines_400"}
 
 
 def test_the_corpus_is_large_enough():
@@ -426,7 +429,8 @@ def test_the_corpus_is_large_enough():
 
 
 @pytest.mark.timeout(CASE_TIME_LIMIT_S)
-@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c.name in SLOW_CASES else c for c in CASES],
+                         ids=[c.name for c in CASES])
 def test_bad_input_gives_a_clear_error_or_success(case, template, inputs, tmp_path, fillers, capsys):
     argv, shot = _prepare(case, template, inputs, tmp_path, fillers)
     edits = shot / "edits.usda" if shot is not None else None

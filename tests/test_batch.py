@@ -55,6 +55,7 @@ def test_manifest_errors_name_the_row(tmp_path):
         read_manifest(bad, tmp_path / "out")
 
 
+@pytest.mark.slow
 def test_failing_rows_are_reported_and_the_rest_go_on(tmp_path, recordings):
     wav, line = recordings[0]
     manifest = _manifest(tmp_path / "lines.csv", [
@@ -84,6 +85,7 @@ def test_failing_rows_are_reported_and_the_rest_go_on(tmp_path, recordings):
     assert [r.status for r in again.rows] == ["done", "failed", "skipped", "failed"]
 
 
+@pytest.mark.slow
 def test_rows_run_on_a_dask_cluster(tmp_path, recordings):
     distributed = pytest.importorskip("distributed")
     wav, line = recordings[1]

@@ -33,6 +33,7 @@ def test_an_address_that_is_not_a_scheduler_address_is_an_option_error(address):
         dask_client(address)
 
 
+@pytest.mark.slow
 def test_render_and_batch_on_an_unreachable_scheduler_exit_69(refused_port, run_cli, tmp_path):
     pytest.importorskip("distributed")
     shot = speak("Hi.", tmp_path / "shot", options=ShotOptions(seed=1))

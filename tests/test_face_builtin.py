@@ -174,6 +174,7 @@ def test_probe_on_the_asset_matches_the_model(asset):
     assert probe.lower_lip_to_upper_teeth(points)[2] < 0.3 < probe.lower_lip_to_upper_teeth(points)[0]
 
 
+@pytest.mark.slow
 def test_cli_builtin_and_info(run_cli, tmp_path, cache):
     out = tmp_path / "face.usda"
     env = {**os.environ, "USDFACE_CACHE_DIR": str(cache)}

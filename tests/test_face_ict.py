@@ -60,6 +60,7 @@ def test_eyes_are_split_into_cornea_iris_and_pupil(generic):
     assert model_faces == generic.face_vertex_counts.size
 
 
+@pytest.mark.slow
 def test_cached_and_cold_reads_agree(ict_dir, generic):
     cold = load_ict_arrays(ict_dir, use_cache=False)
     cached = load_ict_arrays(ict_dir)
@@ -78,6 +79,7 @@ def test_identity_head_follows_eq_7_2(ict_dir, generic, identity3):
     assert np.abs(identity3.target_points("jawOpen") - expected).max() < 2e-5  # offsets below 1e-5 cm are dropped
 
 
+@pytest.mark.slow
 def test_pca_heads(ict_dir, generic):
     first = import_ict(ict_dir, pca=[1.0])
     assert np.allclose(first.points, import_ict(ict_dir, identity=0).points)
@@ -166,6 +168,7 @@ def test_ict_evaluator_equals_bake(ict_asset):
     assert max(np.abs(baked[path] - ours[path]).max() for path in baked) <= 1e-5 * size
 
 
+@pytest.mark.slow
 def test_cli_import_ict(run_cli, ict_dir, user_cache, tmp_path):
     env = {**os.environ, "USDFACE_CACHE_DIR": str(user_cache)}
     out = tmp_path / "ict.usdc"

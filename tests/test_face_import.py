@@ -227,6 +227,7 @@ def ict_asset(ict_model, tmp_path_factory) -> Path:
 # -- round trips ------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.needs_shared
 def test_ict_glb_with_arkit_morphs_in_every_spelling_imports_every_shape(ict_model, ict_asset, tmp_path):
     rename = {name: SPELLINGS[number % len(SPELLINGS)](arkit_name(name)) for number, name in enumerate(ict_model.target_names)}
@@ -242,6 +243,7 @@ def test_ict_glb_with_arkit_morphs_in_every_spelling_imports_every_shape(ict_mod
     assert_same_deformation(ict_asset, actual, {name: arkit_name(name) for name in ict_model.target_names}, EXACT)
 
 
+@pytest.mark.slow
 @pytest.mark.needs_shared
 def test_ict_usd_head_with_blendshapes_imports_every_shape(ict_model, ict_asset, tmp_path):
     rename = {name: f"{arkit_name(name)}" if number % 2 else f"Head_{name}" for number, name in enumerate(ict_model.target_names)}
@@ -267,6 +269,7 @@ def test_builtin_glb_imports_its_visemes_and_drives_the_same_points(builtin, bui
     assert_same_deformation(expected, actual, {name: name for name in model.target_names}, EXACT)
 
 
+@pytest.mark.slow
 def test_usd_head_with_blendshapes_imports_with_inbetweens(builtin, tmp_path):
     model, expected = builtin
     rename = {name: f"blendShape1.{name}" for name in model.target_names}
@@ -283,6 +286,7 @@ def test_usd_head_with_blendshapes_imports_with_inbetweens(builtin, tmp_path):
     assert_same_deformation(expected, actual, {first: first}, EXACT, weight=0.25)
 
 
+@pytest.mark.slow
 def test_usdface_glb_export_imports_back_with_uvs_normals_and_part_kinds(builtin, tmp_path, run_cli):
     from usdface.interchange.gltf import export_glb
 
@@ -367,6 +371,7 @@ def test_weld_joins_uv_seams_keeps_lip_slits_and_drops_degenerate_faces():
     ("gltfpack", ["-kn", "-cc"], "KHR_mesh_quantization", QUANTISED),
     ("gltf-transform", ["draco"], "KHR_draco_mesh_compression", QUANTISED),
 ])
+@pytest.mark.slow
 def test_compressed_glb_gives_the_same_asset(builtin, builtin_glb, tmp_path, tool, arguments, extension, bound):
     model, expected = builtin
     packed = tmp_path / "packed.glb"
@@ -394,6 +399,7 @@ def oculus_head(model: FaceModel, path: Path) -> Path:
     return write_glb(model, path, {}, shapes)
 
 
+@pytest.mark.slow
 def test_glb_with_oculus_visemes_speaks_with_those_shapes(builtin, tmp_path, run_cli):
     model, _ = builtin
     head = oculus_head(model, tmp_path / "oculus.glb")
@@ -459,6 +465,7 @@ def baked_weights(shot: Path) -> tuple[list[str], np.ndarray]:
     return list(animation.GetBlendShapesAttr().Get()), np.stack([np.asarray(attribute.Get(t)) for t in attribute.GetTimeSamples()])
 
 
+@pytest.mark.slow
 def test_arkit_head_speaks_through_the_recipes(builtin, tmp_path, run_cli):
     model, _ = builtin
     head = synthetic_arkit_head(model, tmp_path / "arkit.glb")
@@ -472,6 +479,7 @@ def test_arkit_head_speaks_through_the_recipes(builtin, tmp_path, run_cli):
         assert weights[:, channels.index(channel)].max() >= 0.05, channel
 
 
+@pytest.mark.slow
 @pytest.mark.needs_shared
 def test_imported_ict_head_speaks_and_exports_live_link_curves(ict_model, tmp_path, run_cli):
     head = write_glb(ict_model, tmp_path / "ict.glb", {name: arkit_name(name) for name in ict_model.target_names})
@@ -492,6 +500,7 @@ def test_imported_ict_head_speaks_and_exports_live_link_curves(ict_model, tmp_pa
 # -- bad input -----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_truncated_or_foreign_files_get_clear_errors(builtin_glb, tmp_path, run_cli):
     truncated = tmp_path / "truncated.glb"
     truncated.write_bytes(builtin_glb.read_bytes()[: builtin_glb.stat().st_size // 2])

@@ -54,6 +54,7 @@ def test_burning_into_a_missing_movie_is_an_error(tmp_path):
         burn_captions(tmp_path / "none.mp4", to_srt([Caption(0, 1, "x")]))
 
 
+@pytest.mark.slow
 def test_render_movie_with_captions(run_cli, tmp_path):
     from usdface import ShotOptions, speak
 

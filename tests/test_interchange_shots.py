@@ -31,6 +31,7 @@ def _baked(shot: Path) -> tuple[tuple[str, ...], np.ndarray]:
     return tuple(animation.GetBlendShapesAttr().Get()), np.stack([np.asarray(attribute.Get(f)) for f in attribute.GetTimeSamples()])
 
 
+@pytest.mark.slow
 def test_cli_imports_rhubarb_json_into_a_shot_with_its_audio(run_cli, spoken, tmp_path):
     audio = ShotPaths.of(spoken).dialogue
     out = tmp_path / "from_rhubarb"
@@ -76,6 +77,7 @@ def test_vendor_streams_become_shots(tmp_path, name, format, viseme_set):
     assert weights.max() > 0.2
 
 
+@pytest.mark.slow
 def test_cli_export_lists_formats_and_reports_bad_requests(run_cli, spoken, tmp_path):
     listing = run_cli("export", "--list").stdout
     for name in ("rhubarb-tsv", "papagayo", "moho", "textgrid", "azure", "polly", "livelink", "gltf", "srt", "webvtt"):

@@ -91,6 +91,7 @@ def test_builtin_normals_follow_a_half_blink_with_its_inbetween(builtin_asset):
     _check_frame(builtin_asset, {"blink": 0.5, "AA": 0.8})
 
 
+@pytest.mark.slow
 def test_ict_normals_follow_the_aa_viseme(ict_dir, tmp_path):
     asset = write_face_asset(import_ict(ict_dir, visemes="blendshapes"), tmp_path / "ict.usdc")
     _check_frame(asset, {"AA": 1.0})

@@ -159,6 +159,7 @@ def test_two_local_workers_render_the_same_pixels(shot, rendered, tmp_path):
             assert np.allclose(here.channels[name], there.channels[name], atol=2e-3), (frame, name)
 
 
+@pytest.mark.slow
 def test_cli_renders_and_reports_errors(shot, tmp_path, run_cli):
     out = tmp_path / "cli"
     result = run_cli("render", str(shot), "-o", str(out), "--frames", "0-1", "--res", "64x48", "--spp", "2", "--variant", VARIANT, "--no-denoise")

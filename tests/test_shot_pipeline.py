@@ -265,6 +265,7 @@ def test_the_evaluated_mouth_matches_the_viseme(shot):
     assert fv_teeth < 0.5 * neutral_teeth, (fv_teeth, neutral_teeth)
 
 
+@pytest.mark.slow
 @pytest.mark.needs_shared
 def test_an_ict_head_is_driven_through_arkit_recipes(ict_dir, tmp_path):
     from usdface.face import import_ict, write_face_asset
@@ -296,6 +297,7 @@ def test_retime_with_trim_shortens_the_neighbour(shot):
         editor.retime(first.name, duration=5.0, trim=True)
 
 
+@pytest.mark.slow
 def test_sync_aligns_recorded_dialogue_and_references_the_original_file(generated, tmp_path, run_cli):
     recording = tmp_path / "takes" / "take1.wav"
     recording.parent.mkdir()

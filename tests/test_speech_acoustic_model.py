@@ -251,6 +251,7 @@ def test_a_senone_prefers_its_own_frames(model):
     assert hits / len(centre) > 0.9
 
 
+@pytest.mark.slow
 def test_text_mdef_reads_like_the_binary_one_and_is_cached(model, text_model_dir, user_cache):
     before = set(Path(user_cache).glob("sphinx-am-*.npz"))
     text_model = am.load_model(text_model_dir)

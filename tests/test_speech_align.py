@@ -224,6 +224,7 @@ def test_parallel_decoding_gives_the_serial_result(two_piece_audio):
     assert serial.words() == text_words(transcript)
 
 
+@pytest.mark.slow
 def test_a_wrong_transcript_of_long_audio_falls_back(two_piece_audio):
     from usdface.speech.align import align_audio
 

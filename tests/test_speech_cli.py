@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 import soundfile
 
 from usdface.track import PhonemeTrack
@@ -31,6 +32,7 @@ def test_text_without_output_still_times_real_audio(run_cli):
     assert float(rows[-1][2]) > 0.3
 
 
+@pytest.mark.slow
 def test_audio_with_transcript_file_and_without(run_cli, tmp_path):
     wav = tmp_path / "take.wav"
     run_cli("phonemes", "--text", "Rice is often served in round bowls.", "--engine", "flite", "-o", str(wav))

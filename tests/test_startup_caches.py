@@ -112,6 +112,7 @@ def _place(folder: str) -> None:
     place_builtin_face(0, Path(folder) / "face.usdc")
 
 
+@pytest.mark.slow
 def test_two_processes_storing_the_entry_at_once_both_end_with_the_face(user_cache, fresh, tmp_path):
     for leftover in user_cache.glob("face-builtin-0-*"):
         leftover.unlink()
