@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 DEMO_DIR ?= demo
 
-.PHONY: setup system venv bytecode node-tools demo test lint bench clean
+.PHONY: setup system venv bytecode node-tools demo test check lint bench clean
 
 setup: system venv bytecode node-tools
 
@@ -46,6 +46,10 @@ demo: setup
 
 test: setup
 	$(BIN)/python -m pytest
+
+# The edit loop's fast lane: the suite less its slow, browser and network tests (pyproject's markers).
+check: setup
+	$(BIN)/python -m pytest -m "not slow and not browser and not network"
 
 # The import layers (pyproject's [tool.importlinter]), ruff and mypy.
 lint: venv

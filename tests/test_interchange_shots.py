@@ -102,6 +102,7 @@ def ict_shot(ict_dir, tmp_path_factory) -> Path:
     return speak("Map it.", base / "shot", options=ShotOptions(fps=30, face=face))
 
 
+@pytest.mark.slow
 def test_livelink_export_carries_the_baked_arkit_weights(ict_shot, tmp_path):
     out = interchange.export(ict_shot, tmp_path / "take.csv")
     header = out.read_text().splitlines()[0].split(",")

@@ -13,6 +13,8 @@ from usdface.testing import assert_stage_valid
 
 from .test_render_support import ShotPlan, write_shot
 
+pytestmark = pytest.mark.slow  # renders the built-in face: seconds of setup, in the full suite only
+
 VARIANT = "llvm_ad_rgb" if mitsuba_setup.find_libllvm() is not None else "scalar_rgb"
 PLAN = ShotPlan(frames=2, closed=(0,), open=(1,))
 INTERIOR = [PART_IDS[part] for part in ("mouth", "teeth", "tongue")]

@@ -222,6 +222,7 @@ def test_cli_track_json_and_tsv(shot, run_cli):
     assert len(tsv) == len(records) + 1
 
 
+@pytest.mark.slow
 def test_cli_edit_commands_write_only_edits(shot, run_cli):
     marker = _first(_markers(shot), "AA")
     track_before = shot.track.read_bytes()

@@ -125,6 +125,7 @@ def test_bad_inputs_raise_typed_errors(tmp_path, spoken):
             align(truth.audio, empty)
 
 
+@pytest.mark.slow
 def test_long_audio_is_aligned_in_pieces(tmp_path):
     sentences = [
         "Glue the sheet to the dark blue background.",
@@ -212,6 +213,7 @@ def two_piece_audio(tmp_path_factory):
     return load_audio(path), " ".join(said)
 
 
+@pytest.mark.slow
 def test_parallel_decoding_gives_the_serial_result(two_piece_audio):
     from usdface.speech.align import SAMPLE_S, align_audio
 
@@ -278,6 +280,7 @@ def test_long_espeak_speech_aligns_with_its_transcript(long_espeak_audio):
     assert track.words() == text_words(transcript)
 
 
+@pytest.mark.slow
 def test_long_espeak_speech_with_a_wrong_transcript_falls_back(long_espeak_audio):
     from usdface.speech.align import align_audio
 

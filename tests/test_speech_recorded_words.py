@@ -31,6 +31,8 @@ import numpy as np
 import pytest
 import soundfile
 
+pytestmark = pytest.mark.slow  # aligns recorded speech: seconds of setup, in the full suite only
+
 TESTDATA = Path("/usr/share/pocketsphinx/test/data")
 GOFORWARD = ("goforward.raw", "go forward ten meters")
 TRANSCRIPTIONS = (("librivox", "transcription"), ("cards", "cards.transcription"))
