@@ -19,9 +19,8 @@ from usdface.face import FaceEvaluator
 from usdface.interchange.gltf import export_glb, glb_bytes
 from usdface.usd.shot import ShotPaths
 
-from .conftest import REPO
-
-NODE_PREFIX = REPO / ".cache" / "node"
+#: Where ``make setup`` installs the npm test tools (tests/node/package.json), Khronos glTF-Validator among them.
+NODE_PREFIX = Path(__file__).resolve().parent / "node"
 VALIDATE_JS = """
 const fs = require('fs');
 const path = require('path');
@@ -35,21 +34,11 @@ validator.validateBytes(data, {uri: path.basename(process.argv[3]), maxIssues: 0
 
 @pytest.fixture(scope="session")
 def gltf_validator(tmp_path_factory):
-    """A function running Khronos glTF-Validator (npm ``gltf-validator``) on a file; skips without node/npm."""
-    node, npm = shutil.which("node"), shutil.which("npm")
-    if not node or not npm:
-        pytest.skip("node and npm are needed to run Khronos glTF-Validator (npm package gltf-validator)")
-    if not (NODE_PREFIX / "node_modules" / "gltf-validator").is_dir():
-        NODE_PREFIX.mkdir(parents=True, exist_ok=True)
-        try:
-            done = subprocess.run(
-                [npm, "install", "--no-audit", "--no-fund", "--prefix", str(NODE_PREFIX), "gltf-validator"],
-                capture_output=True, text=True, timeout=300,
-            )
-        except subprocess.TimeoutExpired:
-            pytest.skip("npm could not install gltf-validator within 5 minutes")
-        if done.returncode != 0:
-            pytest.skip(f"npm could not install gltf-validator: {done.stderr.strip().splitlines()[-1:]}")
+    """A function running Khronos glTF-Validator (npm ``gltf-validator``) on a file."""
+    node = shutil.which("node")
+    if not node:
+        pytest.skip("node is needed to run Khronos glTF-Validator (npm package gltf-validator)")
+    assert (NODE_PREFIX / "node_modules" / "gltf-validator").is_dir(), "'make setup' installs the npm test tools (tests/node)"
     script = tmp_path_factory.mktemp("validator") / "validate.js"
     script.write_text(VALIDATE_JS)
 
