@@ -78,6 +78,7 @@ def ict_adapted(ict_dir: Path, tmp_path_factory: pytest.TempPathFactory):
     return specific, source, remeshed, model, asset
 
 
+@pytest.mark.slow
 def test_ict_remesh_matches_the_same_topology_result(ict_adapted) -> None:
     specific, source, remeshed, model, _ = ict_adapted
     assert remeshed.face_vertex_counts.size < 0.3 * 22288  # a different, coarser topology
@@ -93,6 +94,7 @@ def test_ict_remesh_matches_the_same_topology_result(ict_adapted) -> None:
     assert errors["MBP"].lips_rms <= 0.5, errors["MBP"]
 
 
+@pytest.mark.slow
 def test_ict_adapted_asset_closes_lips_and_lids(ict_adapted) -> None:
     specific, _, _, model, asset = ict_adapted
     stage = assert_stage_valid(asset)
@@ -135,6 +137,7 @@ def test_ict_adapted_keeps_inner_parts_and_sizes(ict_adapted) -> None:
     assert behind_lips(model) == pytest.approx(behind_lips(specific), abs=0.2)
 
 
+@pytest.mark.slow
 def test_builtin_source_onto_a_remeshed_variant(tmp_path: Path, run_cli) -> None:
     """The built-in generic's targets onto built-in variant 1's skin (Skin and Lips) remeshed, through the CLI and an OBJ."""
     source = builtin_source()
@@ -174,6 +177,7 @@ def _parted_remesh(specific, opening: dict[str, float], parts: tuple[str, ...], 
     return remeshed, _landmark_file(path, {name: posed[source.landmarks[name]] for name in LANDMARK_NAMES})
 
 
+@pytest.mark.slow
 def test_builtin_mbp_closes_a_head_resting_with_parted_lips(tmp_path: Path) -> None:
     """Built-in variant 1 with its lips parted about 4 mm at rest (AA at 0.15), remeshed: MBP still shuts them."""
     source, specific = builtin_source(), builtin_face(1)
@@ -194,6 +198,7 @@ def test_builtin_mbp_closes_a_head_resting_with_parted_lips(tmp_path: Path) -> N
     assert gap == pytest.approx(0.5 * rest, abs=0.03), (gap, rest)
 
 
+@pytest.mark.slow
 def test_ict_closes_lips_and_lids_of_a_head_resting_open(ict_dir: Path, tmp_path: Path) -> None:
     """ICT identity 3 with the jaw dropped about 3 mm and the lids half open wider at rest, remeshed: MBP and blinks still close."""
     source = ict_source(ict_dir)

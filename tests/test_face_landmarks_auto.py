@@ -13,12 +13,11 @@ import trimesh
 pytest.importorskip("dlib", reason="automatic landmarks need dlib (the dlib-bin package)")
 pytest.importorskip("face_recognition_models", reason="automatic landmarks need dlib's 68-point model (face-recognition-models)")
 
-from usdface.render.landmarks import auto_landmarks
-
 from usdface.face import import_ict
 from usdface.face.adapt import ict_source
 from usdface.face.adapt_quality import compare, remesh_skin
 from usdface.face.photofit_landmarks import MULTI_PIE
+from usdface.render.landmarks import auto_landmarks
 from usdface.testing import assert_stage_valid
 from usdface.visemes.names import FD16_VISEMES
 from usdface.visemes.recipes import recipes_for_channels
@@ -41,6 +40,7 @@ def ict_head(ict_dir: Path, tmp_path_factory: pytest.TempPathFactory):
     return specific, remeshed, path
 
 
+@pytest.mark.slow
 def test_auto_landmarks_lie_near_the_true_ones(ict_dir: Path, ict_head) -> None:
     specific, remeshed, _ = ict_head
     source = ict_source(ict_dir)

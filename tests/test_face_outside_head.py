@@ -25,18 +25,20 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 from pxr import Usd, UsdGeom, UsdSkel
-from usdface.render.exr import read_exr
-from usdface.render.scene import PART_IDS
 
 from usdface import mitsuba_setup
 from usdface.face import FaceEvaluator, FaceProbe, write_face_asset
 from usdface.face.adapt import LANDMARK_NAMES, adapt
 from usdface.face.mesh_io import read_mesh
+from usdface.render.exr import read_exr
+from usdface.render.scene import PART_IDS
 from usdface.testing import assert_stage_valid
 from usdface.usd.layers import open_stage
 from usdface.visemes.recipes import recipes_for_channels
 
 from .conftest import usdface_command
+
+pytestmark = pytest.mark.slow
 
 #: MediaPipe's canonical face model (Apache-2.0; origin and licence in the same folder).
 CANONICAL_HEAD = Path(__file__).parent / "fixtures" / "mediapipe" / "canonical_face_model.obj"

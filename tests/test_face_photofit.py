@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from usdface.render.photofit_embedding import HeadRenderer, landmark_model
 
 from usdface.errors import ConfigurationError, FaceModelError, InputFileError
 from usdface.face.detect import detect_or_fail
@@ -22,6 +21,7 @@ from usdface.face.photofit_camera import axis_angle, rodrigues, turn_y
 from usdface.face.photofit_identity import FACE_VERTICES, identity_model
 from usdface.face.photofit_outline import Outline, front_outline_problem
 from usdface.face.photofit_photo import read_photo
+from usdface.render.photofit_embedding import HeadRenderer, landmark_model
 
 HAVE_DLIB = importlib.util.find_spec("dlib") is not None and importlib.util.find_spec("face_recognition_models") is not None
 needs_dlib = pytest.mark.skipif(not HAVE_DLIB, reason="fitting photographs needs dlib and its 68-point model (the [detect] extra: dlib-bin, face-recognition-models)")
@@ -127,6 +127,7 @@ def _face_rms_mm(points: np.ndarray, truth: np.ndarray) -> float:
 
 
 @needs_dlib
+@pytest.mark.slow
 def test_a_fit_to_a_front_render_beats_the_mean_head(ict_dir: Path, photographed, tmp_path: Path) -> None:
     from usdface.face import write_face_asset
     from usdface.testing import assert_stage_valid
@@ -194,6 +195,7 @@ def test_a_front_outline_is_used_only_where_the_head_stands_out() -> None:
 
 
 @needs_dlib
+@pytest.mark.slow
 def test_a_real_photograph_with_hair_and_a_busy_background_gives_a_plausible_head(ict_dir: Path, tmp_path: Path) -> None:
     """The NASA portrait scikit-image ships (public domain): its outline is refused, the landmarks fit, the head renders as a face."""
     data = pytest.importorskip("skimage.data", reason="the photograph comes with scikit-image")
