@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import usdface.render
 from pxr import UsdGeom
+
+import usdface.render
+from usdface import mitsuba_setup
 from usdface.render.exr import read_exr
 from usdface.render.scene import PART_IDS
-
-from usdface import mitsuba_setup
 
 from .test_render_support import ShotPlan, write_shot
 
@@ -50,9 +50,9 @@ def test_ict_pupils_are_darker_than_the_sclera(ict_dir, tmp_path):
 def test_lash_cards_fade_from_root_to_tip(tmp_path):
     """Lash cards get a procedural alpha: the material reads it from a primvar, the renderer as a mask."""
     from pxr import UsdShade
-    from usdface.render.shot import material_look, vertex_opacity
 
     from usdface.face import builtin_face, write_face_asset
+    from usdface.render.shot import material_look, vertex_opacity
     from usdface.testing import assert_stage_valid
 
     model = builtin_face(0)

@@ -7,10 +7,10 @@ import subprocess
 
 import numpy as np
 import pytest
-from usdface.render.movie import burn_captions, write_movie
 
 from usdface.errors import OutputError
 from usdface.interchange.captions import Caption, to_srt
+from usdface.render.movie import burn_captions, write_movie
 
 pytestmark = pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="ffmpeg is not installed")
 WIDTH, HEIGHT, FPS = 320, 180, 24

@@ -8,13 +8,13 @@ import subprocess
 
 import numpy as np
 import pytest
+
+import usdface
 import usdface.render
+from usdface import mitsuba_setup
 from usdface.render.exr import read_exr
 from usdface.render.pipeline import BASE_CHANNELS
 from usdface.render.scene import PART_IDS
-
-import usdface
-from usdface import mitsuba_setup
 
 VARIANT = "llvm_ad_rgb" if mitsuba_setup.find_libllvm() is not None else "scalar_rgb"
 OPTIONS = {"resolution": (128, 128), "spp": 4, "variant": VARIANT, "camera": "front"}

@@ -6,6 +6,8 @@ import os
 
 import numpy as np
 import pytest
+
+from usdface.errors import OutputError
 from usdface.render.exr import (
     Channel,
     ExrWriter,
@@ -16,8 +18,6 @@ from usdface.render.exr import (
     timecode_text,
     write_exr,
 )
-
-from usdface.errors import OutputError
 
 H, W = 12, 20
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 import usdface.render
+from usdface import mitsuba_setup
 from usdface.render.exr import read_exr
 from usdface.render.scene import PART_IDS
-
-from usdface import mitsuba_setup
 
 from .test_render_support import ShotPlan, write_shot
 

@@ -11,12 +11,12 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 import soundfile
+
+from usdface.errors import OutputError, RenderSettingsError
 from usdface.render.contact_sheet import GAP, LABEL_BAND, write_contact_sheet
 from usdface.render.exr import Channel, read_exr, write_exr
 from usdface.render.movie import AudioClip, write_movie
 from usdface.render.preview import draw_label, frame_preview, over_backdrop, to_display, write_image
-
-from usdface.errors import OutputError, RenderSettingsError
 
 needs_ffmpeg = pytest.mark.skipif(shutil.which("ffmpeg") is None or shutil.which("ffprobe") is None, reason="ffmpeg/ffprobe not installed")
 

@@ -9,13 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 import usdface.render
+from usdface import mitsuba_setup
+from usdface.errors import RenderSettingsError, StageError
 from usdface.render.exr import read_exr
 from usdface.render.pipeline import BASE_CHANNELS, DENOISED_CHANNELS
 from usdface.render.scene import PART_IDS
-
-from usdface import mitsuba_setup
-from usdface.errors import RenderSettingsError, StageError
 
 from .test_render_support import FPS, ShotPlan, write_shot
 

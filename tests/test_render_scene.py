@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pxr import Gf, Usd, UsdGeom, UsdLux
+
+from usdface import mitsuba_setup
+from usdface.errors import FaceModelError
 from usdface.render.camera import MOUTH_FILL, preset_view, stage_camera
 from usdface.render.geometry import head_frame
 from usdface.render.lights import load_rig, parse_rig, rig_emitters, stage_emitters
 from usdface.render.looks import load_look, parse_look
 from usdface.render.scene import PART_IDS, FaceScene, PartMesh, SceneSettings
-
-from usdface import mitsuba_setup
-from usdface.errors import FaceModelError
 
 from .test_render_support import quads_to_triangles, synthetic_face, uv_sphere
 

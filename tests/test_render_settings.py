@@ -6,15 +6,15 @@ import math
 
 import numpy as np
 import pytest
+
+from usdface.cli.render import parse_resolution
+from usdface.errors import FaceModelError, RenderSettingsError
 from usdface.render.camera import MOUTH_FILL, PRESET_FOV, THREE_QUARTER_TURN, preset_view
 from usdface.render.contact_sheet import choose_frames
 from usdface.render.frames import frame_file, parse_frames, shot_name
 from usdface.render.geometry import Bounds, head_frame
 from usdface.render.lights import Environment, available_rigs, gradient_map, load_rig, map_directions, parse_rig, rig_map
 from usdface.render.looks import PARTS, available_looks, load_look, parse_look
-
-from usdface.cli.render import parse_resolution
-from usdface.errors import FaceModelError, RenderSettingsError
 
 from .test_render_support import synthetic_face
 

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import soundfile
 from pxr import Sdf, Usd, UsdGeom, UsdMedia, UsdSkel, Vt
-from usdface.render.scene import PartMesh
 
+from usdface.render.scene import PartMesh
 from usdface.testing import assert_stage_valid
 
 FPS = 24
