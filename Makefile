@@ -1,6 +1,6 @@
 # usdface: two commands set everything up from nothing.
 #   make demo   - install, then run the main job on the built-in face
-#   make test   - install, then run the whole test suite
+#   make test   - install, then check the import layers, ruff and mypy, and run the whole test suite
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -44,7 +44,7 @@ demo: setup
 	$(BIN)/usdface render $(DEMO_DIR)/shot/shot.usda -o $(DEMO_DIR)/render --res 480x360 --spp 16 --contact-sheet --movie
 	@echo "demo: shot in $(DEMO_DIR)/shot, frames, contact sheet and movie in $(DEMO_DIR)/render"
 
-test: setup
+test: setup lint
 	$(BIN)/python -m pytest
 
 # The edit loop's fast lane: the suite less its slow, browser and network tests (pyproject's markers).
