@@ -47,9 +47,10 @@ demo: setup
 test: setup lint
 	$(BIN)/python -m pytest
 
-# The edit loop's fast lane: the suite less its slow, browser and network tests (pyproject's markers).
+# The edit loop's fast lane: the suite less its slow, browser and network tests (pyproject's markers),
+# spread over the machine's cores (pytest-xdist).
 check: setup
-	$(BIN)/python -m pytest -m "not slow and not browser and not network"
+	$(BIN)/python -m pytest -n auto -m "not slow and not browser and not network"
 
 # The import layers (pyproject's [tool.importlinter]), ruff and mypy.
 lint: venv
