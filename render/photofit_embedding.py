@@ -22,9 +22,8 @@ from usdface.cache import files_key, load_entry, store_entry
 from usdface.face.detect import detect_or_fail
 from usdface.face.ict import import_ict, load_ict_arrays, part_split
 from usdface.face.photofit_identity import SKIN_VERTICES, IdentityModel, LandmarkModel
-from usdface.face.topology import faces_triangles
+from usdface.face.topology import faces_submesh
 
-from .camera import PRESET_FOV
 from .landmarks import HOLE_DEPTH, HOLE_WIDTH, HeadCamera, through_holes
 from .scene import PartMesh
 
@@ -42,8 +41,7 @@ class HeadRenderer:
     """Renders ICT-FaceKit heads (every part, the review look) with the ``front`` camera framed on the mean head.
 
     ``render(points, turn)`` takes the neutral's OBJ-order points and a
-    rotation of the head about its centre; the camera stays put. The
-    camera's focal length in pixels is :attr:`focal`.
+    rotation of the head about its centre; the camera stays put.
     """
 
     def __init__(self, ict_dir: str | os.PathLike[str], size: int = CALIBRATION_SIZE, spp: int = CALIBRATION_SPP) -> None:
@@ -55,17 +53,14 @@ class HeadRenderer:
         for part in generic.parts:
             if part.look.opacity <= 0.0:
                 continue
-            triangles = faces_triangles(generic.face_vertex_counts, generic.face_vertex_indices, generic.part_faces(part))
-            vertices = np.unique(triangles)
+            vertices, triangles = faces_submesh(generic.face_vertex_counts, generic.face_vertex_indices, generic.part_faces(part))
             name = f"/{part.name}"
-            meshes.append(PartMesh(name, part.kind, np.searchsorted(vertices, triangles).astype(np.uint32),
+            meshes.append(PartMesh(name, part.kind, triangles.astype(np.uint32),
                                    generic.points[vertices].astype(np.float32), part.look.diffuse, part.look.opacity))
             self.meshes.append((name, vertices))
         skin = arrays["points"][:SKIN_VERTICES]
         self.centre = (skin.min(axis=0) + skin.max(axis=0)) / 2.0
         self.camera = HeadCamera(meshes, size=size, spp=spp, frame=skin)
-        self.size = size
-        self.focal = size / 2.0 / np.tan(np.radians(PRESET_FOV) / 2.0)
 
     def pose(self, points: np.ndarray, turn: np.ndarray) -> np.ndarray:
         """``points`` turned by ``turn`` about the mean head's centre."""
