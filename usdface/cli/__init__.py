@@ -145,11 +145,8 @@ def run(argv: list[str] | None = None) -> int:
         return _interrupted()
     except typer.Exit as exc:
         return exc.exit_code
-    except typer.TyperException as exc:  # usage errors: a missing argument, a bad option value
-        if hasattr(exc, "show"):  # click's exceptions (all that typer raises) print themselves as usage errors
-            exc.show()
-        else:
-            typer.echo(f"usdface: error: {exc.format_message()}", err=True)
+    except typer.TyperException as exc:  # typer's own errors (click prints its usage errors itself)
+        typer.echo(f"usdface: error: {exc.format_message()}", err=True)
         return exc.exit_code
     except Exception as exc:  # the boundary: anything unexpected is a bug, reported with a log
         if _verbosity >= 2:
