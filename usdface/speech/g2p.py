@@ -28,7 +28,6 @@ from pathlib import Path
 from .. import phonemes
 from ..errors import TextError
 from ..track import NO_STRESS, SILENCE
-from .espeak import text_to_phonemes
 from .matching import matched_pairs
 
 log = logging.getLogger(__name__)
@@ -142,6 +141,8 @@ def cmu_pronunciations(word: str) -> tuple[Pronunciation, ...]:
 @lru_cache(maxsize=65536)
 def espeak_pronunciation(word: str) -> Pronunciation:
     """espeak-ng's reading of ``word`` in the canonical inventory."""
+    from .espeak import text_to_phonemes  # loads espeak-ng only for a word the dictionary lacks
+
     result: list[tuple[str, int]] = []
     for spoken_word in text_to_phonemes(word):
         for mnemonic, stress in spoken_word:
