@@ -47,7 +47,7 @@ def builtin_variants() -> tuple[Mapping[str, float | str], ...]:
 @functools.cache
 def generic_builtin_face(use_cache: bool = True) -> FaceModel:
     """The generic built-in head with all its targets (from the user cache when current)."""
-    key = _cache_key()
+    key = model_cache_key()
     if use_cache:
         cached = load_entry(key)
         if cached is not None:
@@ -62,7 +62,7 @@ def generic_builtin_face(use_cache: bool = True) -> FaceModel:
     return face
 
 
-def _cache_key() -> str:
+def model_cache_key() -> str:
     """Changes whenever the code or data the head is generated from changes."""
     digest = hashlib.sha1()
     here = Path(__file__)

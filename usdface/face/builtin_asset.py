@@ -23,12 +23,9 @@ from ..cache import file_entry, place_file, store_file
 
 log = logging.getLogger(__name__)
 
-#: The modules (paths in the usdface package) the built-in face asset's bytes depend on.
-_SOURCES = (
-    "face/builtin.py", "face/builtin_asset.py", "face/builtin_geometry.py", "face/builtin_targets.py",
-    "face/model.py", "face/topology.py", "visemes/names.py", "face/transfer.py", "face/authoring.py",
-)
-_DATA_FILES = ("builtin_head.toml", "builtin_sculpt.toml", "builtin_targets.toml", "builtin_variants.toml")
+#: What the asset's bytes depend on beyond the built-in face model (whose own cache key covers its code and data).
+_SOURCES = ("builtin_asset.py", "authoring.py")
+_DATA_FILES = ("builtin_variants.toml",)
 SUFFIX = ".usdc"
 
 
@@ -37,8 +34,10 @@ def asset_key(variant: int) -> str:
     import numpy
     from pxr import Usd
 
-    digest = hashlib.sha1(f"{variant}\0{numpy.__version__}\0{Usd.GetVersion()}".encode())
-    here = Path(__file__).parent.parent
+    from .builtin import model_cache_key
+
+    digest = hashlib.sha1(f"{variant}\0{numpy.__version__}\0{Usd.GetVersion()}\0{model_cache_key()}".encode())
+    here = Path(__file__).parent
     for name in _SOURCES:
         digest.update((here / name).read_bytes())
     data = resources.files("usdface.face") / "data"
