@@ -135,6 +135,7 @@ def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audi
         source=track.source,
         engine=track.engine,
         transcript=track.transcript,
+        language=track.language,
         audio=audio_relative,
         duration=track.duration,
         interpolation=options.interpolation,

@@ -2,9 +2,12 @@
 
 Text-to-speech, forced alignment and phone recognition all end in a
 :class:`PhonemeTrack`, so everything downstream (viseme mapping, reduction,
-baking) is independent of where the timing came from. Phonemes are ARPAbet
-names without stress digits (stress is its own field); silence is ``SIL``.
-Times are seconds from the start of the audio.
+baking) is independent of where the timing came from. English phonemes are
+ARPAbet names without stress digits (stress is its own field); every other
+language's are IPA phones as espeak-ng writes them (NFC-normalised, for
+example ``ʁ`` or ``ɔ̃``); silence is ``SIL`` in every language. The track's
+``language`` is the espeak-ng code of the language spoken (``en-us`` unless
+said otherwise). Times are seconds from the start of the audio.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ from typing import Literal
 
 SILENCE = "SIL"
 NO_STRESS = -1
+#: The language of a track that does not say (English, as every track was before tracks had a language).
+DEFAULT_LANGUAGE = "en-us"
 
 Source = Literal["tts", "alignment", "recognition", "manual"]
 
@@ -54,6 +59,9 @@ class PhonemeTrack:
 
     ``warnings`` carries what a person should know about the result (for
     example that alignment failed and phone recognition was used instead).
+    ``language`` is the espeak-ng code of the language spoken: English
+    tracks (``en``, ``en-us``, ``en-gb`` ...) hold ARPAbet phonemes, the
+    others IPA phones.
     """
 
     segments: tuple[PhonemeSegment, ...]
@@ -63,6 +71,7 @@ class PhonemeTrack:
     transcript: str = ""
     audio: Path | None = None
     warnings: tuple[str, ...] = field(default=())
+    language: str = DEFAULT_LANGUAGE
 
     def __post_init__(self) -> None:
         previous_end = 0.0
@@ -107,6 +116,7 @@ class PhonemeTrack:
             "source": self.source,
             "engine": self.engine,
             "transcript": self.transcript,
+            "language": self.language,
             "audio": str(self.audio) if self.audio else None,
             "duration": self.duration,
             "warnings": list(self.warnings),
@@ -125,7 +135,7 @@ class PhonemeTrack:
 
     @classmethod
     def from_json(cls, text: str) -> PhonemeTrack:
-        """Read back what :meth:`to_json` wrote."""
+        """Read back what :meth:`to_json` wrote (a document without a language is English)."""
         document = json.loads(text)
         segments = tuple(PhonemeSegment(**record) for record in document["phonemes"])
         audio = Path(document["audio"]) if document.get("audio") else None
@@ -137,6 +147,7 @@ class PhonemeTrack:
             document.get("transcript", ""),
             audio,
             tuple(document.get("warnings", ())),
+            str(document.get("language") or DEFAULT_LANGUAGE),
         )
 
 

@@ -26,6 +26,7 @@ from pxr import Sdf, Usd
 from .. import schema
 from ..errors import StageError
 from ..expressions import ExpressionKey, Origin
+from ..track import DEFAULT_LANGUAGE
 from ..visemes.markers import ReductionState, VisemeMarker
 from . import usda_text
 from .layers import save_layer, save_layer_text
@@ -50,7 +51,11 @@ def reduction_token(level: int) -> str:
 
 @dataclass(frozen=True)
 class TrackInfo:
-    """The attributes of the track prim: how the markers were made and are baked."""
+    """The attributes of the track prim: how the markers were made and are baked.
+
+    ``language`` is the espeak-ng code of the language spoken; a track prim
+    without one (a shot made before tracks had a language) reads as English.
+    """
 
     viseme_set: str
     reduction: int
@@ -62,6 +67,7 @@ class TrackInfo:
     interpolation: str = "linear"
     modifier: float = 1.0
     level_articulation: bool = True
+    language: str = DEFAULT_LANGUAGE
 
 
 @dataclass(frozen=True)
@@ -101,6 +107,7 @@ _TRACK_ATTRIBUTES = (
     ("source", Sdf.ValueTypeNames.Token, "source"),
     ("engine", Sdf.ValueTypeNames.String, "engine"),
     ("transcript", Sdf.ValueTypeNames.String, "transcript"),
+    ("language", Sdf.ValueTypeNames.Token, "language"),
     ("duration", Sdf.ValueTypeNames.Double, "duration"),
     ("interpolation", Sdf.ValueTypeNames.Token, "interpolation"),
     ("modifier", Sdf.ValueTypeNames.Float, "modifier"),
@@ -269,6 +276,7 @@ def _read_info(track: Usd.Prim) -> TrackInfo:
         interpolation=_text(track, "interpolation"),
         modifier=_number(track, "modifier"),
         level_articulation=articulation,
+        language=_text(track, "language") or DEFAULT_LANGUAGE,
     )
 
 
