@@ -5,12 +5,17 @@ names without stress digits (stress is a separate number), plus ``SIL``.
 Each speech engine has its own phone symbols; the functions here map them on
 the inventory. The tables live in ``speech/data/phonemes.toml``.
 
+Tracks of other languages hold IPA phones (:mod:`usdface.ipa`); the class,
+vowel and phoneme tests here take them too, from their articulatory features.
+
 >>> phoneme_class("AY").value
 'diphthong'
 >>> from_cmu("AH0")
 ('AH', 0)
 >>> [p for p, _ in from_espeak("aI3")]
 ['AY', 'ER']
+>>> phoneme_class("ʁ").value, is_vowel("ɔ̃"), is_phoneme("ts")
+('liquid', True, True)
 
 The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, DigiPen Institute of Technology, 2008.
 """
@@ -24,6 +29,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+from . import ipa
 from .errors import PhonemeError
 from .track import NO_STRESS, SILENCE
 
@@ -72,16 +78,18 @@ def _classes() -> dict[str, PhonemeClass]:
 
 
 def is_phoneme(name: str) -> bool:
-    """Whether ``name`` is a canonical phoneme or ``SIL``."""
-    return name == SILENCE or name in _classes()
+    """Whether ``name`` is a canonical phoneme, ``SIL`` or an IPA phone."""
+    return name == SILENCE or name in _classes() or ipa.is_ipa_phone(name)
 
 
 def phoneme_class(phoneme: str) -> PhonemeClass:
-    """The articulation class of a canonical phoneme (``SIL`` is silence)."""
-    try:
-        return _classes()[phoneme]
-    except KeyError:
-        raise PhonemeError(f"unknown phoneme {phoneme!r}; expected one of {', '.join(inventory())} or {SILENCE}") from None
+    """The articulation class of a canonical phoneme (``SIL`` is silence) or of an IPA phone."""
+    known = _classes().get(phoneme)
+    if known is not None:
+        return known
+    if ipa.is_ipa_phone(phoneme):
+        return PhonemeClass(ipa.articulation_class(phoneme))
+    raise PhonemeError(f"unknown phoneme {phoneme!r}; expected one of {', '.join(inventory())}, {SILENCE} or an IPA phone")
 
 
 def members(phoneme_class_: PhonemeClass | str) -> tuple[str, ...]:
@@ -95,8 +103,10 @@ def members(phoneme_class_: PhonemeClass | str) -> tuple[str, ...]:
 
 
 def is_vowel(phoneme: str) -> bool:
-    """Whether the phoneme carries stress (the vowels, diphthongs included)."""
-    return phoneme in ARPABET_VOWELS
+    """Whether the phoneme carries stress (the vowels, diphthongs included; IPA vowels too)."""
+    if phoneme in ARPABET_VOWELS:
+        return True
+    return phoneme not in _classes() and ipa.is_ipa_phone(phoneme) and ipa.features(phoneme).kind == ipa.VOWEL
 
 
 def default_stress(phoneme: str) -> int:

@@ -122,7 +122,7 @@ def markers_from_phonemes(
     markers = [
         VisemeMarker(
             name=name,
-            viseme=chosen.rest if s.phoneme == SILENCE else chosen.phoneme_to_viseme[s.phoneme],
+            viseme=chosen.viseme_of(s.phoneme),
             start=s.start,
             duration=s.duration,
             phonemes=(s.phoneme,),

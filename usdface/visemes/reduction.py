@@ -44,7 +44,9 @@ at least ``min_plosive`` seconds. Both markers record the transfer in their
 ``reason``. (Dropped plosives give their time to their neighbours when
 baking.)
 
-The phoneme classes are those of the inventory, :mod:`usdface.phonemes`.
+The phoneme classes are those of the inventory, :mod:`usdface.phonemes`; an
+IPA phone of another language takes its class from its articulatory features
+(:func:`usdface.ipa.articulation_class`), so the rules hold in every language.
 
 The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, DigiPen Institute of Technology, 2008.
 """
@@ -54,6 +56,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from .. import ipa
 from ..errors import VisemeSetError
 from ..phonemes import PhonemeClass, phoneme_class
 from ..track import PhonemeSegment
@@ -63,6 +66,11 @@ NASAL, FRICATIVE, PLOSIVE = PhonemeClass.NASAL, PhonemeClass.FRICATIVE, PhonemeC
 NEVER_DROPPED = frozenset({UNITARY, DIPHTHONG, GLIDE, PhonemeClass.LIQUID, PhonemeClass.AFFRICATE, PhonemeClass.SILENCE})
 STRONG_VOWELS = frozenset({UNITARY, DIPHTHONG})
 BILABIALS = frozenset({"M", "B", "P"})
+
+
+def is_bilabial(phone: str) -> bool:
+    """Whether the lips close for a canonical phoneme or an IPA phone (M B P, ɓ, mʲ, pf ...)."""
+    return phone in BILABIALS or (ipa.is_ipa_phone(phone) and ipa.features(phone).is_bilabial)
 LADDER = ("fd16", "fd10", "madsen4")
 LEVEL_SETS = {1: "fd16", 2: "fd10", 3: "fd10", 4: "madsen4"}
 
@@ -121,7 +129,7 @@ def drop_decisions(segments: Sequence[PhonemeSegment], word_initial: Sequence[bo
 
 def _drop_reason(segment: PhonemeSegment, kind: PhonemeClass, before: PhonemeClass, after: PhonemeClass, initial: bool, rules: ReductionRules) -> str:
     phoneme = segment.phoneme
-    if kind in NEVER_DROPPED or initial or (rules.keep_bilabials and phoneme in BILABIALS):
+    if kind in NEVER_DROPPED or initial or (rules.keep_bilabials and is_bilabial(phoneme)):
         return ""
     if kind == PLOSIVE:
         return f"plosive {phoneme} dropped: stops are not emphasised (Flemming-Dobbs rule 6)"

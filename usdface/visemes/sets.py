@@ -2,7 +2,11 @@
 
 Each set maps every canonical phoneme (and ``SIL``) to one of its visemes and
 names, for every viseme, the Flemming–Dobbs 16 viseme that stands for it on a
-face that only has fd16 shapes. Sets are loaded lazily by name, like
+face that only has fd16 shapes. A phone of any other language takes the
+viseme of the English phoneme its articulatory features put it nearest
+(:func:`usdface.ipa.face_phoneme`): bilabials close the lips, labiodentals
+are FV, rounded vowels are rounded, and so on, in every set alike, with no
+table per language. Sets are loaded lazily by name, like
 colour-science's method registries; :func:`register_viseme_set` adds one from
 a file of the same format.
 
@@ -11,6 +15,8 @@ a file of the same format.
 ('EH', 'sil', 'MBP')
 >>> convert("sapi21", "sapi22", "fd16")
 'MBP'
+>>> [viseme_set("madsen4").viseme_of(p) for p in ("ɓ", "y", "ʋ", "ʁ", "SIL")]
+['closed', 'oval', 'FV', 'other', 'sil']
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 from types import MappingProxyType
 
+from .. import ipa
 from ..errors import VisemeSetError
 from ..phonemes import inventory
 from ..track import SILENCE
@@ -57,6 +64,13 @@ class VisemeSet:
     def closed(self) -> str:
         """The viseme of the bilabials M, B, P (lips closed)."""
         return self.phoneme_to_viseme["M"]
+
+    def viseme_of(self, phone: str) -> str:
+        """The viseme of a canonical phoneme, ``SIL`` or an IPA phone (by its features)."""
+        known = self.phoneme_to_viseme.get(phone)
+        if known is not None:
+            return known
+        return self.phoneme_to_viseme[ipa.face_phoneme(phone)]
 
     def phonemes_of(self, viseme: str) -> tuple[str, ...]:
         """The phonemes that map to ``viseme``, typical one first."""
