@@ -1,0 +1,297 @@
+"""Lip sync in other languages: recorded-speech alignment with a transcript, and without one, per held-out language.
+
+Test speech is espeak-ng only (no recordings, no other synthesizer), and never
+what the aligner renders: each sentence of ``benchmarks/languages.toml`` is
+spoken by another voice variant (+m3, +f2, +klatt, +m7, +f4, +m1, +f3,
++klatt4 in turn), at a seeded random rate (140-220 words a minute) and pitch
+(25-75), with pauses of 80-300 ms after a quarter of the words (SSML breaks),
+then resampled to 16 kHz, played in a seeded synthetic room (an exponentially
+decaying noise impulse response, RT60 0.15-0.4 s, direct-to-reverberant ratio
+3-12 dB) and mixed with low-tilted noise at 20-35 dB SNR. The reference is
+that test rendering's own IPA phoneme events, clean, with each voiceless
+stop starting at its closure (the near-silence before espeak-ng's release
+event; :func:`usdface.speech.align_language.closure_starts`, as the aligner
+treats its own rendering).
+
+Scores, per language, at the Madsen-4 level (``viseme_set("madsen4").viseme_of``):
+closed recall (10 ms frames where the reference is ``closed`` and the track
+is too), lip-closure onsets (a reference phone that starts a closed run,
+matched by name) within 20 ms, balanced accuracy over the five classes
+(closed, oval, FV, other and sil, 10 ms frames), and the share of matched
+phone starts within 20 and 50 ms. Columns: ``warp`` (DTW onto espeak-ng's
+rendering, as shipped), ``warp_refined`` (then the English-fitted acoustic
+refinement of :mod:`usdface.speech.refine`), ``warp_offset`` (then a start
+offset per articulation class fitted on the other languages: leave one
+language out), ``asr`` (no transcript: English phone recognition, classes
+only). The speed row times ``usdface sync --language fr`` on a 60 s passage
+as a whole process (median of 3).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tempfile
+import tomllib
+from collections import defaultdict
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from usdface import ipa
+from usdface.errors import PhonemeError
+from usdface.speech import espeak
+from usdface.speech.align_language import align_in, closure_starts, recognize_in
+from usdface.speech.audio import from_samples
+from usdface.speech.matching import matched_pairs
+from usdface.track import SILENCE, PhonemeSegment
+from usdface.visemes import viseme_set
+
+from .harness import Row, median_run, run_child, usdface_command
+
+DATA = Path(__file__).resolve().parent / "languages.toml"
+CACHE = Path(__file__).resolve().parent / ".cache" / "languages"
+VARIANTS = ("m3", "f2", "klatt", "m7", "f4", "m1", "f3", "klatt4")
+SAMPLE_RATE = 16000
+FPS = 100
+CLASSES = ("closed", "oval", "FV", "other", "sil")
+MADSEN = viseme_set("madsen4")
+QUICK_LANGUAGES = ("fr", "ru", "hi")
+SPEED_LANGUAGE = "fr"
+SPEED_SECONDS = 60.0
+
+
+@dataclass(frozen=True)
+class Take:
+    """One test sentence: degraded 16 kHz samples and the clean rendering's reference phones."""
+
+    language: str
+    text: str
+    samples: np.ndarray
+    truth: tuple[PhonemeSegment, ...]
+
+
+def sentences() -> dict[str, list[str]]:
+    with DATA.open("rb") as handle:
+        return {code: list(entry["sentences"]) for code, entry in tomllib.load(handle).items()}
+
+
+def _resampled(samples: np.ndarray, rate: int) -> np.ndarray:
+    from scipy.signal import resample_poly
+
+    common = math.gcd(rate, SAMPLE_RATE)
+    return resample_poly(samples, SAMPLE_RATE // common, rate // common).astype(np.float32)
+
+
+def reference_segments(raw: espeak.RawSynthesis, samples: np.ndarray) -> list[PhonemeSegment]:
+    """The phones of a synthesis named in IPA, each to the next event (a language switch or lone modifier joins the one before)."""
+    events = [e for e in raw.events if e.kind == "phoneme"]
+    segments: list[PhonemeSegment] = []
+    for index, event in enumerate(events):
+        start = event.sample / raw.sample_rate
+        end = (events[index + 1].sample if index + 1 < len(events) else raw.pcm.size) / raw.sample_rate
+        name = ipa.normalise(event.value) if event.value else SILENCE
+        if name != SILENCE and not name.startswith("("):
+            try:
+                ipa.features(name)
+            except PhonemeError:
+                name = ""
+        if not name or name.startswith("("):
+            if segments:
+                segments[-1] = replace(segments[-1], end=end)
+            continue
+        if end <= start:
+            continue
+        if segments and name == SILENCE and segments[-1].is_silence:
+            segments[-1] = replace(segments[-1], end=end)
+            continue
+        segments.append(PhonemeSegment(name, start, end))
+    return closure_starts(segments, samples, SAMPLE_RATE)
+
+
+def degrade(samples: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A room and a microphone (see the module docstring)."""
+    from scipy.signal import fftconvolve
+
+    rt60, drr, snr = rng.uniform(0.15, 0.4), rng.uniform(3.0, 12.0), rng.uniform(20.0, 35.0)
+    length = int(rt60 * SAMPLE_RATE)
+    tail = rng.standard_normal(length) * np.exp(-6.9 * np.arange(length) / SAMPLE_RATE / rt60)
+    tail[: int(0.003 * SAMPLE_RATE)] = 0.0
+    tail *= math.sqrt(10 ** (-drr / 10) / float(np.sum(tail ** 2)))
+    tail[0] = 1.0
+    wet = fftconvolve(samples, tail)[: samples.size]
+    wet *= 0.5 / (float(np.max(np.abs(wet))) + 1e-9)
+    white = rng.standard_normal(wet.size + 1)
+    noise = white[1:] + 0.9 * white[:-1]
+    noise *= math.sqrt(float(np.mean(wet ** 2)) / 10 ** (snr / 10) / float(np.mean(noise ** 2)))
+    return (wet + noise).astype(np.float32)
+
+
+def test_speech(language: str, index: int, text: str, gap_share: float = 0.25) -> tuple[np.ndarray, list[PhonemeSegment]]:
+    """The degraded test speech of one sentence and its reference (seeded by language, index and text)."""
+    seed = int(hashlib.sha1(f"{language}|{index}|{text}".encode()).hexdigest()[:8], 16)
+    rng = np.random.default_rng(seed)
+    words = text.split()
+    parts = []
+    for number, word in enumerate(words):
+        parts.append(word.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;"))
+        if number + 1 < len(words) and rng.random() < gap_share:
+            parts.append(f'<break time="{int(rng.integers(80, 300))}ms"/>')
+    voice = f"{language}+{VARIANTS[index % len(VARIANTS)]}"
+    rate, pitch = int(rng.integers(140, 220)), int(rng.integers(25, 75))
+    raw = espeak.raw_synthesis("<speak>" + " ".join(parts) + "</speak>", voice, ssml=True, ipa=True, rate=rate, pitch=pitch)
+    clean = _resampled(raw.pcm.astype(np.float32) / 32768.0, raw.sample_rate)
+    return degrade(clean, rng), reference_segments(raw, clean)
+
+
+def take(language: str, index: int, text: str) -> Take:
+    """A test take, from the cache when there."""
+    key = hashlib.sha1(f"{language}|{index}|{text}|{espeak.EspeakEngine().version}|1".encode()).hexdigest()[:16]
+    path = CACHE / f"{language}-{key}.npz"
+    if path.is_file():
+        data = np.load(path, allow_pickle=False)
+        stored = tuple(PhonemeSegment(p, float(s), float(e)) for p, s, e in json.loads(str(data["truth"])))
+        return Take(language, text, data["samples"], stored)
+    samples, truth = test_speech(language, index, text)
+    CACHE.mkdir(parents=True, exist_ok=True)
+    np.savez(path, samples=samples, truth=json.dumps([(s.phoneme, s.start, s.end) for s in truth]))
+    return Take(language, text, samples, tuple(truth))
+
+
+def _labels(segments, duration: float) -> list[str]:
+    times = (np.arange(int(duration * FPS)) + 0.5) / FPS
+    starts = np.array([s.start for s in segments])
+    index = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(segments) - 1)
+    return [MADSEN.viseme_of(segments[i].phoneme) if t < segments[i].end else "sil" for t, i in zip(times, index)]
+
+
+def scores(pairs: list[tuple[Take, list[PhonemeSegment]]], starts: bool = True) -> dict[str, float]:
+    """Closed recall, onsets within 20 ms, balanced accuracy and starts within 20 / 50 ms over the takes."""
+    confusion: dict[tuple[str, str], int] = defaultdict(int)
+    errors: list[float] = []
+    onsets: list[float] = []
+    for item, ours in pairs:
+        duration = item.samples.size / SAMPLE_RATE
+        for truth_label, our_label in zip(_labels(item.truth, duration), _labels(ours, duration)):
+            confusion[truth_label, our_label] += 1
+        if not starts:
+            continue
+        truth = item.truth
+        for i, j in matched_pairs([s.phoneme for s in truth], [s.phoneme for s in ours]):
+            if truth[i].is_silence:
+                continue
+            error = abs(ours[j].start - truth[i].start)
+            errors.append(error)
+            closed = MADSEN.viseme_of(truth[i].phoneme) == "closed"
+            if closed and (i == 0 or MADSEN.viseme_of(truth[i - 1].phoneme) != "closed"):
+                onsets.append(error)
+    recall = {c: confusion[c, c] / max(sum(confusion[c, d] for d in CLASSES), 1) for c in CLASSES}
+    present = [c for c in CLASSES if sum(confusion[c, d] for d in CLASSES)]
+    result = {"closed_recall_pct": 100 * recall["closed"], "balanced_accuracy_pct": 100 * float(np.mean([recall[c] for c in present]))}
+    predicted_closed = sum(confusion[d, "closed"] for d in CLASSES)
+    result["closed_precision_pct"] = 100 * confusion["closed", "closed"] / max(predicted_closed, 1)
+    if starts:
+        within = np.array(errors), np.array(onsets)
+        result.update({"onsets_within20_pct": float((within[1] < 0.02).mean() * 100) if onsets else math.nan,
+                       "starts_within20_pct": float((within[0] < 0.02).mean() * 100),
+                       "starts_within50_pct": float((within[0] < 0.05).mean() * 100),
+                       "onsets": float(len(onsets)), "starts": float(len(errors))})
+    return result
+
+
+def start_errors(pairs: list[tuple[Take, list[PhonemeSegment]]]) -> dict[str, list[float]]:
+    """Signed start errors (ours - truth) per articulation class of the matched phones."""
+    found: dict[str, list[float]] = defaultdict(list)
+    for item, ours in pairs:
+        for i, j in matched_pairs([s.phoneme for s in item.truth], [s.phoneme for s in ours]):
+            if not item.truth[i].is_silence and j > 0:
+                found[ipa.articulation_class(ours[j].phoneme)].append(ours[j].start - item.truth[i].start)
+    return found
+
+
+def with_offsets(segments: list[PhonemeSegment], offsets: dict[str, float]) -> list[PhonemeSegment]:
+    """Each start after a contiguous phone moved by its class's offset, kept inside its neighbours."""
+    result = list(segments)
+    for index in range(1, len(result)):
+        segment, before = result[index], result[index - 1]
+        if segment.is_silence or abs(before.end - segment.start) > 1e-9:
+            continue
+        start = segment.start - offsets.get(ipa.articulation_class(segment.phoneme), 0.0)
+        start = min(max(start, before.start + 0.005), segment.end - 0.005)
+        if start <= before.start or start >= segment.end:
+            continue
+        result[index] = replace(segment, start=start)
+        result[index - 1] = replace(before, end=start)
+    return result
+
+
+def _metrics(prefix: str, values: dict[str, float]) -> dict[str, float]:
+    return {f"{prefix}_{k}": v for k, v in values.items() if k not in ("onsets", "starts")}
+
+
+def speed_row() -> Row:
+    """``usdface sync --language fr`` on a 60 s passage, as a whole process (median of 3)."""
+    texts = sentences()[SPEED_LANGUAGE]
+    chunks, truth_text, total = [], [], 0.0
+    index = 0
+    while total < SPEED_SECONDS:
+        text = texts[index % len(texts)]
+        samples, _ = test_speech(SPEED_LANGUAGE, index, text, gap_share=0.1)
+        chunks.append(samples)
+        truth_text.append(text)
+        total += samples.size / SAMPLE_RATE
+        index += 1
+    passage = np.concatenate(chunks)[: int(SPEED_SECONDS * SAMPLE_RATE)]
+    import soundfile
+
+    with tempfile.TemporaryDirectory(prefix="usdface-bench-") as scratch:
+        folder = Path(scratch)
+        wav, transcript = folder / "passage.wav", folder / "passage.txt"
+        soundfile.write(wav, passage, SAMPLE_RATE, subtype="PCM_16")
+        transcript.write_text(" ".join(truth_text), encoding="utf-8")
+        command = [str(usdface_command()), "sync", str(wav), "--transcript", str(transcript), "--language", SPEED_LANGUAGE,
+                   "-o", str(folder / "shot")]
+        runs = [run_child(command) for _ in range(3)]
+    run = median_run(runs)
+    return Row("languages", f"usdface sync --language {SPEED_LANGUAGE}, {SPEED_SECONDS:.0f} s passage (whole process)",
+               metrics={"audio_s": SPEED_SECONDS, "wall_s": run.wall_s, "cpu_s": run.cpu_s, "peak_MiB": run.peak_mib,
+                        "x_real_time": SPEED_SECONDS / run.wall_s},
+               note="goal >= 20x real time on 2 cores; the transcript is the passage's sentences (its last one cut short)")
+
+
+def run(quick: bool) -> list[Row]:
+    table = sentences()
+    languages = [code for code in table if code in QUICK_LANGUAGES] if quick else list(table)
+    results: dict[str, dict[str, list]] = {}
+    for language in languages:
+        takes = [take(language, index, text) for index, text in enumerate(table[language][: 3 if quick else None])]
+        audio = [from_samples(t.samples, SAMPLE_RATE) for t in takes]
+        warped = [list(align_in(a, t.text, language).segments) for a, t in zip(audio, takes)]
+        refined = [list(align_in(a, t.text, language, refine=True).segments) for a, t in zip(audio, takes)]
+        recognised = [list(recognize_in(a, language).segments) for a in audio]
+        results[language] = {"takes": takes, "warp": warped, "warp_refined": refined, "asr": recognised}
+    rows = []
+    for language in languages:
+        entry = results[language]
+        takes = entry["takes"]
+        fit = [(t, w) for other in languages if other != language for t, w in zip(results[other]["takes"], results[other]["warp"])]
+        offsets = {name: float(np.median(values)) for name, values in start_errors(fit).items() if len(values) >= 20}
+        offset = [with_offsets(w, offsets) for w in entry["warp"]]
+        metrics: dict[str, float] = {}
+        metrics.update(_metrics("warp", scores(list(zip(takes, entry["warp"])))))
+        metrics.update(_metrics("warp_refined", scores(list(zip(takes, entry["warp_refined"])))))
+        metrics.update(_metrics("warp_offset", scores(list(zip(takes, offset)))))
+        metrics.update(_metrics("asr", scores(list(zip(takes, entry["asr"])), starts=False)))
+        counts = scores(list(zip(takes, entry["warp"])))
+        metrics.update({"sentences": float(len(takes)), "onsets": counts["onsets"], "starts": counts["starts"]})
+        rows.append(Row("languages", f"held-out language {language}", metrics=metrics,
+                        note="warp = DTW onto espeak-ng's rendering (shipped); warp_refined = + English-fitted refinement; "
+                             "warp_offset = + per-class start offsets fitted on the other languages; asr = no transcript; "
+                             "goals: closed recall >= 90, onsets within 20 ms >= 85, BA >= 80, starts within 50 ms >= 95 (%)"))
+    means = {k: float(np.nanmean([r.metrics[k] for r in rows])) for k in rows[0].metrics}
+    rows.append(Row("languages", f"held-out languages, mean of {len(rows)}", metrics=means))
+    if not quick:
+        rows.append(speed_row())
+    return rows

@@ -1,0 +1,86 @@
+"""Recorded speech in other languages: alignment by warping espeak-ng's rendering, recognition without a transcript."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usdface.speech import espeak, phonemes_for_audio
+from usdface.speech.align import align_audio
+from usdface.speech.align_language import closure_starts, render, warp
+from usdface.speech.audio import from_samples
+from usdface.track import PhonemeSegment
+from usdface.visemes import viseme_set
+
+MADSEN = viseme_set("madsen4")
+LINES = {
+    "fr": "Papa mange une pomme sous le pommier.",
+    "ru": "Мама купила папе новую книгу.",
+}
+
+
+def _speech(text: str, voice: str, rate: int) -> tuple[np.ndarray, list[PhonemeSegment]]:
+    """Another voice variant and rate than the aligner renders: 16 kHz samples and the rendering's phones (closures included)."""
+    from scipy.signal import resample_poly
+
+    raw = espeak.raw_synthesis(text, voice, ipa=True, rate=rate, pitch=70)
+    samples = resample_poly(raw.pcm.astype(np.float32) / 32768.0, 160, 220).astype(np.float32)
+    spoken = espeak.ipa_track_segments(raw, text, espeak.ipa_words(text, voice), voice)
+    return samples, closure_starts(spoken, samples, 16000)
+
+
+def _closure_onsets(segments) -> list[float]:
+    return [s.start for i, s in enumerate(segments)
+            if MADSEN.viseme_of(s.phoneme) == "closed" and (i == 0 or MADSEN.viseme_of(segments[i - 1].phoneme) != "closed")]
+
+
+@pytest.mark.parametrize("language", sorted(LINES))
+def test_a_recorded_line_aligns_to_its_words_ipa_phones_and_lip_closures(language):
+    text = LINES[language]
+    samples, truth = _speech(text, f"{language}+m3", rate=150)
+    noisy = samples + np.random.default_rng(0).normal(0, 0.003, samples.size).astype(np.float32)
+    track = phonemes_for_audio(from_samples(noisy, 16000), text, language=language)
+    assert track.language == language and track.source == "alignment"
+    spoken = [s for s in track.segments if not s.is_silence]
+    expected = [s for s in render(text, language).segments if not s.is_silence]
+    assert [s.phoneme for s in spoken] == [s.phoneme for s in expected]
+    assert [s.word for s in spoken] == [s.word for s in expected]
+    assert {s.word for s in spoken} == set(text.rstrip(".").split())
+    ours, theirs = _closure_onsets(track.segments), _closure_onsets(truth)
+    assert len(ours) == len(theirs) >= 3
+    assert max(abs(a - b) for a, b in zip(ours, theirs)) < 0.05
+    assert np.median([abs(a - b) for a, b in zip(ours, theirs)]) < 0.025
+
+
+def test_no_transcript_gives_ipa_phone_classes_with_closures():
+    samples, truth = _speech(LINES["fr"], "fr+f2", rate=160)
+    track = phonemes_for_audio(from_samples(samples, 16000), language="fr")
+    assert track.language == "fr" and track.source == "recognition"
+    assert all(s.is_silence or not s.phoneme.isupper() for s in track.segments)  # IPA, not ARPAbet
+    assert any(MADSEN.viseme_of(s.phoneme) == "closed" for s in track.segments)
+
+
+def test_english_goes_to_the_english_aligner_unchanged():
+    raw = espeak.raw_synthesis("Bob bought a map.", "en-us")
+    audio = from_samples(raw.pcm.astype(np.float32) / 32768.0, raw.sample_rate)
+    track = phonemes_for_audio(audio, "Bob bought a map.", language="en-gb")
+    assert track == align_audio(audio, "Bob bought a map.") and track.language == "en-us"
+    assert "B" in [s.phoneme for s in track.segments]
+
+
+def test_the_warp_may_skip_an_optional_row_and_dwells_on_a_pause():
+    rows = np.array([[0.0], [5.0], [1.0], [2.0]])
+    columns = np.array([[0.0], [1.0], [2.0]])
+    path = warp(rows, columns, np.array([False, True, False, False]))
+    assert [r for r, _ in path] == [0, 2, 3]
+    paused = warp(np.array([[0.0], [5.0], [1.0]]), np.array([[0.0], [5.0], [5.0], [5.0], [1.0]]), np.array([False, True, False]))
+    assert [r for r, _ in paused] == [0, 1, 1, 1, 2]
+
+
+def test_a_voiceless_stop_starts_at_its_closure():
+    rate = 16000
+    samples = np.concatenate([np.sin(np.arange(1600) / 3.0), np.zeros(800), np.sin(np.arange(1600) / 3.0)]).astype(np.float32)
+    segments = [PhonemeSegment("a", 0.0, 0.15), PhonemeSegment("p", 0.15, 0.2), PhonemeSegment("a", 0.2, 0.25)]
+    moved = closure_starts(segments, samples, rate)
+    assert moved[1].start == pytest.approx(0.1, abs=0.003) and moved[0].end == moved[1].start
+    assert closure_starts([segments[0], PhonemeSegment("b", 0.15, 0.2)], samples, rate)[1].start == 0.15
