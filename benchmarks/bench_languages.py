@@ -19,8 +19,8 @@ is too), lip-closure onsets (a reference phone that starts a closed run,
 matched by name) within 20 ms, balanced accuracy over the five classes
 (closed, oval, FV, other and sil, 10 ms frames), and the share of matched
 phone starts within 20 and 50 ms. Columns: ``warp`` (DTW onto espeak-ng's
-rendering, as shipped), ``warp_refined`` (then the English-fitted acoustic
-refinement of :mod:`usdface.speech.refine`), ``warp_offset`` (then a start
+rendering), ``warp_refined`` (then the English-fitted acoustic refinement of
+:mod:`usdface.speech.refine`: as shipped), ``warp_offset`` (the warp, then a start
 offset per articulation class fitted on the other languages: leave one
 language out), ``asr`` (no transcript: English phone recognition, classes
 only). The speed row times ``usdface sync --language fr`` on a 60 s passage
@@ -268,7 +268,7 @@ def run(quick: bool) -> list[Row]:
     for language in languages:
         takes = [take(language, index, text) for index, text in enumerate(table[language][: 3 if quick else None])]
         audio = [from_samples(t.samples, SAMPLE_RATE) for t in takes]
-        warped = [list(align_in(a, t.text, language).segments) for a, t in zip(audio, takes)]
+        warped = [list(align_in(a, t.text, language, refine=False).segments) for a, t in zip(audio, takes)]
         refined = [list(align_in(a, t.text, language, refine=True).segments) for a, t in zip(audio, takes)]
         recognised = [list(recognize_in(a, language).segments) for a in audio]
         results[language] = {"takes": takes, "warp": warped, "warp_refined": refined, "asr": recognised}
@@ -287,7 +287,7 @@ def run(quick: bool) -> list[Row]:
         counts = scores(list(zip(takes, entry["warp"])))
         metrics.update({"sentences": float(len(takes)), "onsets": counts["onsets"], "starts": counts["starts"]})
         rows.append(Row("languages", f"held-out language {language}", metrics=metrics,
-                        note="warp = DTW onto espeak-ng's rendering (shipped); warp_refined = + English-fitted refinement; "
+                        note="warp = DTW onto espeak-ng's rendering; warp_refined = + English-fitted refinement (shipped); "
                              "warp_offset = + per-class start offsets fitted on the other languages; asr = no transcript; "
                              "goals: closed recall >= 90, onsets within 20 ms >= 85, BA >= 80, starts within 50 ms >= 95 (%)"))
     means = {k: float(np.nanmean([r.metrics[k] for r in rows])) for k in rows[0].metrics}

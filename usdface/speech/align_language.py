@@ -45,7 +45,7 @@ from ..errors import TextError
 from ..track import SILENCE, PhonemeSegment, PhonemeTrack
 from . import espeak
 from . import text as text_module
-from .audio import SAMPLE_RATE, Audio, frame_levels_db
+from .audio import SAMPLE_RATE, Audio, frame_levels_db, from_samples
 from .chunking import has_speech, silent_frames
 from .features import cepstra
 from .recognize import finish, recognize_audio, silent_track
@@ -100,11 +100,13 @@ def english_as_ipa(phoneme: str) -> str:
     return str(ipa._table()["english"][phoneme])
 
 
-def align_in(audio: Audio, transcript: str, language: str, refine: bool = False) -> PhonemeTrack:
+def align_in(audio: Audio, transcript: str, language: str, refine: bool = True) -> PhonemeTrack:
     """Align ``audio`` with its ``transcript`` in ``language`` by warping espeak-ng's rendering onto it.
 
-    ``refine`` runs :func:`usdface.speech.refine.refine_segments` after the
-    warp (measured; off by default, see the benchmark).
+    ``refine`` runs :func:`usdface.speech.refine.refine_segments` (its
+    English-fitted boundary models) after the warp: in the benchmark it
+    raises closed recall and closure onsets within 20 ms on every held-out
+    language average.
     """
     rendering = render(transcript, language)
     silent = silent_frames(audio)
@@ -129,17 +131,8 @@ def render(transcript: str, language: str, rate: float | None = None, pitch: flo
     if raw.pcm.size == 0:
         raise TextError(f"espeak-ng said nothing for the transcript {transcript!r}")
     segments = espeak.ipa_track_segments(raw, spoken, espeak.ipa_words(spoken, language), language)
-    samples = _resampled(raw.pcm.astype(np.float32) / 32768.0, raw.sample_rate)
+    samples = from_samples(raw.pcm.astype(np.float32) / 32768.0, raw.sample_rate).samples
     return Rendering(samples, tuple(closure_starts(segments, samples, SAMPLE_RATE)), f"espeak-ng {raw.version} voice {language}", spoken)
-
-
-def _resampled(samples: np.ndarray, rate: int) -> np.ndarray:
-    if rate == SAMPLE_RATE:
-        return samples
-    from scipy.signal import resample_poly
-
-    common = math.gcd(rate, SAMPLE_RATE)
-    return resample_poly(samples, SAMPLE_RATE // common, rate // common).astype(np.float32)
 
 
 def voiceless_stop(phone: str) -> bool:
