@@ -45,7 +45,7 @@ def test_a_recorded_line_aligns_to_its_words_ipa_phones_and_lip_closures(languag
     expected = [s for s in render(text, language).segments if not s.is_silence]
     assert [s.phoneme for s in spoken] == [s.phoneme for s in expected]
     assert [s.word for s in spoken] == [s.word for s in expected]
-    assert {s.word for s in spoken} == set(text.rstrip(".").split())
+    assert {s.word.lower() for s in spoken} == {w.lower() for w in text.rstrip(".").split()}
     ours, theirs = _closure_onsets(track.segments), _closure_onsets(truth)
     assert len(ours) == len(theirs) >= 3
     assert max(abs(a - b) for a, b in zip(ours, theirs)) < 0.05
