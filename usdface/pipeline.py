@@ -6,6 +6,12 @@ changes, the built-in ``face.usdc``, copied from the user cache where it is
 authored once) and never the person's ``edits.usda``,
 so running them again on the same folder keeps every edit whose marker
 still exists (and reports the others as orphans).
+
+Every line has a language (:attr:`ShotOptions.language`, an espeak-ng
+language code resolved by :func:`usdface.languages.language`): ``speak``
+speaks in that language's espeak-ng voice unless a voice is given,
+``sync`` phonemises the transcript (or recognises phone classes) in it, and
+the shot records it on its track prim. English is the default.
 """
 
 from __future__ import annotations
@@ -14,7 +20,7 @@ import functools
 import logging
 import os
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -31,11 +37,19 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 BUILTIN = "builtin"
+#: The engine that speaks every espeak-ng language; the others speak English only.
+ESPEAK = "espeak-ng"
 
 
 @dataclass(frozen=True)
 class ShotOptions:
-    """How a line becomes a shot (the options shared by ``speak`` and ``sync``)."""
+    """How a line becomes a shot (the options shared by ``speak``, ``sync`` and ``import``).
+
+    ``language`` is an espeak-ng language code or voice identifier (``fr``,
+    ``pt-br``, ``roa/it``; any case), kept as the language's own code. None
+    is English, except for ``speak`` with a voice, which speaks the voice's
+    language (``--voice fr`` alone speaks French).
+    """
 
     face: str | os.PathLike[str] = BUILTIN
     fps: int = 24
@@ -46,6 +60,7 @@ class ShotOptions:
     seed: int = 0
     expressions: bool = True
     level_articulation: bool = True
+    language: str | None = None
 
     def __post_init__(self) -> None:
         from .interpolation import interpolators
@@ -65,6 +80,56 @@ class ShotOptions:
         if self.visemes is not None and self.visemes not in viseme_sets():
             raise OptionError(f"viseme set must be one of {', '.join(viseme_sets())}; got {self.visemes!r}")
         parse_face(self.face)
+        if self.language is not None:
+            from .languages import language
+
+            object.__setattr__(self, "language", language(self.language).code)
+
+
+def speech_language(language: str | None, engine: str = ESPEAK, voice: str | None = None) -> tuple[str, str | None]:
+    """The language a line is spoken in and the voice ``engine`` speaks it with: ``(code, voice)``.
+
+    ``language`` None is the language of an espeak-ng ``voice`` that names
+    one (``fr``, ``de+f3``), else English. Without a voice, espeak-ng speaks
+    with the language's own voice; a voice given speaks as given (the voice
+    says who speaks, the language what is said), and a bare ``+variant``
+    (``+f3``) is that variant of the language's voice. Engines other than
+    espeak-ng speak English only: another language with them is an
+    :class:`~usdface.errors.OptionError`.
+    """
+    from .track import DEFAULT_LANGUAGE
+
+    named = engine == ESPEAK and voice and not voice.startswith("+")
+    if language is None and not named:
+        return DEFAULT_LANGUAGE, voice  # English as it always was (the language table is not even read)
+    from .languages import language as resolve
+
+    if language is None:
+        try:
+            chosen = resolve(str(voice).partition("+")[0])
+        except OptionError:
+            log.debug("voice %r names no language; the line is taken as %s", voice, DEFAULT_LANGUAGE)
+            return DEFAULT_LANGUAGE, voice
+    else:
+        chosen = resolve(language)
+    if engine != ESPEAK:
+        if not chosen.english:
+            raise OptionError(f"{engine} speaks English only; {chosen.name} ({chosen.code}) is spoken with --engine {ESPEAK}")
+        return chosen.code, voice
+    if voice is None:
+        return chosen.code, None if chosen.code == DEFAULT_LANGUAGE else chosen.voice
+    if voice.startswith("+"):
+        return chosen.code, chosen.voice + voice
+    return chosen.code, voice
+
+
+def with_language(track: PhonemeTrack, code: str) -> PhonemeTrack:
+    """``track`` labelled as spoken in ``code``, unless the speech front end already gave it a language of its own."""
+    from .track import DEFAULT_LANGUAGE
+
+    if track.language == code or track.language != DEFAULT_LANGUAGE:
+        return track
+    return replace(track, language=code)
 
 
 def parse_face(face: str | os.PathLike[str]) -> int | Path:
@@ -154,19 +219,23 @@ def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audi
 def speak(
     text: str,
     out_dir: str | os.PathLike[str],
-    engine: str = "espeak-ng",
+    engine: str = ESPEAK,
     voice: str | None = None,
     options: ShotOptions | None = None,
 ) -> Path:
-    """Synthesise ``text`` and author its shot in ``out_dir``; returns ``shot.usda``."""
+    """Synthesise ``text`` and author its shot in ``out_dir``; returns ``shot.usda``.
+
+    The line is in ``options.language`` (see :func:`speech_language` for the voice that speaks it).
+    """
     from .speech import synthesize
     from .usd.shot import prepare_folder
 
     options = options or ShotOptions()
+    code, voice = speech_language(options.language, engine, voice)
     paths = prepare_folder(out_dir)
     with stage(f"speaking {len(text):,} characters with {engine}"):
         track = synthesize(text, out_wav=paths.dialogue, engine=engine, voice=voice)
-    return build_shot(track, paths, options, paths.dialogue)
+    return build_shot(with_language(track, code), paths, options, paths.dialogue)
 
 
 def sync(
@@ -175,15 +244,17 @@ def sync(
     transcript: str | None = None,
     options: ShotOptions | None = None,
 ) -> Path:
-    """Time recorded dialogue (aligned to ``transcript`` if given) and author its shot."""
+    """Time recorded dialogue (aligned to ``transcript`` if given) in ``options.language`` and author its shot."""
     from .speech import phonemes_for_audio
     from .speech.audio import load_audio
+    from .track import DEFAULT_LANGUAGE
     from .usd.shot import prepare_folder
 
     options = options or ShotOptions()
+    code = options.language or DEFAULT_LANGUAGE
     audio = Path(audio)
     paths = prepare_folder(out_dir)
     with stage(f"timing {audio.name}" + (" against its transcript" if transcript else " by phone recognition")):
         loaded = load_audio(audio)
-        track = phonemes_for_audio(loaded, transcript=transcript)
-    return build_shot(track, paths, options, audio, loaded)
+        track = phonemes_for_audio(loaded, transcript=transcript, language=code)
+    return build_shot(with_language(track, code), paths, options, audio, loaded)

@@ -115,3 +115,14 @@ def usd_output_file(value: Path, option: str | None = None) -> Path:
 def transcript_text(value: str) -> str:
     """A transcript given inline or as a file (read as UTF-8 or by its byte-order mark)."""
     return text_or_file(value, max_bytes=MAX_TRANSCRIPT_BYTES)
+
+
+def language_code(value: str | None) -> str:
+    """The espeak-ng code of a ``--language`` value (English when None); an unknown one is an OptionError naming close matches."""
+    from ..track import DEFAULT_LANGUAGE
+
+    if value is None:
+        return DEFAULT_LANGUAGE
+    from ..languages import language
+
+    return language(value).code

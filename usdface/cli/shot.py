@@ -26,10 +26,12 @@ class OutputFormat(str, Enum):
     tsv = "tsv"
 
 
-def _options(face: str, fps: int, visemes: str | None, reduction: int, interp: str, modifier: float, seed: int, expressions: bool):
+def _options(face: str, fps: int, visemes: str | None, reduction: int, interp: str, modifier: float, seed: int, expressions: bool,
+             language: str | None = None):
     from ..pipeline import ShotOptions
 
-    return ShotOptions(face=face, fps=fps, visemes=visemes, reduction=reduction, interpolation=interp, modifier=modifier, seed=seed, expressions=expressions)
+    return ShotOptions(face=face, fps=fps, visemes=visemes, reduction=reduction, interpolation=interp, modifier=modifier, seed=seed,
+                       expressions=expressions, language=language)
 
 
 FACE = typer.Option("builtin", "--face", callback=params.face_value, help="'builtin', 'builtin:N' (a specific built-in head, N = 0, 1, 2) or a face asset .usd file.")
@@ -41,21 +43,25 @@ MODIFIER = typer.Option(1.0, "--modifier", min=0.0, max=1.0, help="Global articu
 SEED = typer.Option(0, "--seed", min=0, help="Seed (>= 0) of the generated blinks and brow raises.")
 EXPRESSIONS = typer.Option(True, "--expressions/--no-expressions", help="Generate blinks and brow raises.")
 OUT = typer.Option(..., "-o", "--out", callback=params.output_folder, help="The shot folder to create or update.")
-ENGINE = typer.Option("espeak-ng", "--engine", callback=params.engine_value, help="Speech synthesiser: espeak-ng or flite.")
+ENGINE = typer.Option("espeak-ng", "--engine", callback=params.engine_value, help="Speech synthesiser: espeak-ng or flite (English only).")
+SPOKEN_LANGUAGE = typer.Option(None, "--language", help="The language of the line: an espeak-ng language code (fr, de, es, ru, hi, cmn, ...; see 'usdface languages'). Default: the language of --voice, else English.")
+RECORDED_LANGUAGE = typer.Option(None, "--language", help="The language spoken: an espeak-ng language code (fr, de, es, ru, hi, cmn, ...; see 'usdface languages'). Default: English.")
 
 
 def speak(
     text: str = typer.Argument(..., help="The line to say."),
     out: Path = OUT,
     engine: str = ENGINE,
-    voice: str | None = typer.Option(None, "--voice", help="Voice of the engine."),
+    voice: str | None = typer.Option(None, "--voice", help="Voice of the engine (espeak-ng: a voice or language code, '+f3' for a variant of the language's voice); default: the language's own voice."),
+    language: str | None = SPOKEN_LANGUAGE,
     face: str = FACE, fps: int = FPS, visemes: str | None = VISEMES, reduction: int = REDUCTION,
     interp: str = INTERP, modifier: float = MODIFIER, seed: int = SEED, expressions: bool = EXPRESSIONS,
 ) -> None:
     """Synthesise TEXT and author its lip-sync shot in OUT (edits.usda is kept)."""
     from ..pipeline import speak as run
 
-    shot = run(text, out, engine=engine, voice=voice, options=_options(face, fps, visemes, reduction, interp, modifier, seed, expressions))
+    options = _options(face, fps, visemes, reduction, interp, modifier, seed, expressions, language)
+    shot = run(text, out, engine=engine, voice=voice, options=options)
     typer.echo(str(shot))
 
 
@@ -63,15 +69,17 @@ def sync(
     audio: Path = typer.Argument(..., help="The recorded dialogue (WAV, FLAC, OGG, MP3, ...)."),
     out: Path = OUT,
     transcript: str | None = typer.Option(None, "--transcript", help="What is said: text, or a file holding it. Without it, phones are recognised."),
+    language: str | None = RECORDED_LANGUAGE,
     face: str = FACE, fps: int = FPS, visemes: str | None = VISEMES, reduction: int = REDUCTION,
     interp: str = INTERP, modifier: float = MODIFIER, seed: int = SEED, expressions: bool = EXPRESSIONS,
 ) -> None:
     """Time recorded AUDIO and author its lip-sync shot in OUT (edits.usda is kept)."""
     from ..pipeline import sync as run
 
+    options = _options(face, fps, visemes, reduction, interp, modifier, seed, expressions, language)
     if transcript is not None:
         transcript = params.transcript_text(transcript)
-    shot = run(audio, out, transcript=transcript, options=_options(face, fps, visemes, reduction, interp, modifier, seed, expressions))
+    shot = run(audio, out, transcript=transcript, options=options)
     typer.echo(str(shot))
 
 
