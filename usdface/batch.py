@@ -8,8 +8,11 @@ The manifest has a header row. Each row is one line of dialogue:
   align (``sync``; relative paths are relative to the manifest), with an
   optional ``transcript`` (without one, phones are recognised);
 - optional per-row options: ``face``, ``fps``, ``visemes``, ``reduction``,
-  ``interp``, ``modifier``, ``seed``, ``expressions``, ``engine``, ``voice``
-  (empty cells take the batch's defaults).
+  ``interp``, ``modifier``, ``seed``, ``expressions``, ``engine``, ``voice``,
+  ``language`` (an espeak-ng language code: ``fr``, ``de``, ``ru`` ...; see
+  :func:`usdface.languages.language`) (empty cells take the batch's
+  defaults; a row without a language takes the batch's, else its voice's,
+  else English).
 
 A row whose shot is up to date is skipped: its folder holds the shot and a
 ``.usdface-batch.json`` stamp naming the row's inputs (the row's cells, the
@@ -52,7 +55,7 @@ STAMP = ".usdface-batch.json"
 SUMMARY = "batch_summary.csv"
 FACES = "faces"
 NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
-OPTION_COLUMNS = ("face", "fps", "visemes", "reduction", "interp", "modifier", "seed", "expressions", "engine", "voice")
+OPTION_COLUMNS = ("face", "fps", "visemes", "reduction", "interp", "modifier", "seed", "expressions", "engine", "voice", "language")
 COLUMNS = ("name", "text", "audio", "transcript", *OPTION_COLUMNS)
 SUMMARY_COLUMNS = ("row", "name", "kind", "status", "shot", "audio_seconds", "wall_seconds", "error")
 
@@ -115,8 +118,8 @@ class BatchResult:
         return [r for r in self.rows if r.status == "failed"]
 
 
-def read_manifest(manifest: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> list[BatchRow]:
-    """The rows of ``manifest`` (errors name the row and column)."""
+def read_manifest(manifest: str | os.PathLike[str], out_dir: str | os.PathLike[str], language: str | None = None) -> list[BatchRow]:
+    """The rows of ``manifest`` (errors name the row and column); ``language`` is the language of rows whose cell is empty."""
     path = Path(manifest)
     if not path.is_file():
         raise InputFileError(f"no manifest at {path}")
@@ -150,6 +153,8 @@ def read_manifest(manifest: str | os.PathLike[str], out_dir: str | os.PathLike[s
         if text and cells.get("transcript"):
             raise BatchError(f"{where}: a transcript goes with audio (sync); a text row says its text")
         audio_path = str((base / audio).resolve()) if audio else ""
+        if language and not cells.get("language"):
+            cells["language"] = language
         options = tuple((c, cells[c]) for c in OPTION_COLUMNS if cells.get(c))
         rows.append(
             BatchRow(number, name, "speak" if text else "sync", text, audio_path, cells.get("transcript") or None, options, str(Path(out_dir) / name))
@@ -186,7 +191,7 @@ def _shot_options(row: BatchRow, shared_face: str | None):
     cells = dict(row.options)
     converters: dict[str, Callable[[str], object]] = {"fps": int, "reduction": int, "modifier": float, "seed": int, "expressions": _boolean}
     values: dict[str, object] = {}
-    for column in ("face", "fps", "visemes", "reduction", "interp", "modifier", "seed", "expressions"):
+    for column in ("face", "fps", "visemes", "reduction", "interp", "modifier", "seed", "expressions", "language"):
         if column in cells:
             try:
                 values["interpolation" if column == "interp" else column] = converters.get(column, str)(cells[column])
@@ -250,20 +255,27 @@ def run_batch(
     force: bool = False,
     on_result: Callable[[RowResult], None] | None = None,
     on_start: Callable[[int], None] | None = None,
+    language: str | None = None,
 ) -> BatchResult:
     """Make every row's shot under ``out_dir``; rows that are up to date are skipped unless ``force``.
 
     ``on_start(total)`` is called once with the number of rows, ``on_result``
-    once per row as it finishes (skipped rows first).
+    once per row as it finishes (skipped rows first). ``language`` is the
+    language of the rows whose ``language`` cell is empty (an unknown code
+    is an :class:`~usdface.errors.OptionError` before any row runs).
     """
     if workers < 1:
         raise BatchError(f"workers must be >= 1, got {workers}")
+    if language is not None:
+        from .languages import language as resolve
+
+        language = resolve(language).code
     started = time.perf_counter()
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out} is a file, not a folder for the batch")
     out.mkdir(parents=True, exist_ok=True)
-    rows = read_manifest(manifest, out)
+    rows = read_manifest(manifest, out, language)
     report = on_result or (lambda result: None)
     if on_start:
         on_start(len(rows))
