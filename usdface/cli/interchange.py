@@ -39,10 +39,11 @@ def import_(
     interp: str = typer.Option("linear", "--interp", callback=params.interpolator_value, help="Interpolator: linear or cohen_massaro."),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the generated blinks and brow raises."),
     expressions: bool = typer.Option(True, "--expressions/--no-expressions", help="Generate blinks and brow raises."),
+    language: str | None = typer.Option(None, "--language", help="The language spoken: an espeak-ng language code (fr, de, ru, ...; see 'usdface languages'); the shot records it, and phone labels (TextGrid) are read as IPA in any language but English. Default: English."),
 ) -> None:
     """Make a shot from another tool's lip-sync file, or add captured curves to a shot."""
     from .. import interchange
     from ..pipeline import ShotOptions
 
-    options = ShotOptions(face=face, fps=fps, reduction=reduction, interpolation=interp, seed=seed, expressions=expressions)
+    options = ShotOptions(face=face, fps=fps, reduction=reduction, interpolation=interp, seed=seed, expressions=expressions, language=language)
     typer.echo(str(interchange.import_shot(source, out, format=format, audio=audio, options=options)))

@@ -47,12 +47,15 @@ def export(shot: str | os.PathLike[str], path: str | os.PathLike[str], format: s
     return atomic_write_bytes(path, chosen.export_bytes(Path(shot)))
 
 
-def import_track(path: str | os.PathLike[str], format: str | None = None) -> ImportedTrack:
-    """The markers (or phonemes) a lip-sync file holds."""
+def import_track(path: str | os.PathLike[str], format: str | None = None, language: str | None = None) -> ImportedTrack:
+    """The markers (or phonemes) a lip-sync file holds; ``language`` (an espeak-ng code) is the language spoken.
+
+    Phone labels are ARPAbet in English (the default) and IPA in the other languages.
+    """
     chosen = resolve(path, format, "import")
     if chosen.imports != "track":
         raise FormatError(f"format {chosen.name} holds animation curves, not a track; use import_animation")
-    return chosen.read(_input(path))
+    return chosen.read(_input(path), language=language)
 
 
 def import_animation(path: str | os.PathLike[str], format: str | None = None) -> ImportedAnimation:
@@ -70,7 +73,11 @@ def import_shot(
     audio: str | os.PathLike[str] | None = None,
     options: ShotOptions | None = None,
 ) -> Path:
-    """Import ``path`` into a shot: a track makes (or remakes) the shot in ``out_dir``; curves become its animation layer."""
+    """Import ``path`` into a shot: a track makes (or remakes) the shot in ``out_dir``; curves become its animation layer.
+
+    ``options.language`` is the language spoken (English by default): the shot records it, and a file's phone labels
+    are read as ARPAbet in English, IPA in the other languages.
+    """
     chosen = resolve(path, format, "import")
     if chosen.imports == "animation":
         from ..usd.shot import ShotPaths, open_shot
@@ -82,7 +89,8 @@ def import_shot(
         return shot
     from .shot_import import shot_from_import
 
-    return shot_from_import(chosen.read(_input(path)), out_dir, audio=audio, options=options)
+    language = options.language if options is not None else None
+    return shot_from_import(chosen.read(_input(path), language=language), out_dir, audio=audio, options=options)
 
 
 def _input(path: str | os.PathLike[str]) -> Path:

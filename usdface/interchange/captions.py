@@ -6,12 +6,18 @@ ends at a pause of at least :data:`PAUSE` seconds, or before it would pass
 runs from its first word's start to its last word's end (millisecond times).
 :func:`caption_cues` is also what ``usdface render --movie --captions`` burns
 into the review movie.
+
+Words of scripts written without spaces (Han, kana, Thai, Lao, Khmer,
+Myanmar) join without one. The shot's language goes where the format has a
+place for it: WebVTT's cue-text language span (``<lang fr>...</lang>``,
+for a shot in a language other than the default en-us); SubRip has none.
 """
 
 from __future__ import annotations
 
 import datetime
 import difflib
+import unicodedata
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +25,7 @@ from pathlib import Path
 import srt
 import webvtt
 
+from ..track import DEFAULT_LANGUAGE
 from .model import ShotTrack, Word
 
 PAUSE = 0.3
@@ -35,6 +42,28 @@ class Caption:
     text: str
 
 
+#: Scripts written without spaces between words (the first word of their characters' Unicode names).
+UNSPACED_SCRIPTS = frozenset({"CJK", "HIRAGANA", "KATAKANA", "HALFWIDTH", "THAI", "LAO", "KHMER", "MYANMAR", "IDEOGRAPHIC"})
+
+
+def _unspaced(character: str) -> bool:
+    return unicodedata.name(character, "").split(" ", 1)[0] in UNSPACED_SCRIPTS
+
+
+def joined(texts: Sequence[str]) -> str:
+    """Words as a line: a space between two, except between words of a script written without spaces.
+
+    >>> joined(["Bob,", "of", "the", "valley."]), joined(["你好", "世界"]), joined(["東京", "Tower"])
+    ('Bob, of the valley.', '你好世界', '東京 Tower')
+    """
+    line = ""
+    for text in texts:
+        if line and text and not (_unspaced(line[-1]) and _unspaced(text[0])):
+            line += " "
+        line += text
+    return line
+
+
 def caption_cues(words: Sequence[Word]) -> list[Caption]:
     """The captions of ``words`` (in time order)."""
     groups: list[list[Word]] = []
@@ -44,12 +73,12 @@ def caption_cues(words: Sequence[Word]) -> list[Caption]:
             group is None
             or word.start - group[-1].end >= PAUSE
             or len(group) >= MAX_WORDS
-            or len(" ".join(w.text for w in (*group, word))) > MAX_CHARACTERS
+            or len(joined([w.text for w in (*group, word)])) > MAX_CHARACTERS
         ):
             groups.append([word])
         else:
             group.append(word)
-    return [Caption(round(g[0].start, 3), round(g[-1].end, 3), " ".join(w.text for w in g)) for g in groups]
+    return [Caption(round(g[0].start, 3), round(g[-1].end, 3), joined([w.text for w in g])) for g in groups]
 
 
 def _normalised(text: str) -> str:
@@ -99,7 +128,11 @@ def as_written(words: Sequence[Word], transcript: str) -> list[Word]:
 
 def shot_captions(shot: str | Path) -> list[Caption]:
     """The captions of the shot at ``shot`` (words as the transcript writes them, when it matches)."""
-    track = ShotTrack.from_shot(shot)
+    return track_captions(ShotTrack.from_shot(shot))
+
+
+def track_captions(track: ShotTrack) -> list[Caption]:
+    """The captions of a shot's composed track."""
     return caption_cues(as_written(track.words(), track.transcript))
 
 
@@ -120,12 +153,18 @@ def to_srt(captions: Sequence[Caption]) -> str:
     )
 
 
-def to_webvtt(captions: Sequence[Caption]) -> str:
-    """WebVTT text of ``captions``."""
+def to_webvtt(captions: Sequence[Caption], language: str = DEFAULT_LANGUAGE) -> str:
+    """WebVTT text of ``captions``; a ``language`` other than en-us marks each cue's text with a ``<lang>`` span."""
     document = webvtt.WebVTT()
     for caption in captions:
-        document.captions.append(webvtt.Caption(_timestamp(caption.start), _timestamp(caption.end), caption.text))
+        text = _escaped(caption.text) if language == DEFAULT_LANGUAGE else f"<lang {language}>{_escaped(caption.text)}</lang>"
+        document.captions.append(webvtt.Caption(_timestamp(caption.start), _timestamp(caption.end), text))
     return document.content
+
+
+def _escaped(text: str) -> str:
+    """Cue text as WebVTT reads it: ``&``, ``<`` and ``>`` as character references."""
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
 def export_srt(shot: Path) -> bytes:
@@ -135,4 +174,5 @@ def export_srt(shot: Path) -> bytes:
 
 def export_webvtt(shot: Path) -> bytes:
     """The registry's WebVTT exporter."""
-    return to_webvtt(shot_captions(shot)).encode()
+    track = ShotTrack.from_shot(shot)
+    return to_webvtt(track_captions(track), track.language).encode()

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..track import PhonemeTrack
+from ..track import DEFAULT_LANGUAGE, PhonemeTrack
 from ..usd.bake import check_markers
 from ..usd.shot import ShotPaths, open_shot
 from ..usd.track_prims import read_track
@@ -51,7 +51,7 @@ class Word:
 
 @dataclass(frozen=True)
 class ShotTrack:
-    """A shot's composed track as exporters need it."""
+    """A shot's composed track as exporters need it (``language``: the espeak-ng code of the language spoken)."""
 
     folder: Path
     viseme_set: str
@@ -61,6 +61,7 @@ class ShotTrack:
     duration: float
     transcript: str
     audio: Path | None
+    language: str = DEFAULT_LANGUAGE
 
     @classmethod
     def from_shot(cls, shot: str | os.PathLike[str]) -> ShotTrack:
@@ -78,6 +79,7 @@ class ShotTrack:
             composed.info.duration,
             composed.info.transcript,
             audio,
+            composed.info.language,
         )
 
     def cues(self, to_set: str) -> list[Cue]:

@@ -36,7 +36,7 @@ from ..errors import InputFileError, PhonemeError
 from ..phonemes import from_cmu
 from ..track import PhonemeSegment, PhonemeTrack, fill_silence
 from ..visemes import sets
-from .captions import PAUSE
+from .captions import PAUSE, joined
 from .model import Cue, ImportedTrack, ShotTrack, Word, fill_rest, markers_from_cues
 
 log = logging.getLogger(__name__)
@@ -72,7 +72,7 @@ def to_pgo(track: ShotTrack, sound: str = "") -> str:
             phrases.append([word])
         else:
             phrases[-1].append(word)
-    text = track.transcript or " ".join(w.text for w in words)
+    text = track.transcript or joined([w.text for w in words])
     lines = [HEADER, sound or (str(track.audio.resolve()) if track.audio else ""), f"{fps:g}", str(round(track.duration * fps)), "1"]
     lines += ["\tVoice 1", "\t" + text.replace("\n", "|"), f"\t{len(phrases)}"]
     for phrase in phrases:
@@ -81,7 +81,7 @@ def to_pgo(track: ShotTrack, sound: str = "") -> str:
             first = round(word.start * fps)
             last = max(first, round(word.end * fps) - 1)
             spans.append((word, first, last))
-        lines += ["\t\t" + " ".join(w.text for w in phrase), f"\t\t{spans[0][1]}", f"\t\t{spans[-1][2]}", f"\t\t{len(phrase)}"]
+        lines += ["\t\t" + joined([w.text for w in phrase]), f"\t\t{spans[0][1]}", f"\t\t{spans[-1][2]}", f"\t\t{len(phrase)}"]
         for word, first, last in spans:
             phonemes = _word_phonemes(track, word, fps, first, last)
             lines.append(f"\t\t\t{word.text.replace(' ', '_')} {first} {last} {len(phonemes)}")

@@ -37,6 +37,7 @@ class Adapter:
     exporter: str | None = None  # function (shot folder: Path) -> bytes
     reader: str | None = None  # function (path: Path) -> ImportedTrack | ImportedAnimation
     imports: str = "track"  # "track" or "animation"
+    phone_labels: bool = False  # its reader takes language= (phone labels are ARPAbet in English, IPA otherwise)
 
     def _function(self, name: str) -> Callable[..., Any]:
         return getattr(importlib.import_module(f"{__package__}.{self.module}"), name)
@@ -55,10 +56,12 @@ class Adapter:
             raise FormatError(f"format {self.name} ({self.title}) is import-only")
         return self._function(self.exporter)(shot)
 
-    def read(self, path: Path) -> Any:
-        """What the file at ``path`` holds."""
+    def read(self, path: Path, language: str | None = None) -> Any:
+        """What the file at ``path`` holds; ``language`` (an espeak-ng code) says how to read phone labels."""
         if self.reader is None:
             raise FormatError(f"format {self.name} ({self.title}) is export-only")
+        if language is not None and self.phone_labels:
+            return self._function(self.reader)(path, language=language)
         return self._function(self.reader)(path)
 
 
@@ -68,7 +71,8 @@ ADAPTERS: tuple[Adapter, ...] = (
     Adapter("rhubarb-xml", "Rhubarb Lip Sync XML", (".xml",), "rhubarb", "export_xml", "read_xml"),
     Adapter("papagayo", "Papagayo / Papagayo-NG lip-sync document", (".pgo",), "papagayo", "export_pgo", "read_pgo"),
     Adapter("moho", "MOHO (Anime Studio) switch data", (".dat",), "moho", "export_dat"),
-    Adapter("textgrid", "Praat TextGrid (words and phones tiers)", (".textgrid",), "textgrid", "export_textgrid", "read_textgrid"),
+    Adapter("textgrid", "Praat TextGrid (words and phones tiers)", (".textgrid",), "textgrid", "export_textgrid", "read_textgrid",
+            phone_labels=True),
     Adapter("azure", "Azure Speech viseme events (JSON)", (".json",), "azure", reader="read_events"),
     Adapter("polly", "Amazon Polly speech marks (JSON lines)", (".marks", ".jsonl", ".json"), "polly", reader="read_marks"),
     Adapter("livelink", "Live Link Face CSV (ARKit curves)", (".csv",), "livelink", "export_csv", "read_csv", imports="animation"),

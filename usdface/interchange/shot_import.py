@@ -6,7 +6,8 @@ through the usual viseme mapping and reduction (:func:`usdface.pipeline.build_sh
 The dialogue is ``audio`` if given, else the sound file the format names
 when it exists, else the ``dialogue.wav`` of the shot already in the
 folder, else a silent ``dialogue.wav`` of the track's length (and
-loudness-driven articulation is off).
+loudness-driven articulation is off). The shot's language is
+``options.language`` (English when None).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from ..expressions import generate_blinks, generate_brow_raises
 from ..fileio import atomic_path
 from ..pipeline import ShotOptions, build_shot, face_asset
 from ..speech.audio import MAX_DURATION_S
-from ..track import fill_silence
+from ..track import DEFAULT_LANGUAGE, fill_silence
 from ..usd.bake import bake
 from ..usd.shot import SUPPORTED_FPS, inspect_face_asset, prepare_folder, write_shot_layers
 from ..usd.track_prims import TrackInfo, write_track_layer
@@ -60,6 +61,7 @@ def shot_from_import(
 ) -> Path:
     """Author the shot of ``imported`` in ``out_dir``; returns ``shot.usda``."""
     options = options or ShotOptions()
+    language = options.language or DEFAULT_LANGUAGE
     if options.fps == ShotOptions().fps and imported.fps in SUPPORTED_FPS:
         options = replace(options, fps=int(imported.fps))
     paths = prepare_folder(out_dir)
@@ -77,7 +79,8 @@ def shot_from_import(
         options = replace(options, level_articulation=False)
     if imported.phonemes is not None:
         track = imported.phonemes
-        track = replace(track, segments=fill_silence([s for s in track.segments if not s.is_silence], duration), duration=duration, audio=sound)
+        track = replace(track, segments=fill_silence([s for s in track.segments if not s.is_silence], duration), duration=duration, audio=sound,
+                        language=language)
         return build_shot(track, paths, options, sound)
 
     face = inspect_face_asset(face_asset(paths, options.face))
@@ -90,6 +93,7 @@ def shot_from_import(
         source="manual",
         engine=imported.format,
         transcript=imported.transcript,
+        language=language,
         audio=os.path.relpath(sound.resolve(), paths.folder.resolve()),
         duration=duration,
         interpolation=options.interpolation,

@@ -5,10 +5,14 @@ line (Praat's long text format, blank intervals for silence). Phones come
 from the composed markers: a marker that merged several phonemes is split
 into equal parts, and dropped markers keep their own phoneme (clipped where
 the neighbour that absorbed them overlaps). Import reads the tiers whose
-names contain "word" and "phone" (case-insensitive), ARPAbet phone labels
-with or without stress digits, and ``""``, ``sil``, ``sp``, ``spn`` and
-``<eps>`` as silence; it gives a :class:`~usdface.track.PhonemeTrack`
-(``source="manual"``), which becomes visemes the way aligned speech does.
+names contain "word" and "phone" (case-insensitive), and ``""``, ``sil``,
+``sp``, ``spn`` and ``<eps>`` as silence. Phone labels are ARPAbet, with or
+without stress digits, in English (the default); in any other language
+(``language=``, an espeak-ng code) they are IPA phones, as espeak-ng and
+MFA's IPA models write them (``ʁ``, ``ɔ̃``, ``tʃ``; stress marks read as
+stress). It gives a :class:`~usdface.track.PhonemeTrack` (``source="manual"``),
+which becomes visemes the way aligned speech does. Export writes the phones
+as the track holds them: ARPAbet for English, IPA for the other languages.
 It reads Praat's long and short text formats and praatio's JSON layouts;
 other JSON (another tool's events) is refused as not a TextGrid.
 """
@@ -24,7 +28,7 @@ from praatio.utilities.errors import PraatioException
 
 from ..errors import InputFileError, PhonemeError
 from ..phonemes import from_cmu
-from ..track import SILENCE, PhonemeSegment, PhonemeTrack, fill_silence
+from ..track import DEFAULT_LANGUAGE, NO_STRESS, SILENCE, PhonemeSegment, PhonemeTrack, fill_silence
 from .model import ImportedTrack, ShotTrack
 
 SILENCE_LABELS = frozenset({"", "sil", "sp", "spn", "<eps>", "<sil>"})
@@ -32,7 +36,7 @@ WORDS, PHONES = "words", "phones"
 
 
 def phone_intervals(track: ShotTrack) -> list[tuple[float, float, str]]:
-    """(start, end, ARPAbet phone) of every phoneme of the composed markers, without silence."""
+    """(start, end, phone) of every phoneme of the composed markers, without silence (ARPAbet in English, else IPA)."""
     intervals: list[tuple[float, float, str]] = []
     for marker in sorted(track.all_markers, key=lambda m: m.start):
         phones = [p for p in marker.phonemes if p != SILENCE]
@@ -110,8 +114,24 @@ def _open_textgrid(path: Path) -> praat.Textgrid:
     return grid
 
 
-def read_textgrid(path: Path) -> ImportedTrack:
-    """The phonemes (with words) of a TextGrid's phones and words tiers."""
+def _ipa_phone(label: str, path: Path, start: float) -> tuple[str, int]:
+    """An IPA phone label as a track holds it (NFC, no stress marks) and its stress."""
+    from ..ipa import features, normalise
+
+    phone = normalise(label)
+    try:
+        features(phone)
+    except PhonemeError as exc:
+        raise PhonemeError(f"{path}: phone {label!r} at {start:.3f} s is not an IPA phone usdface knows ({exc})") from None
+    stress = 1 if "ˈ" in label else 2 if "ˌ" in label else NO_STRESS
+    return phone, stress
+
+
+def read_textgrid(path: Path, language: str = DEFAULT_LANGUAGE) -> ImportedTrack:
+    """The phonemes (with words) of a TextGrid's phones and words tiers; IPA labels in a ``language`` other than English."""
+    from ..languages import is_english
+
+    english = is_english(language)
     grid = _open_textgrid(path)
     phones = _tier(grid, PHONES, path)
     if phones is None:
@@ -123,10 +143,14 @@ def read_textgrid(path: Path) -> ImportedTrack:
         label = entry.label.strip()
         if label.lower() in SILENCE_LABELS:
             continue
-        try:
-            phoneme, stress = from_cmu(label)
-        except PhonemeError:
-            raise PhonemeError(f"{path}: phone {label!r} at {entry.start:.3f} s is not ARPAbet (IPA tiers are not read)") from None
+        if not english:
+            phoneme, stress = _ipa_phone(label, path, entry.start)
+        else:
+            try:
+                phoneme, stress = from_cmu(label)
+            except PhonemeError:
+                raise PhonemeError(f"{path}: phone {label!r} at {entry.start:.3f} s is not ARPAbet; an IPA phones tier is read "
+                                   "with the language spoken (--language fr, ...)") from None
         middle = (entry.start + entry.end) / 2
         index = next((i for i, w in enumerate(words) if w.start <= middle < w.end), -1)
         segments.append(
@@ -136,7 +160,7 @@ def read_textgrid(path: Path) -> ImportedTrack:
     duration = float(grid.maxTimestamp)
     transcript = " ".join(w.label for w in words)
     try:
-        track = PhonemeTrack(fill_silence(segments, duration), duration, "manual", "textgrid", transcript)
+        track = PhonemeTrack(fill_silence(segments, duration), duration, "manual", "textgrid", transcript, language=language)
     except ValueError as exc:
         raise InputFileError(f"{path}: {exc}") from None
     return ImportedTrack("textgrid", duration, phonemes=track, transcript=transcript)
