@@ -369,3 +369,36 @@ def test_edits_for_markers_the_track_no_longer_has_are_reported(browser, tmp_pat
             assert "w099_p00" in tab.inner_text("#message") and "no longer has" in tab.inner_text("#message")
         finally:
             tab.close()
+
+
+def test_an_arabic_shot_reads_right_to_left_in_its_own_script(browser, tmp_path):
+    """The words row of an Arabic shot: lang and dir set, each word's text right to left, the IPA phones labelled as IPA."""
+    import soundfile
+
+    from usdface.pipeline import ShotOptions, build_shot
+    from usdface.usd.shot import prepare_folder
+
+    from .test_track_language import LINES, ipa_track
+
+    track = ipa_track("ar")
+    paths = prepare_folder(tmp_path / "arabic")
+    soundfile.write(paths.dialogue, np.zeros(int(track.duration * 16000) + 1, dtype=np.int16), 16000)
+    build_shot(track, paths, ShotOptions(language="ar", level_articulation=False), paths.dialogue)
+    with Studio(paths.folder) as studio:
+        tab = browser.new_page(viewport={"width": 1400, "height": 760})
+        errors: list[str] = []
+        tab.on("pageerror", lambda error: errors.append(str(error)))
+        try:
+            tab.goto(studio.url)
+            tab.wait_for_function("window.usdfaceStudio && window.usdfaceStudio.ready", timeout=60_000)
+            row = tab.locator("#row-words")
+            assert row.get_attribute("lang") == "ar" and row.get_attribute("dir") == "rtl"
+            words = tab.locator("#row-words .block")
+            assert sorted(words.all_inner_texts()) == sorted(w for w, _ in LINES["ar"][1])
+            assert words.first.evaluate("e => getComputedStyle(e).direction") == "rtl"
+            assert tab.locator("#row-phonemes").get_attribute("lang") == "ar-fonipa"
+            assert "ħ" in tab.locator("#row-phonemes").inner_text()
+            assert "ar" in tab.inner_text(".label.words")
+        finally:
+            tab.close()
+    assert not errors, errors

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from pxr import Sdf, UsdMedia
 
-from ..errors import EditConflictError, EditError
+from ..errors import EditConflictError, EditError, OptionError
 from ..phonemes import phoneme_class
 from ..usd.bake import BakeResult, face_channels
 from ..usd.baked_weights import read_baked_weights
@@ -111,6 +111,7 @@ class ShotSession:
             "fps": fps,
             "duration": composed.info.duration,
             "frames": int(weights.shape[0]),
+            "language": language_of(composed.info.language),
             "visemeSet": visemes.name,
             "visemes": [{"name": v, "klass": k} for v, k in viseme_classes(visemes.phoneme_to_viseme, visemes.visemes).items()],
             "markers": _markers(composed),
@@ -226,6 +227,26 @@ def viseme_classes(phoneme_to_viseme: Mapping[str, str], visemes: tuple[str, ...
     for phoneme, viseme in phoneme_to_viseme.items():
         counts.setdefault(viseme, Counter())[phoneme_class(phoneme).value] += 1
     return {v: (c.most_common(1)[0][0] if c else "silence") for v, c in counts.items()}
+
+
+def language_of(code: str) -> dict[str, Any]:
+    """What the page needs of the shot's language: its code (the ``lang`` of the words and phones), name and direction.
+
+    ``phonesLang`` is the ``lang`` of the phone labels: IPA (BCP 47's ``fonipa``
+    variant) in every language but English, whose phonemes are ARPAbet. A code
+    the language table lacks (a hand-edited shot) is shown left to right.
+    """
+    from ..languages import language
+
+    try:
+        known = language(code)
+    except OptionError:
+        return {"code": code, "name": code, "rtl": False, "script": "", "phonesLang": code}
+    phones = known.code
+    if not known.english:
+        base, private, rest = known.code.partition("-x-")
+        phones = f"{base}-fonipa" + (f"-x-{rest}" if private else "")
+    return {"code": known.code, "name": known.name, "rtl": known.rtl, "script": known.script, "phonesLang": phones}
 
 
 def _markers(composed: ComposedTrack) -> list[dict[str, Any]]:

@@ -32,7 +32,22 @@ function adopt(state) {
   if (S.selected && !findMarker(S.selected) && !findKey(S.selected)) S.selected = null;
   $("undo").disabled = state.history.undo === 0;
   $("redo").disabled = state.history.redo === 0;
+  showLanguage(state.language);
   render();
+}
+
+// The words are in the shot's language (right to left for Arabic, Hebrew, Persian, Urdu ...), the phones in
+// ARPAbet (English) or IPA; time still runs left to right, so only the text inside each block changes direction.
+function showLanguage(language) {
+  const lang = language || { code: "en-us", name: "English", rtl: false, phonesLang: "en-us" };
+  const words = $("row-words");
+  words.lang = lang.code;
+  words.dir = lang.rtl ? "rtl" : "ltr";
+  $("row-phonemes").lang = lang.phonesLang;
+  $("marker-info").lang = lang.code;
+  const label = document.querySelector(".label.words");
+  label.textContent = lang.code === "en-us" ? "words" : `words \u00b7 ${lang.code}`;
+  label.title = `words in ${lang.name}${lang.rtl ? " (right to left)" : ""}`;
 }
 
 function say(text, error = false) {
@@ -297,7 +312,10 @@ function renderInspector() {
       : "Click a block on the viseme row.";
     return;
   }
-  $("marker-info").innerHTML = `<b>${esc(m.name)}</b> ${esc(m.viseme)} [${esc(m.phonemes.join(" "))}] word \u201c${esc(m.word)}\u201d<br>` +
+  const lang = S.state.language || { code: "en-us", rtl: false, phonesLang: "en-us" };
+  const phones = `<bdi lang="${esc(lang.phonesLang)}" class="ipa">${esc(m.phonemes.join(" "))}</bdi>`;
+  const word = `<bdi lang="${esc(lang.code)}" dir="${lang.rtl ? "rtl" : "auto"}" class="script">${esc(m.word)}</bdi>`;
+  $("marker-info").innerHTML = `<b>${esc(m.name)}</b> ${esc(m.viseme)} [${phones}] word \u201c${word}\u201d<br>` +
     `${m.start.toFixed(3)} s + ${m.duration.toFixed(3)} s \u00b7 ${esc(m.reduction)}${m.active ? "" : " \u00b7 deleted"}${m.edited ? " \u00b7 edited" : ""}` +
     (m.reason ? `<br><span class="reason">${esc(m.reason)}</span>` : "");
   $("viseme-select").value = m.viseme;
