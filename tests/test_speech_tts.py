@@ -205,9 +205,10 @@ def _synthesise_in_forked_child(queue) -> None:  # type: ignore[no-untyped-def]
 
     from usdface.speech import espeak
 
-    inherited = espeak._server.process
+    server = espeak._servers[False]
+    inherited = server.process
     pcm = espeak.raw_synthesis(SENTENCE, "en-us").pcm.tobytes()
-    queue.put((pcm, espeak._server.owner == os.getpid() and espeak._server.process is not inherited))
+    queue.put((pcm, server.owner == os.getpid() and server.process is not inherited))
 
 
 def test_espeak_fork_server_gives_what_a_fresh_worker_gives():

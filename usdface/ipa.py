@@ -129,7 +129,8 @@ def features(phone: str) -> PhoneFeatures:
     table = _table()
     aliases, modifiers = table["espeak"], table["modifiers"]
     ignored, prenasal = set(modifiers["ignored"]["marks"]), set(table["prenasal"]["marks"])
-    text = "".join(aliases.get(ch, ch) for ch in unicodedata.normalize("NFC", phone).replace("ˈ", "").replace("ˌ", ""))
+    dropped = set(table["dropped"]["marks"])
+    text = "".join(aliases.get(ch, ch) for ch in unicodedata.normalize("NFC", phone) if ch not in dropped and ch not in "ˈˌ")
     text = unicodedata.normalize("NFD", text).replace("c\u0327", "ç")
     segments: list[Segment] = []
     for char in text:
@@ -310,7 +311,7 @@ def normalise(phone: str) -> str:
     """
     table = _table()
     aliases = table["espeak"]
-    dropped = set(table["modifiers"]["ignored"]["marks"]) - {mark for mark in table["modifiers"]["ignored"]["marks"] if not mark.isascii()}
+    dropped = set(table["dropped"]["marks"])
     text = "".join(aliases.get(ch, "ː" if ch == ":" else ch) for ch in unicodedata.normalize("NFC", phone)
                    if ch not in "ˈˌ" and ch not in dropped)
     return unicodedata.normalize("NFC", text)

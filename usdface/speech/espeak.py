@@ -7,6 +7,13 @@ at its event's ``sample`` and ends where the next one starts, so the
 durations sum exactly to the audio. Stress is not in the events: it comes
 from ``espeak_TextToPhonemes`` for the same text, matched phoneme by phoneme.
 
+English voices give the canonical ARPAbet phonemes (from espeak-ng's
+mnemonics, :func:`usdface.phonemes.from_espeak`). Every other language gives
+IPA phones (:mod:`usdface.ipa`): its synthesis runs in a fork server whose
+library names phoneme events in IPA; a pause event is silence, a language
+switch (``(en)``) gives its time to the phone before it, and a lone modifier
+letter (``ʲ``) joins the phone before it.
+
 The library is process-global state. Synthesis runs in a process forked for
 each call from a fork server this process starts once (the library's
 internal state would otherwise carry from one call to the next and change
@@ -26,14 +33,14 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
-from .. import phonemes
-from ..errors import ConfigurationError, OptionError, SpeechEngineError, TextError
+from .. import ipa, phonemes
+from ..errors import ConfigurationError, OptionError, PhonemeError, SpeechEngineError, TextError
 from ..track import NO_STRESS, SILENCE, PhonemeSegment
 from . import espeak_native
 from . import text as text_module
@@ -43,7 +50,7 @@ from .synthesis import Mark, Speech, SpeechEngine, register
 log = logging.getLogger(__name__)
 
 DEFAULT_VOICE = "en-us"
-_STRESS_MARKS = {"'": 1, ",": 2}
+_STRESS_MARKS = {"'": 1, ",": 2, "ˈ": 1, "ˌ": 2}
 _WORKER_TIMEOUT_S = 3600
 
 _LOCK = threading.RLock()
@@ -94,10 +101,12 @@ class _SynthesisServer:
     """This process's espeak-ng fork server (``espeak_native.py --serve``), started on first use.
 
     A process forked from one that had a server starts its own: the
-    inherited pipes belong to the parent.
+    inherited pipes belong to the parent. ``ipa``: its phoneme events name
+    IPA phones.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, ipa: bool = False) -> None:
+        self.ipa = ipa
         self.process: subprocess.Popen | None = None
         self.owner = 0
         self.lock = threading.Lock()
@@ -133,7 +142,8 @@ class _SynthesisServer:
 
     def _start(self) -> None:
         try:
-            self.process = subprocess.Popen([sys.executable, "-I", espeak_native.__file__, "--serve"], bufsize=0,
+            command = [sys.executable, "-I", espeak_native.__file__, "--serve", *(["--ipa"] if self.ipa else [])]
+            self.process = subprocess.Popen(command, bufsize=0,
                                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
         except OSError as exc:
             raise SpeechEngineError(f"the espeak-ng worker did not run: {exc}") from exc
@@ -160,14 +170,28 @@ def _read_reply(fd: int, deadline: float) -> tuple[dict, bytes]:
     return header, bytes(data)
 
 
-_server = _SynthesisServer()
-atexit.register(_server.close)
+_servers = {False: _SynthesisServer(), True: _SynthesisServer(ipa=True)}
+for _each in _servers.values():
+    atexit.register(_each.close)
 
 
-def raw_synthesis(text: str, voice: str, ssml: bool = False, **parameters: float | None) -> RawSynthesis:
-    """Synthesise ``text`` in a child of this process's fork server: PCM and events, reproducibly."""
+def speaks_english(voice: str) -> bool:
+    """Whether an espeak-ng voice (``en-us``, ``en-gb-x-rp+m3``, ``gmw/en``) speaks English.
+
+    >>> speaks_english("en-gb+f2"), speaks_english("fr"), speaks_english("gmw/en-US")
+    (True, False, True)
+    """
+    base = voice.split("+")[0].split("/")[-1].lower()
+    return base == "en" or base.startswith("en-")
+
+
+def raw_synthesis(text: str, voice: str, ssml: bool = False, ipa: bool = False, **parameters: float | None) -> RawSynthesis:
+    """Synthesise ``text`` in a child of this process's fork server: PCM and events, reproducibly.
+
+    With ``ipa`` the phoneme events name IPA phones (``""`` for a pause).
+    """
     request = {"text": text, "voice": voice, "ssml": ssml, "parameters": parameters}
-    header, pcm = _server.request(request, _WORKER_TIMEOUT_S)
+    header, pcm = _servers[ipa].request(request, _WORKER_TIMEOUT_S)
     if "error" in header:
         raise _typed(espeak_native.NativeError(header["error"], header["kind"]))
     if len(pcm) != header["bytes"]:
@@ -192,16 +216,48 @@ def text_to_phonemes(text: str, voice: str = DEFAULT_VOICE) -> list[list[tuple[s
     return [[_split_stress(token) for token in word] for word in raw]
 
 
+def ipa_words(text: str, voice: str) -> list[list[tuple[str, int | None]]]:
+    """espeak-ng's pronunciation of ``text`` in IPA: per word, (normalised phone, stress or None).
+
+    It runs in a child of the fork server, as synthesis does: switching a
+    library between many languages in one process is not safe. A phone the
+    inventory lacks is a :class:`~usdface.errors.PhonemeError` that names it.
+
+    >>> ipa_words("bonjour", "fr")
+    [[('b', None), ('ɔ̃', None), ('ʒ', None), ('u', 1), ('ʁ', None)]]
+    """
+    return [list(word) for word in _ipa_words(text, voice)]
+
+
+@lru_cache(maxsize=4096)
+def _ipa_words(text: str, voice: str) -> tuple[tuple[tuple[str, int | None], ...], ...]:
+    header, _ = _servers[True].request({"phonemes": text, "voice": voice}, _WORKER_TIMEOUT_S)
+    if "error" in header:
+        raise _typed(espeak_native.NativeError(header["error"], header["kind"]))
+    words = []
+    for word in header["words"]:
+        phones: list[tuple[str, int | None]] = []
+        for token, stress in map(_split_stress, word):
+            phone = ipa.normalise(token)
+            if not _ipa_parts(phone) or phone == SILENCE:
+                if phones and _modifier_only(phone):
+                    phones[-1] = (_joined(phones[-1][0], phone), phones[-1][1])
+                continue
+            phones.append((phone, stress))
+        words.append(tuple(phones))
+    return tuple(words)
+
+
 def _split_stress(token: str) -> tuple[str, int | None]:
     stress = None
-    while token and token[0] in "',%=":
+    while token and token[0] in "',%=ˈˌ":
         stress = _STRESS_MARKS.get(token[0], stress)
         token = token[1:]
     return token, stress
 
 
 class EspeakEngine(SpeechEngine):
-    """The espeak-ng text-to-speech engine (voices: English espeak-ng languages, ``+variant`` allowed).
+    """The espeak-ng text-to-speech engine (voices: every espeak-ng language, ``+variant`` allowed).
 
     ``rate`` is in words per minute (80–450), ``pitch`` 0–100, ``volume`` 0–200.
     """
@@ -217,24 +273,29 @@ class EspeakEngine(SpeechEngine):
     def voices(self) -> tuple[str, ...]:
         with _LOCK:
             languages = library().languages()
-        return tuple(sorted(code for code in languages if code.split("-")[0] == "en"))
+        return tuple(sorted(languages))
 
     def speak(self, text: str, voice: str, *, rate: float | None, pitch: float | None, volume: float | None) -> Speech:
-        plain = text_module.normalise(text)
-        spoken = text_module.normalise_keeping_marks(text)
+        english = speaks_english(voice)
+        language = voice_language(voice)
+        plain = text_module.normalise(text, language=language)
+        spoken = text_module.normalise_keeping_marks(text, language=language)
         has_marks = bool(text_module.MARK_PATTERN.search(spoken))
         said = spoken if has_marks else plain
-        raw = raw_synthesis(said, voice, has_marks, rate=rate, pitch=pitch, volume=volume)
+        raw = raw_synthesis(said, voice, has_marks, ipa=not english, rate=rate, pitch=pitch, volume=volume)
         if raw.pcm.size == 0:
             raise TextError(f"espeak-ng produced no audio for {text!r}")
-        segments = track_segments(raw, said, text_to_phonemes(plain, voice), voice)
+        if english:
+            segments = track_segments(raw, said, text_to_phonemes(plain, voice), voice)
+        else:
+            segments = ipa_track_segments(raw, said, ipa_words(plain, voice), voice)
         marks = tuple(Mark(e.value, e.sample / raw.sample_rate) for e in raw.events if e.kind == "mark")
         return Speech(raw.pcm, raw.sample_rate, segments, f"espeak-ng {raw.version} voice {voice}", plain, marks)
 
 
 def track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple[str, int | None]]],
                    voice: str = DEFAULT_VOICE) -> list[PhonemeSegment]:
-    """The timed phonemes of a synthesis (before silence filling).
+    """The timed phonemes of an English synthesis (before silence filling).
 
     Each phoneme event runs to the next phoneme event (the last to the end of
     the audio); two-phone mnemonics split by their time shares; dropped
@@ -243,22 +304,66 @@ def track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple
     one ("of the"), their phonemes are shared out by each word's own
     pronunciation.
     """
+    def pronounce(word: str) -> list[str]:
+        return [m for spoken_word in text_to_phonemes(word, voice) for m, _ in spoken_word]
+
+    return _timed_segments(raw, text_module.word_spans(spoken), stress_words, lambda value: value, phonemes.from_espeak, pronounce)
+
+
+def ipa_track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple[str, int | None]]],
+                       voice: str) -> list[PhonemeSegment]:
+    """The timed IPA phones of a synthesis in another language (events named in IPA), as :func:`track_segments`."""
+    def pronounce(word: str) -> list[str]:
+        return [phone for spoken_word in ipa_words(word, voice) for phone, _ in spoken_word]
+
+    spans = text_module.word_spans(spoken, language=voice_language(voice))
+    return _timed_segments(raw, spans, stress_words, ipa.normalise, _ipa_parts, pronounce)
+
+
+def voice_language(voice: str) -> str:
+    """The language code of an espeak-ng voice: ``fr+m3`` -> ``fr``, ``roa/pt-BR`` -> ``pt-br``."""
+    return voice.split("+")[0].split("/")[-1].lower()
+
+
+def _ipa_parts(phone: str) -> tuple[tuple[str, float], ...]:
+    """One IPA phone event as (phone, share) parts: a pause is silence; a language switch or lone modifier is nothing."""
+    if not phone:
+        return ((SILENCE, 1.0),)
+    if phone.startswith("(") or _modifier_only(phone):
+        return ()
+    ipa.features(phone)  # a PhonemeError names an unknown phone
+    return ((phone, 1.0),)
+
+
+def _modifier_only(phone: str) -> bool:
+    try:
+        ipa.features(phone)
+    except PhonemeError as error:
+        return "has no IPA letter" in str(error)
+    return False
+
+
+def _timed_segments(raw: RawSynthesis, spans: list[tuple[int, int, str]], stress_words: list[list[tuple[str, int | None]]],
+                    name: Callable[[str], str], parts_of: Callable[[str], tuple[tuple[str, float], ...]],
+                    pronounce: Callable[[str], list[str]]) -> list[PhonemeSegment]:
     phoneme_events = [
         (event, index, word)
-        for group, words_spoken in _word_groups(raw.events, text_module.word_spans(spoken))
-        for event, (index, word) in zip(group, _owners([e.value for e in group], words_spoken, voice))
+        for group, words_spoken in _word_groups(raw.events, spans)
+        for event, (index, word) in zip(group, _owners([name(e.value) for e in group], words_spoken, pronounce))
     ]
-    stresses = _stresses([e.value for e, _, _ in phoneme_events], stress_words)
+    names = [name(e.value) for e, _, _ in phoneme_events]
+    stresses = _stresses(names, stress_words)
     total = raw.pcm.size
     segments: list[PhonemeSegment] = []
     for index, (event, w_index, w_text) in enumerate(phoneme_events):
         start = min(event.sample, total)
         end = min(phoneme_events[index + 1][0].sample, total) if index + 1 < len(phoneme_events) else total
-        parts = phonemes.from_espeak(event.value)
+        parts = parts_of(names[index])
         if not parts:
             if segments and end > start:
                 last = segments[-1]
-                segments[-1] = PhonemeSegment(last.phoneme, last.start, end / raw.sample_rate, last.word, last.word_index, last.stress)
+                segments[-1] = PhonemeSegment(_joined(last.phoneme, names[index]), last.start, end / raw.sample_rate,
+                                              last.word, last.word_index, last.stress)
             continue
         cursor = start
         for part_index, (phoneme, share) in enumerate(parts):
@@ -274,6 +379,14 @@ def track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple
                 segments.append(PhonemeSegment(phoneme, cursor / raw.sample_rate, part_end / raw.sample_rate, w_text, w_index, stress))
             cursor = part_end
     return segments
+
+
+def _joined(phone: str, modifier: str) -> str:
+    """``phone`` with a lone IPA modifier letter that followed it (``p`` + ``ʲ``), when that is a phone."""
+    if phone == SILENCE or not modifier or modifier.startswith("(") or not ipa.is_ipa_phone(phone):
+        return phone
+    joined = ipa.normalise(phone + modifier)
+    return joined if ipa.is_ipa_phone(joined) else phone
 
 
 def _word_groups(events: Sequence[Event], spans: list[tuple[int, int, str]]) -> list[tuple[list[Event], list[tuple[int, str]]]]:
@@ -302,8 +415,8 @@ def _word_groups(events: Sequence[Event], spans: list[tuple[int, int, str]]) -> 
     return groups
 
 
-def _owners(mnemonics: list[str], words: list[tuple[int, str]], voice: str) -> list[tuple[int, str]]:
-    """Which of ``words`` (spoken as one espeak-ng word) each of its phoneme ``mnemonics`` belongs to.
+def _owners(mnemonics: list[str], words: list[tuple[int, str]], pronounce: Callable[[str], list[str]]) -> list[tuple[int, str]]:
+    """Which of ``words`` (spoken as one espeak-ng word) each of its phoneme ``mnemonics`` belongs to (``pronounce``: a word's phones).
 
     Each word starts at the first phoneme matched to its own pronunciation
     (or where its share of the pronunciations puts it) and keeps at least one
@@ -311,7 +424,7 @@ def _owners(mnemonics: list[str], words: list[tuple[int, str]], voice: str) -> l
     """
     if len(words) == 1:
         return words * len(mnemonics)
-    pronunciations = [[m for spoken in text_to_phonemes(word, voice) for m, _ in spoken] for _, word in words]
+    pronunciations = [pronounce(word) for _, word in words]
     reference = [m for p in pronunciations for m in p]
     owner = [k for k, p in enumerate(pronunciations) for _ in p]
     first: list[int | None] = [None] * len(words)

@@ -13,7 +13,9 @@ synthesis starts from the same state and is reproducible. With ``--serve`` it
 is a fork server instead (:func:`fork_server`): one request per line, each
 synthesised in a child forked from the initialised, never-used library, so
 the result is the same and a process that synthesises many lines starts
-Python and the library once. It imports nothing outside the standard
+Python and the library once. ``--serve --ipa`` serves phoneme events that
+name IPA phones rather than espeak-ng mnemonics (the library fixes this when
+it is initialised), for languages other than English. It imports nothing outside the standard
 library, so it starts quickly.
 """
 
@@ -29,6 +31,8 @@ LIBRARY = "libespeak-ng.so.1"
 # speak_lib.h
 AUDIO_OUTPUT_SYNCHRONOUS = 2
 INITIALIZE_PHONEME_EVENTS = 0x0001
+INITIALIZE_PHONEME_IPA = 0x0002
+PHONEMES_IPA = 0x0002
 INITIALIZE_DONT_EXIT = 0x8000
 CHARS_UTF8 = 1
 SSML = 0x10
@@ -116,9 +120,9 @@ class _Collector:
 
 
 class Library:
-    """The loaded, initialised libespeak-ng of this process."""
+    """The loaded, initialised libespeak-ng of this process (``ipa``: phoneme events name IPA phones)."""
 
-    def __init__(self) -> None:
+    def __init__(self, ipa: bool = False) -> None:
         try:
             lib = ctypes.CDLL(LIBRARY)
         except OSError as exc:
@@ -138,7 +142,8 @@ class Library:
         lib.espeak_ListVoices.restype = ctypes.POINTER(ctypes.POINTER(_Voice))
         lib.espeak_Info.argtypes = [ctypes.c_void_p]
         lib.espeak_Info.restype = ctypes.c_char_p
-        rate = lib.espeak_Initialize(AUDIO_OUTPUT_SYNCHRONOUS, 0, None, INITIALIZE_PHONEME_EVENTS | INITIALIZE_DONT_EXIT)
+        options = INITIALIZE_PHONEME_EVENTS | INITIALIZE_DONT_EXIT | (INITIALIZE_PHONEME_IPA if ipa else 0)
+        rate = lib.espeak_Initialize(AUDIO_OUTPUT_SYNCHRONOUS, 0, None, options)
         if rate <= 0:
             raise NativeError(f"{LIBRARY} failed to initialise (is espeak-ng-data installed?)", "configuration")
         self.lib = lib
@@ -170,7 +175,7 @@ class Library:
         if self.lib.espeak_SetVoiceByName(voice.encode()) == 0:
             return
         base, plus, variant = voice.partition("+")
-        identifier = self.languages().get(base.lower())
+        identifier = {code.lower(): name for code, name in self.languages().items()}.get(base.lower())
         if identifier and self.lib.espeak_SetVoiceByName(f"{identifier}{plus}{variant}".encode()) == 0:
             return
         raise NativeError(f"espeak-ng has no voice {voice!r} (usdface phonemes --list-voices lists them)", "option")
@@ -195,11 +200,11 @@ class Library:
             raise NativeError(f"espeak_Synth failed with status {status}")
         return b"".join(self.collector.blocks), self.collector.events
 
-    def text_to_phonemes(self, text: str) -> list[list[str]]:
-        """Mnemonics per word (stress marks kept as prefixes), clause after clause."""
+    def text_to_phonemes(self, text: str, ipa: bool = False) -> list[list[str]]:
+        """Mnemonics (or IPA phones) per word, stress marks kept as prefixes, clause after clause."""
         buffer = ctypes.create_string_buffer(text.encode("utf-8"))
         pointer = ctypes.c_void_p(ctypes.addressof(buffer))
-        mode = ord(SEPARATOR) << 8
+        mode = (ord(SEPARATOR) << 8) | (PHONEMES_IPA if ipa else 0)
         words: list[list[str]] = []
         while pointer.value:
             clause = self.lib.espeak_TextToPhonemes(ctypes.byref(pointer), CHARS_UTF8, mode)
@@ -209,10 +214,16 @@ class Library:
 
 
 def serve(request: dict, library: Library | None = None) -> tuple[dict, bytes]:
-    """Carry out one synthesis request with ``library`` (a new one when None): (header, PCM bytes)."""
+    """Carry out one request with ``library`` (a new one when None): (header, PCM bytes).
+
+    A request with ``phonemes`` asks for that text's IPA phones per word
+    (``words`` in the header) instead of a synthesis.
+    """
     try:
-        library = library or Library()
+        library = library or Library(bool(request.get("ipa")))
         library.set_voice(request["voice"])
+        if "phonemes" in request:
+            return {"words": library.text_to_phonemes(request["phonemes"], ipa=True), "bytes": 0}, b""
         library.set_parameters(request.get("parameters", {}))
         pcm, events = library.synthesize(request["text"], bool(request.get("ssml")))
     except NativeError as exc:
@@ -233,7 +244,7 @@ def main() -> int:
     return 0
 
 
-def fork_server() -> int:
+def fork_server(ipa: bool = False) -> int:
     """Requests as JSON lines on stdin, replies on stdout, until stdin closes.
 
     The library is loaded and initialised once; each request is synthesised
@@ -241,7 +252,7 @@ def fork_server() -> int:
     every child starts from the same library state, as a fresh worker would.
     """
     try:
-        library: Library | None = Library()
+        library: Library | None = Library(ipa)
     except NativeError:
         library = None  # every request then reports the error itself
     for line in sys.stdin.buffer:
@@ -261,4 +272,6 @@ def fork_server() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(fork_server() if sys.argv[1:] == ["--serve"] else main())
+    if sys.argv[1:2] == ["--serve"]:
+        sys.exit(fork_server(ipa=sys.argv[2:] == ["--ipa"]))
+    sys.exit(main())
