@@ -19,14 +19,11 @@ True
 
 from __future__ import annotations
 
-import difflib
 import os
 import re
-import shutil
-import subprocess
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -107,6 +104,9 @@ def data_folder() -> Path | None:
     for folder in candidates:
         if (folder / "lang").is_dir():
             return folder
+    import shutil
+    import subprocess
+
     program = shutil.which("espeak-ng")
     if program:
         try:
@@ -126,12 +126,12 @@ def _read_voice(path: Path, identifier: str) -> _Voice | None:
     except OSError:
         return None
     for line in lines:
-        parts = line.split()
+        parts = line.partition("//")[0].split()
         if len(parts) >= 2 and parts[0] == "name":
             name = " ".join(parts[1:])
         elif len(parts) >= 2 and parts[0] == "language":
             priority = int(parts[2]) if len(parts) > 2 and parts[2].isdigit() else 5
-            codes.append((parts[1].lower(), priority))
+            codes.append((parts[1], priority))
     return _Voice(identifier, name, tuple(codes)) if codes else None
 
 
@@ -173,31 +173,31 @@ def _entry(code: str, voice: str, name: str | None) -> Language:
 @cache
 def _registry() -> tuple[tuple[Language, ...], Mapping[str, Language]]:
     voices = installed_voices()
-    found: dict[str, tuple[str, str | None]] = {}
+    primary: dict[str, _Voice] = {}
+    for voice in voices:  # the first voice of a language is its voice, as espeak-ng lists them
+        primary.setdefault(voice.codes[0][0], voice)
     if voices:
-        for voice in voices:
-            found.setdefault(voice.codes[0][0], (voice.identifier, voice.name))
+        ordered = tuple(_entry(code, voice.identifier, voice.name) for code, voice in sorted(primary.items()))
     else:  # no espeak-ng data folder here: the table's own voices
-        for code, row in _table()["language"].items():
-            found[code] = (row["voice"], None)
-    ordered = tuple(_entry(code, identifier, name) for code, (identifier, name) in sorted(found.items()))
+        ordered = tuple(_entry(code, row["voice"], None) for code, row in sorted(_table()["language"].items()))
     by_code = {entry.code: entry for entry in ordered}
     lookup: dict[str, Language] = {}
     for entry in ordered:
-        lookup.setdefault(entry.code, entry)
+        lookup.setdefault(entry.code.lower(), entry)
     for entry in ordered:
         lookup.setdefault(entry.voice.lower(), entry)
-    # Other codes voice files list ("fr" for fr-fr, "en" for en-us): the best priority wins.
+    for voice in voices:  # a further voice of a language (yue's Jyutping one) by its identifier
+        code = voice.codes[0][0]
+        if voice is not primary[code]:
+            lookup.setdefault(voice.identifier.lower(), replace(by_code[code], voice=voice.identifier))
+    # The other codes a language's voice file lists ("fr" for fr-fr): the best priority wins.
     aliases: dict[str, tuple[int, Language]] = {}
-    for voice in voices:
-        primary = by_code.get(voice.codes[0][0])
-        if primary is None or primary.voice != voice.identifier:
-            continue
-        for code, priority in voice.codes[1:]:
-            if code not in aliases or priority < aliases[code][0]:
-                aliases[code] = (priority, primary)
-    for code, (_, entry) in aliases.items():
-        lookup.setdefault(code, entry)
+    for code, voice in primary.items():
+        for alias, priority in voice.codes[1:]:
+            if alias.lower() not in aliases or priority < aliases[alias.lower()][0]:
+                aliases[alias.lower()] = (priority, by_code[code])
+    for alias, (_, entry) in aliases.items():
+        lookup.setdefault(alias, entry)
     for entry in ordered:
         lookup.setdefault(entry.voice.lower().rpartition("/")[2], entry)
         lookup.setdefault(entry.name.lower(), entry)
@@ -220,6 +220,8 @@ def language(code: str = DEFAULT_LANGUAGE) -> Language:
     _, lookup = _registry()
     if key in lookup:
         return lookup[key]
+    import difflib
+
     close = difflib.get_close_matches(key, list(lookup), n=4, cutoff=0.6)
     hint = f" (did you mean {', '.join(dict.fromkeys(lookup[c].code for c in close))}?)" if close else ""
     raise OptionError(f"espeak-ng has no language {code!r}{hint}; usdface languages lists them")

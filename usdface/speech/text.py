@@ -324,10 +324,9 @@ _SCRIPT_PUNCTUATION = str.maketrans({
     "၊": ",", "။": ".", "។": ".", "៕": ".", "׃": ":", "჻": ".", "꓾": ",", "꓿": ".",
 })
 # Characters that join the letters either side of them into one word.
-_JOINERS = frozenset("'·׳״\u200c\u200d")
+_JOINERS = frozenset("'-·׳״\u200c\u200d")
 _SEPARATORS = ".,\u066b\u066c"  # decimal and group separators (ASCII, Arabic)
 _INTEGER = re.compile(rf"(?<!\d[{_SEPARATORS}])(?<!\w)(-)?(\d+)(?![{_SEPARATORS}]?\d)")
-_LETTER_DIGIT = re.compile(r"(?<=[^\W\d_])(?=\d)|(?<=\d)(?=[^\W\d_])")
 # Kana that belong to the kana before them: small kana, the long-vowel mark, iteration and sound marks.
 _KANA_FOLLOWERS = frozenset("ぁぃぅぇぉっゃゅょゎゕゖァィゥェォッャュョヮヵヶㇰㇱㇲㇳㇴㇵㇶㇷㇸㇹㇺㇻㇼㇽㇾㇿーゝゞヽヾ々゛゜\u3099\u309a")
 
@@ -405,7 +404,6 @@ def _normalise_other(text: str, language: str, given: str, check: bool = True) -
     for old, new in _tables()["typography"].items():
         text = text.replace(old, new)
     text = text.translate(_SCRIPT_PUNCTUATION)
-    text = _LETTER_DIGIT.sub(" ", text)
     out = []
     for index, char in enumerate(text):
         if _is_word_char(char) or char in _KEPT_PUNCTUATION or char.isspace() or char == "-" or char in _SEPARATORS:
@@ -417,8 +415,8 @@ def _normalise_other(text: str, language: str, given: str, check: bool = True) -
                 log.info("dropping character %r (U+%04X) from text", char, ord(char))
             out.append(" ")
     text = "".join(out)
-    # A hyphen or apostrophe is kept only inside a word; a sign only before a number.
-    text = re.sub(r"-(?!\d)|(?<=[^\s])-", " ", text)
+    # A hyphen or apostrophe is kept only inside a word (Maltese d-dar, French j'ai); a minus sign before a number.
+    text = re.sub(r"(?<![^\W_])-(?!\d)|(?<=[^\W_])-(?![^\W_])|(?<=\d)-", " ", text)
     text = re.sub(r"(?<![^\W_])'|'(?![^\W_])", " ", text)
     text = re.sub(r"(?<!\d)[\u066b\u066c]|[\u066b\u066c](?!\d)", " ", text)
     if check:
