@@ -152,7 +152,7 @@ def test_espeak_rate_voice_and_marks(tmp_path):
     assert result.marks[0].time <= two.start + 1e-6 and result.marks[1].time <= three.start + 1e-6
     assert result.marks[0].time < result.marks[1].time
     assert result.track.words() == ["one", "two", "three"]
-    with pytest.raises(OptionError, match="no voice"):
+    with pytest.raises(OptionError, match="espeak-ng has no language .no-such-voice."):
         synthesize("hello", tmp_path / "x.wav", voice="no-such-voice")
     with pytest.raises(OptionError, match="rate"):
         synthesize("hello", tmp_path / "x.wav", rate=5)

@@ -29,6 +29,7 @@ from . import batch as _batch
 from . import env as _env
 from . import face as _face
 from . import interchange as _interchange
+from . import languages as _languages
 from . import phonemes as _phonemes
 from . import render as _render
 from . import shot as _shot
@@ -45,6 +46,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.command("env")(_env.env)
+app.command("languages")(_languages.languages)
 app.add_typer(_face.face_app, name="face")
 app.command("render")(_render.render)
 app.command("phonemes")(_phonemes.phonemes)
