@@ -270,7 +270,9 @@ def test_speak_in_french_records_the_language_and_closes_the_lips(tmp_path, caps
 
 def test_phonemes_in_russian_are_ipa_with_their_language(capsys):
     assert run(["phonemes", "--text", "Мама мыла раму.", "--language", "ru"]) == 0
-    document = json.loads(capsys.readouterr().out)
+    printed = capsys.readouterr().out
+    assert "мыла" in printed  # written as it is, not escaped
+    document = json.loads(printed)
     assert document["language"] == language("ru").code
     phones = [p["phoneme"] for p in document["phonemes"] if p["phoneme"] != "SIL"]
     assert phones[0] == "m" and all(not p.isupper() for p in phones)

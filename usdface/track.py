@@ -111,7 +111,7 @@ class PhonemeTrack:
         return [asdict(s) for s in self.segments]
 
     def to_json(self, indent: int | None = 2) -> str:
-        """The track as a JSON object: metadata plus ``phonemes`` records."""
+        """The track as a JSON object: metadata plus ``phonemes`` records (words and IPA phones as written, not escaped)."""
         document = {
             "source": self.source,
             "engine": self.engine,
@@ -122,7 +122,7 @@ class PhonemeTrack:
             "warnings": list(self.warnings),
             "phonemes": self.to_records(),
         }
-        return json.dumps(document, indent=indent)
+        return json.dumps(document, indent=indent, ensure_ascii=False)
 
     def to_tsv(self) -> str:
         """The segments as tab-separated values with a header row."""
