@@ -236,11 +236,16 @@ def sample_windows(chunks: Sequence[Chunk], silent: np.ndarray) -> list[list[_Wi
     return windows
 
 
-def _decode_pieces(audio: Audio, chunks: Sequence[Chunk], words: Sequence[str], silent: np.ndarray) -> list[_Piece]:
-    """Each piece's alignment (the words it holds, found by a prefix search unless it is the last) and sample recognitions."""
+def _decode_pieces(audio: Audio, chunks: Sequence[Chunk], words: Sequence[str], silent: np.ndarray,
+                   lexicon: Sequence[Sequence[Sequence[str]]] | None = None) -> list[_Piece]:
+    """Each piece's alignment (the words it holds, found by a prefix search unless it is the last) and sample recognitions.
+
+    ``lexicon`` gives each word's pronunciations (default: the dictionary's, :func:`sphinx.pronunciations`).
+    """
     model = load_model()
     features = _features(audio)
-    lexicon = [sphinx.pronunciations(word) for word in words]
+    if lexicon is None:
+        lexicon = [sphinx.pronunciations(word) for word in words]
     per_frame = _BYTES_PER_FRAME // 2
     frames_per_chunk = [silent[c.start // per_frame: c.end // per_frame] for c in chunks]
     speech_seconds = [float(np.count_nonzero(~f)) * HOP_S for f in frames_per_chunk]
@@ -278,6 +283,35 @@ class Alignment:
     phones: tuple[sphinx.Phone, ...]
     scored: tuple[sphinx.Phone, ...]
     words: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class PieceAlignment:
+    """The aligned phones of one piece of audio: ``offset`` seconds in, its words from ``first_word`` on.
+
+    A phone's ``word_slot`` counts from the piece's first word; ``match_score``
+    is the transcript match test's (None when the piece was not sampled).
+    """
+
+    offset: float
+    first_word: int
+    phones: tuple[sphinx.Phone, ...]
+    match_score: float | None
+
+
+def align_pronunciations(audio: Audio, words: Sequence[str], lexicon: Sequence[Sequence[Sequence[str]]]) -> tuple[list[PieceAlignment], str]:
+    """Forced alignment of ``words`` pronounced as ``lexicon`` says, in pieces as :func:`align_audio` aligns.
+
+    For words the dictionary does not know (another language's, written as
+    English phones). No fallback: the pieces that aligned, and the first
+    error ("" when none).
+    """
+    silent = silent_frames(audio)
+    if not has_speech(audio, silent):
+        return [], ""
+    pieces = _decode_pieces(audio, speech_chunks(audio, silent=silent), words, silent, lexicon)
+    found = [PieceAlignment(p.chunk.offset, p.first_word, p.aligned, p.match_score) for p in pieces if p.aligned]
+    return found, next((p.error for p in pieces if p.error), "")
 
 
 def align_phones(audio: Audio, words: Sequence[str]) -> Alignment:
