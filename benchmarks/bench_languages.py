@@ -17,10 +17,16 @@ Scores, per language, at the Madsen-4 level (``viseme_set("madsen4").viseme_of``
 closed recall (10 ms frames where the reference is ``closed`` and the track
 is too), lip-closure onsets (a reference phone that starts a closed run,
 matched by name) within 20 ms, balanced accuracy over the five classes
-(closed, oval, FV, other and sil, 10 ms frames), and the share of matched
-phone starts within 20 and 50 ms. Columns: ``warp`` (DTW onto espeak-ng's
-rendering), ``warp_refined`` (then the English-fitted acoustic refinement of
-:mod:`usdface.speech.refine`: as shipped), ``warp_offset`` (the warp, then a start
+(closed, oval, FV, other and sil, 10 ms frames; a frame outside every phone,
+before the first one included, is ``sil``), and the share of matched phone
+starts within 20 and 50 ms. Columns (see ``METHODS``): ``english`` (forced
+alignment on the English acoustic model,
+:func:`usdface.speech.align_language.english_model_segments`),
+``english_refined`` (then the English-fitted acoustic refinement of
+:mod:`usdface.speech.refine`), ``shipped`` (then
+:func:`usdface.speech.align_language.stop_releases`: as shipped), ``warp``
+(DTW onto espeak-ng's rendering), ``warp_refined`` and ``warp_releases``
+(the same steps after the warp), ``shipped_offset`` (shipped, then a start
 offset per articulation class fitted on the other languages: leave one
 language out), ``asr`` (no transcript: English phone recognition, classes
 only). The speed row times ``usdface sync --language fr`` on a 60 s passage
@@ -164,7 +170,7 @@ def _labels(segments, duration: float) -> list[str]:
     times = (np.arange(int(duration * FPS)) + 0.5) / FPS
     starts = np.array([s.start for s in segments])
     index = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(segments) - 1)
-    return [MADSEN.viseme_of(segments[i].phoneme) if t < segments[i].end else "sil" for t, i in zip(times, index)]
+    return [MADSEN.viseme_of(segments[i].phoneme) if segments[i].start <= t < segments[i].end else "sil" for t, i in zip(times, index)]
 
 
 def scores(pairs: list[tuple[Take, list[PhonemeSegment]]], starts: bool = True) -> dict[str, float]:
@@ -261,6 +267,21 @@ def speed_row() -> Row:
                note="goal >= 20x real time on 2 cores; the transcript is the passage's sentences (its last one cut short)")
 
 
+METHODS = {  # column: (method, refine, releases)
+    "english": ("english_model", False, False),
+    "english_refined": ("english_model", True, False),
+    "shipped": ("english_model", True, True),
+    "warp": ("warp", False, False),
+    "warp_refined": ("warp", True, False),
+    "warp_releases": ("warp", True, True),
+}
+NOTE = ("english = forced alignment on the English acoustic model (IPA phones as English phones); english_refined = + the "
+        "English-fitted refinement; shipped = + stop releases after pauses; warp = DTW onto espeak-ng's rendering; "
+        "warp_refined = warp + refinement; warp_releases = + stop releases; shipped_offset = shipped + per-class start "
+        "offsets fitted on the other languages; asr = no transcript; "
+        "goals: closed recall >= 90, onsets within 20 ms >= 85, BA >= 80, starts within 50 ms >= 95 (%)")
+
+
 def run(quick: bool) -> list[Row]:
     table = sentences()
     languages = [code for code in table if code in QUICK_LANGUAGES] if quick else list(table)
@@ -268,28 +289,27 @@ def run(quick: bool) -> list[Row]:
     for language in languages:
         takes = [take(language, index, text) for index, text in enumerate(table[language][: 3 if quick else None])]
         audio = [from_samples(t.samples, SAMPLE_RATE) for t in takes]
-        warped = [list(align_in(a, t.text, language, refine=False).segments) for a, t in zip(audio, takes)]
-        refined = [list(align_in(a, t.text, language, refine=True).segments) for a, t in zip(audio, takes)]
-        recognised = [list(recognize_in(a, language).segments) for a in audio]
-        results[language] = {"takes": takes, "warp": warped, "warp_refined": refined, "asr": recognised}
+        entry: dict[str, list] = {"takes": takes}
+        for column, (method, refine, releases) in METHODS.items():
+            entry[column] = [list(align_in(a, t.text, language, method=method, refine=refine, releases=releases).segments)
+                             for a, t in zip(audio, takes)]
+        entry["asr"] = [list(recognize_in(a, language).segments) for a in audio]
+        results[language] = entry
     rows = []
     for language in languages:
         entry = results[language]
         takes = entry["takes"]
-        fit = [(t, w) for other in languages if other != language for t, w in zip(results[other]["takes"], results[other]["warp"])]
+        fit = [(t, w) for other in languages if other != language for t, w in zip(results[other]["takes"], results[other]["shipped"])]
         offsets = {name: float(np.median(values)) for name, values in start_errors(fit).items() if len(values) >= 20}
-        offset = [with_offsets(w, offsets) for w in entry["warp"]]
+        columns = {column: entry[column] for column in METHODS}
+        columns["shipped_offset"] = [with_offsets(w, offsets) for w in entry["shipped"]]
         metrics: dict[str, float] = {}
-        metrics.update(_metrics("warp", scores(list(zip(takes, entry["warp"])))))
-        metrics.update(_metrics("warp_refined", scores(list(zip(takes, entry["warp_refined"])))))
-        metrics.update(_metrics("warp_offset", scores(list(zip(takes, offset)))))
+        for column, segments in columns.items():
+            metrics.update(_metrics(column, scores(list(zip(takes, segments)))))
         metrics.update(_metrics("asr", scores(list(zip(takes, entry["asr"])), starts=False)))
-        counts = scores(list(zip(takes, entry["warp"])))
+        counts = scores(list(zip(takes, entry["shipped"])))
         metrics.update({"sentences": float(len(takes)), "onsets": counts["onsets"], "starts": counts["starts"]})
-        rows.append(Row("languages", f"held-out language {language}", metrics=metrics,
-                        note="warp = DTW onto espeak-ng's rendering; warp_refined = + English-fitted refinement (shipped); "
-                             "warp_offset = + per-class start offsets fitted on the other languages; asr = no transcript; "
-                             "goals: closed recall >= 90, onsets within 20 ms >= 85, BA >= 80, starts within 50 ms >= 95 (%)"))
+        rows.append(Row("languages", f"held-out language {language}", metrics=metrics, note=NOTE))
     means = {k: float(np.nanmean([r.metrics[k] for r in rows])) for k in rows[0].metrics}
     rows.append(Row("languages", f"held-out languages, mean of {len(rows)}", metrics=means))
     if not quick:

@@ -1,4 +1,4 @@
-"""Recorded speech in other languages: alignment by warping espeak-ng's rendering, recognition without a transcript."""
+"""Recorded speech in other languages: alignment on the English acoustic model (or by warping espeak-ng's rendering), recognition without a transcript."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import pytest
 
 from usdface.speech import espeak, phonemes_for_audio
 from usdface.speech.align import align_audio
-from usdface.speech.align_language import closure_starts, render, warp
+from usdface.speech.align_language import align_in, closure_starts, render, stop_releases, warp
 from usdface.speech.audio import from_samples
-from usdface.track import PhonemeSegment
+from usdface.track import SILENCE, PhonemeSegment
 from usdface.visemes import viseme_set
 
 MADSEN = viseme_set("madsen4")
@@ -84,3 +84,34 @@ def test_a_voiceless_stop_starts_at_its_closure():
     moved = closure_starts(segments, samples, rate)
     assert moved[1].start == pytest.approx(0.1, abs=0.003) and moved[0].end == moved[1].start
     assert closure_starts([segments[0], PhonemeSegment("b", 0.15, 0.2)], samples, rate)[1].start == 0.15
+
+
+def test_a_stop_after_a_pause_starts_at_its_release():
+    first, _ = _speech("Il dort.", "fr+m3", rate=150)
+    second, truth = _speech("Papa mange une pomme.", "fr+m3", rate=150)
+    offset = (first.size + 4800) / 16000
+    samples = np.concatenate([first, np.zeros(4800, dtype=np.float32), second])
+    samples += np.random.default_rng(0).normal(0, 0.003, samples.size).astype(np.float32)
+    track = align_in(from_samples(samples, 16000), "Il dort. Papa mange une pomme.", "fr")
+    assert "English phones" in track.engine and not track.warnings  # the English acoustic model, no fallback
+    segments = list(track.segments)
+    index = next(i for i, s in enumerate(segments) if s.phoneme == "p" and s.start > offset - 0.2)
+    release = next(s.start for s in truth if s.phoneme == "p") + offset
+    assert segments[index - 1].is_silence
+    assert abs(segments[index].start - release) < 0.015
+
+
+def test_a_stop_that_runs_over_a_pause_becomes_a_pause_and_a_stop():
+    rate = 16000
+    tone = np.sin(np.arange(2400) / 3.0).astype(np.float32)
+    samples = np.concatenate([tone, np.zeros(6400, dtype=np.float32), tone])  # sound, 0.4 s of silence from 0.15 s, sound
+    long_stop = [PhonemeSegment("a", 0.0, 0.15), PhonemeSegment("p", 0.15, 0.6), PhonemeSegment("a", 0.6, 0.7)]
+    moved = stop_releases(long_stop, samples, rate)
+    assert [s.phoneme for s in moved] == ["a", SILENCE, "p", "a"]
+    assert moved[1].start == 0.15 and moved[2].start == pytest.approx(0.55, abs=0.005) and moved[1].end == moved[2].start
+    after_pause = [PhonemeSegment("a", 0.0, 0.15), PhonemeSegment(SILENCE, 0.15, 0.4), PhonemeSegment("b", 0.4, 0.6),
+                   PhonemeSegment("a", 0.6, 0.7)]
+    moved = stop_releases(after_pause, samples, rate)
+    assert [s.phoneme for s in moved] == ["a", SILENCE, "b", "a"] and moved[2].start == pytest.approx(0.55, abs=0.005)
+    short = [PhonemeSegment("a", 0.0, 0.5), PhonemeSegment("p", 0.5, 0.6), PhonemeSegment("a", 0.6, 0.7)]
+    assert stop_releases(short, samples, rate) == short  # a closure after a phone keeps its start

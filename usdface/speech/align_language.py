@@ -48,7 +48,7 @@ from . import text as text_module
 from .audio import SAMPLE_RATE, Audio, frame_levels_db, from_samples
 from .chunking import has_speech, silent_frames
 from .features import cepstra
-from .recognize import finish, recognize_audio, silent_track
+from .recognize import engine_name, finish, recognize_audio, silent_track
 
 log = logging.getLogger(__name__)
 
@@ -100,26 +100,84 @@ def english_as_ipa(phoneme: str) -> str:
     return str(ipa._table()["english"][phoneme])
 
 
-def align_in(audio: Audio, transcript: str, language: str, refine: bool = True) -> PhonemeTrack:
-    """Align ``audio`` with its ``transcript`` in ``language`` by warping espeak-ng's rendering onto it.
+def align_in(audio: Audio, transcript: str, language: str, method: str = "english_model", refine: bool = True,
+             releases: bool = True) -> PhonemeTrack:
+    """Align ``audio`` with its ``transcript`` in ``language`` (see the module docstring).
 
-    ``refine`` runs :func:`usdface.speech.refine.refine_segments` (its
-    English-fitted boundary models) after the warp: in the benchmark it
-    raises closed recall and closure onsets within 20 ms on every held-out
-    language average.
+    ``method`` is ``"english_model"`` (forced alignment on the English
+    acoustic model; the warp where that fails, with a warning) or
+    ``"warp"``. ``refine`` runs :func:`usdface.speech.refine.refine_segments`
+    after either, then ``releases`` :func:`stop_releases`.
     """
     rendering = render(transcript, language)
     silent = silent_frames(audio)
     if not has_speech(audio, silent):
         track = silent_track(audio, "alignment", rendering.spoken)
         return replace(track, language=language)
-    segments = warped_segments(audio.samples, rendering)
+    warnings: tuple[str, ...] = ()
+    engine = f"{rendering.engine}, warped"
+    if method == "english_model":
+        segments, error = english_model_segments(audio, rendering)
+        engine = f"{engine_name('alignment')} with {rendering.engine}'s phones as English phones"
+        if error:
+            log.info("the English acoustic model failed (%s); warping espeak-ng's rendering instead", error)
+            warnings = (f"{error}; the rendering of the transcript was warped onto the audio instead",)
+            segments, engine = warped_segments(audio.samples, rendering), f"{rendering.engine}, warped"
+    elif method == "warp":
+        segments = warped_segments(audio.samples, rendering)
+    else:
+        raise ValueError(f"unknown alignment method {method!r}")
     if refine:
         from .refine import refine_segments
 
-        segments = refine_segments(audio.samples, audio.sample_rate, segments)
-    return PhonemeTrack(finish(segments, audio), audio.duration, "alignment", f"{rendering.engine}, warped",
-                        rendering.spoken, audio.path, (), language=language)
+        segments = refine_segments(audio.samples, audio.sample_rate, finish(segments, audio))
+    if releases:
+        segments = stop_releases(finish(segments, audio), audio.samples, audio.sample_rate)
+    return PhonemeTrack(finish(segments, audio), audio.duration, "alignment", engine, rendering.spoken, audio.path,
+                        warnings, language=language)
+
+
+def english_model_segments(audio: Audio, rendering: Rendering) -> tuple[list[PhonemeSegment], str]:
+    """The rendering's phones placed by forced alignment on the English acoustic model, and an error ("" when none).
+
+    Each word's pronunciation is its IPA phones' :func:`usdface.ipa.english_phones`
+    one after another; pieces as :func:`usdface.speech.align.align_audio`
+    cuts them, starts corrected by the English calibration, then each IPA
+    phone spans the English phones that stand for it.
+    """
+    from .align import align_pronunciations
+    from .calibration import corrected_times
+
+    words: list[list[PhonemeSegment]] = []
+    for segment in rendering.segments:
+        if segment.is_silence:
+            continue
+        if not words or words[-1][0].word_index != segment.word_index:
+            words.append([])
+        words[-1].append(segment)
+    lexicon = [[tuple(e for s in word for e in ipa.english_phones(s.phoneme))] for word in words]
+    pieces, error = align_pronunciations(audio, [word[0].word or "_" for word in words], lexicon)
+    result: list[PhonemeSegment] = []
+    aligned_words = 0
+    for piece in pieces:
+        spans: dict[int, list[tuple[float, float]]] = {}
+        for phone, span in zip(piece.phones, corrected_times(piece.phones, "alignment", piece.offset)):
+            if phone.word_slot < 0:
+                result.append(PhonemeSegment(SILENCE, *span))
+            else:
+                spans.setdefault(piece.first_word + phone.word_slot, []).append(span)
+        for number, times in sorted(spans.items()):
+            aligned_words += 1
+            cursor = 0
+            for segment in words[number]:
+                count = len(ipa.english_phones(segment.phoneme))
+                mine = times[cursor: cursor + count]
+                cursor += count
+                if mine:
+                    result.append(replace(segment, start=mine[0][0], end=mine[-1][1]))
+    if not error and aligned_words < len(words):
+        error = f"the English acoustic model aligned {aligned_words} of the transcript's {len(words)} words"
+    return sorted(result, key=lambda s: s.start), error
 
 
 def render(transcript: str, language: str, rate: float | None = None, pitch: float | None = None) -> Rendering:
@@ -176,6 +234,65 @@ def closure_starts(segments: Sequence[PhonemeSegment], samples: np.ndarray, samp
             start = first * hop / sample_rate
             result[index] = replace(segment, start=start)
             result[index - 1] = replace(before, end=start)
+    return result
+
+
+def _stop(phone: str) -> bool:
+    """Whether ``phone`` starts with a stop closure (a stop or an affricate, voiced or not)."""
+    if phone == SILENCE:
+        return False
+    first = ipa.features(phone).segments[0]
+    return first.kind == ipa.CONSONANT and first.manner == "stop"
+
+
+def stop_releases(segments: Sequence[PhonemeSegment], samples: np.ndarray, sample_rate: int) -> list[PhonemeSegment]:
+    """``segments`` with each stop after a pause, at the start, or longer than :data:`MAX_CLOSURE_S` starting at its release.
+
+    After a pause (and at the start of the audio) a stop's closure is part of
+    the silence, and the stop starts at its release, as espeak-ng's phoneme
+    events and :func:`closure_starts` have it. A forced aligner cannot see
+    where silence turns into closure, and it may run a pause into the stop
+    after it: a stop that long is a pause and then a stop. The release is
+    the strongest rise of the level (5 ms windows, :data:`CLOSURE_HOP_S`
+    apart, the mean of two after less the mean of two before) inside the
+    stop, leaving it at least 10 ms; the time before it joins the pause
+    before, or becomes one.
+    """
+    hop = max(int(round(CLOSURE_HOP_S * sample_rate)), 1)
+    levels = frame_levels_db(samples, sample_rate, CLOSURE_HOP_S, 2 * CLOSURE_HOP_S)
+    result = list(segments)
+    index = 0
+    while index < len(result):
+        segment = result[index]
+        before = result[index - 1] if index else None
+        touching = before is not None and abs(before.end - segment.start) <= 1e-9
+        after_pause = before is None or (touching and before.is_silence)
+        too_long = touching and not after_pause and segment.end - segment.start > MAX_CLOSURE_S
+        if not _stop(segment.phoneme) or not (after_pause or too_long):
+            index += 1
+            continue
+        floor = before.start + 0.01 if before is not None else 0.0
+        first = max(int(math.ceil(max(segment.start, floor) * sample_rate / hop)), 2)
+        last = min(int((segment.end - 0.01) * sample_rate / hop), levels.size - 3)
+        if last <= first:
+            index += 1
+            continue
+        hops = np.arange(first, last)
+        rise = (levels[hops + 1] + levels[hops + 2] - levels[hops - 1] - levels[hops]) / 2.0
+        start = float(hops[int(np.argmax(rise))]) * hop / sample_rate
+        if before is None:
+            if start > 0.01:
+                result[index] = replace(segment, start=start)
+                result.insert(0, PhonemeSegment(SILENCE, 0.0, start))
+                index += 1
+        elif before.is_silence:
+            result[index] = replace(segment, start=start)
+            result[index - 1] = replace(before, end=start)
+        else:
+            result[index] = replace(segment, start=start)
+            result.insert(index, PhonemeSegment(SILENCE, segment.start, start))
+            index += 1
+        index += 1
     return result
 
 
