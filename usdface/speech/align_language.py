@@ -1,9 +1,22 @@
 """Recorded speech in a language other than English: alignment with a transcript, phone classes without one.
 
-There is no acoustic model of the language, but espeak-ng speaks it. With a
-transcript, espeak-ng renders the transcript in the language (its own voice,
-rate and pitch), whose IPA phone times are exact, and the recording is
-aligned to that rendering by dynamic time warping (DTW) of their cepstra
+There is no acoustic model of the language, but espeak-ng speaks it: it
+turns the transcript into the language's IPA phones, word by word
+(:func:`render`). With a transcript, each IPA phone is written as the
+English phones nearest it by its features (:func:`usdface.ipa.english_phones`)
+and pocketsphinx's English acoustic model force-aligns those pronunciations
+to the recording (:func:`english_model_segments`, the pieces and the English
+start calibration of :func:`usdface.speech.align.align_audio`); the
+English-fitted acoustic refinement (:func:`usdface.speech.refine.refine_segments`)
+then moves each boundary to the change in the audio that marks it, and a
+stop after a pause starts at its release (:func:`stop_releases`). This is
+the default (``method="english_model"``) because it measures best on every
+held-out language of ``benchmarks/bench_languages.py``.
+
+Where the English model fails (a piece it cannot align), the rendering
+itself is warped onto the recording (``method="warp"``): espeak-ng's
+rendering of the transcript, whose IPA phone times are exact, is aligned to
+the recording by dynamic time warping (DTW) of their cepstra
 (:func:`warp`): each rendered phone's start maps through the warp path onto
 the recording. Two things make the warp hold on a real recording:
 
@@ -15,12 +28,13 @@ the recording. Two things make the warp hold on a real recording:
   through one optional template row, so a pause the speaker makes is a
   pause in the track, and skipping it costs nothing.
 
-A voiceless stop's phone starts at its closure, not at its release (where
-espeak-ng's phoneme event puts it): the lips close then. Long audio is
-warped coarse first (frames averaged :data:`COARSE` at a time, or more, so
-the coarse matrix stays under :data:`COARSE_CELLS`) and then at 10 ms in a
-band of :data:`BAND_FRAMES` around the coarse path, so time and memory grow
-linearly with the audio.
+In the rendering, a voiceless stop after a phone starts at its closure,
+not at its release (where espeak-ng's phoneme event puts it): the lips
+close then (after a pause it starts at its release, as in the track).
+Long audio is warped coarse first (frames averaged :data:`COARSE` at a
+time, or more, so the coarse matrix stays under :data:`COARSE_CELLS`) and
+then at 10 ms in a band of :data:`BAND_FRAMES` around the coarse path, so
+time and memory grow linearly with the audio.
 
 Without a transcript, pocketsphinx's English phone recognition gives the
 phones (:func:`usdface.speech.recognize.recognize_audio`), written as the
