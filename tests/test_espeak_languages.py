@@ -82,7 +82,7 @@ def test_an_unknown_phone_at_run_time_is_an_error_that_names_it() -> None:
 
 
 def test_every_language_speaks_its_sample_with_a_closed_viseme() -> None:
-    """One sentence per espeak-ng language, in its own script: it is spoken, and its bilabial closes the lips."""
+    """One sentence per espeak-ng language, in its own script: it is spoken in that language, and its bilabial closes the lips."""
     from usdface.languages import languages
 
     engine = espeak.EspeakEngine()
@@ -97,5 +97,16 @@ def test_every_language_speaks_its_sample_with_a_closed_viseme() -> None:
         spoken += 1
         if not any(closed.viseme_of(p) == closed.closed for p in phones):
             failures[language.code] = " ".join(phones)
+        if speech.warnings:  # said in another language, not in its own
+            failures[language.code] = " ".join(speech.warnings)
     assert spoken >= len(languages()) - 5
     assert not failures, failures
+
+
+def test_words_espeak_ng_says_in_another_language_are_named_in_a_warning(tmp_path) -> None:
+    """Kanji the Japanese voice cannot read, and an English name in Russian, are spoken in English: the track says so."""
+    japanese = espeak.EspeakEngine().synthesize("私の名前はマリです", tmp_path / "ja.wav", voice="jpx/ja")
+    assert any("'私'" in w and "as en" in w and "kana" in w for w in japanese.track.warnings), japanese.track.warnings
+    russian = espeak.EspeakEngine().synthesize("Привет John", tmp_path / "ru.wav", voice="ru")
+    assert any("'john'" in w and "as en, not ru" in w for w in russian.track.warnings), russian.track.warnings
+    assert not espeak.EspeakEngine().synthesize("Мама мыла раму", tmp_path / "ok.wav", voice="ru").track.warnings

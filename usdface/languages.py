@@ -151,8 +151,10 @@ def installed_voices() -> tuple[_Voice, ...]:
     return tuple(voices)
 
 
-def _entry(code: str, voice: str, name: str | None) -> Language:
+def _entry(code: str, voice: str, name: str | None, installed: frozenset[str] = frozenset()) -> Language:
     row = _table()["language"].get(code, {})
+    if row.get("preferred_voice") in installed:  # another voice speaks the language better (the row says why)
+        voice = row["preferred_voice"]
     support = _table()["support"]["english" if is_english(code) else "other"]
     script = row.get("script", "Zzzz")
     return Language(
@@ -177,7 +179,8 @@ def _registry() -> tuple[tuple[Language, ...], Mapping[str, Language]]:
     for voice in voices:  # the first voice of a language is its voice, as espeak-ng lists them
         primary.setdefault(voice.codes[0][0], voice)
     if voices:
-        ordered = tuple(_entry(code, voice.identifier, voice.name) for code, voice in sorted(primary.items()))
+        installed = frozenset(voice.identifier for voice in voices)
+        ordered = tuple(_entry(code, voice.identifier, voice.name, installed) for code, voice in sorted(primary.items()))
     else:  # no espeak-ng data folder here: the table's own voices
         ordered = tuple(_entry(code, row["voice"], None) for code, row in sorted(_table()["language"].items()))
     by_code = {entry.code: entry for entry in ordered}
@@ -186,6 +189,8 @@ def _registry() -> tuple[tuple[Language, ...], Mapping[str, Language]]:
         lookup.setdefault(entry.code.lower(), entry)
     for entry in ordered:
         lookup.setdefault(entry.voice.lower(), entry)
+    for code, voice in primary.items():  # the voice espeak-ng lists first, where the row prefers another
+        lookup.setdefault(voice.identifier.lower(), by_code[code])
     for voice in voices:  # a further voice of a language (yue's Jyutping one) by its identifier
         code = voice.codes[0][0]
         if voice is not primary[code]:

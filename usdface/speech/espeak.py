@@ -290,7 +290,34 @@ class EspeakEngine(SpeechEngine):
         else:
             segments = ipa_track_segments(raw, said, ipa_words(plain, voice), voice)
         marks = tuple(Mark(e.value, e.sample / raw.sample_rate) for e in raw.events if e.kind == "mark")
-        return Speech(raw.pcm, raw.sample_rate, segments, f"espeak-ng {raw.version} voice {voice}", plain, marks)
+        warnings = () if english else reading_warnings(raw, said, voice)
+        return Speech(raw.pcm, raw.sample_rate, segments, f"espeak-ng {raw.version} voice {voice}", plain, marks, warnings)
+
+
+def reading_warnings(raw: RawSynthesis, spoken: str, voice: str) -> tuple[str, ...]:
+    """A warning per language espeak-ng switched to from ``voice``'s own, naming the words of ``spoken`` it said so.
+
+    espeak-ng speaks a word it takes as foreign, or cannot read (kanji, to its
+    Japanese voice), in another language, usually English: the visemes
+    follow what it said, not what the language would say.
+    """
+    language = voice_language(voice)
+    spans = text_module.word_spans(spoken, language=language)
+    own = language.partition("-")[0]
+    current = own
+    foreign: dict[str, dict[str, None]] = {}  # language -> the words said in it, in order
+    for group, words_spoken in _word_groups(raw.events, spans):
+        for event in group:
+            if event.value.startswith("("):
+                current = event.value.strip("()").lower().partition("-")[0]
+            if current != own:
+                foreign.setdefault(current, {}).update(dict.fromkeys(w for _, w in words_spoken if w))
+    how = "in kana" if own == "ja" else f"as {language} is written"
+    return tuple(
+        f"espeak-ng's {language} voice spoke {', '.join(map(repr, words))} as {code}, not {language}; respell "
+        f"{'it' if len(words) == 1 else 'them'} {how} to have {language} said"
+        for code, words in foreign.items()
+    )
 
 
 def track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple[str, int | None]]],

@@ -46,7 +46,7 @@ class Synthesis:
 
 @dataclass(frozen=True)
 class Speech:
-    """What an engine spoke, before it is written: 16-bit mono PCM and its timed phonemes (gaps allowed)."""
+    """What an engine spoke, before it is written: 16-bit mono PCM, its timed phonemes (gaps allowed) and warnings."""
 
     pcm: np.ndarray
     sample_rate: int
@@ -54,6 +54,7 @@ class Speech:
     engine: str
     transcript: str
     marks: tuple[Mark, ...] = ()
+    warnings: tuple[str, ...] = ()
 
 
 class SpeechEngine(ABC):
@@ -77,7 +78,7 @@ class SpeechEngine(ABC):
         path = write_wav(output_path(out_wav, self.name), speech.pcm, speech.sample_rate)
         duration = speech.pcm.size / speech.sample_rate
         track = PhonemeTrack(cover(speech.segments, duration), duration, "tts",
-                             engine=speech.engine, transcript=speech.transcript, audio=path)
+                             engine=speech.engine, transcript=speech.transcript, audio=path, warnings=speech.warnings)
         return Synthesis(track, speech.sample_rate, speech.marks)
 
     @abstractmethod
