@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Install the Debian packages usdface needs (at run time, a C compiler to
-# build its two compiled loops, and Node.js for the test tools), only those missing.
+# build its two compiled loops, fonts for the studio's words in the scripts
+# DejaVu lacks: Devanagari, Thai, Ethiopic and more (Noto), CJK (WenQuanYi);
+# and Node.js for the test tools), only those missing.
 # Idempotent: a second run installs nothing. Without apt-get or root it names
 # the missing packages and exits non-zero so the caller can stop early.
 set -euo pipefail
 
-packages=(espeak-ng libespeak-ng1 flite libllvm19 ffmpeg pocketsphinx-testdata chromium gcc libc6-dev)
+packages=(espeak-ng libespeak-ng1 flite libllvm19 ffmpeg pocketsphinx-testdata chromium fonts-noto-core fonts-wqy-microhei gcc libc6-dev)
 
 missing=()
 for pkg in "${packages[@]}"; do
