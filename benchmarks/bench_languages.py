@@ -23,13 +23,16 @@ starts within 20 and 50 ms. Columns (see ``METHODS``): ``english`` (forced
 alignment on the English acoustic model,
 :func:`usdface.speech.align_language.english_model_segments`),
 ``english_refined`` (then the English-fitted acoustic refinement of
-:mod:`usdface.speech.refine`), ``shipped`` (then
-:func:`usdface.speech.align_language.stop_releases`: as shipped), ``warp``
-(DTW onto espeak-ng's rendering), ``warp_refined`` and ``warp_releases``
-(the same steps after the warp), ``shipped_offset`` (shipped, then a start
-offset per articulation class fitted on the other languages: leave one
-language out), ``asr`` (no transcript: English phone recognition, classes
-only). The speed row times ``usdface sync --language fr`` on a 60 s passage
+:mod:`usdface.speech.refine`), ``english_releases`` (then
+:func:`usdface.speech.align_language.stop_releases`), ``shipped`` (then
+:func:`usdface.speech.align_language.rounded_releases` by the median error
+of the other languages: leave one language out; the shipped
+``ROUNDED_RELEASE_S`` is the fit on all of them, the mean row's
+``rounded_release_ms``), ``warp`` (DTW onto espeak-ng's rendering),
+``warp_refined`` and ``warp_releases`` (the same steps after the warp),
+``shipped_offset`` (shipped, then a start offset per articulation class
+fitted on the other languages), ``asr`` (no transcript: English phone
+recognition, classes only). The speed row times ``usdface sync --language fr`` on a 60 s passage
 as a whole process (median of 3).
 """
 
@@ -49,7 +52,15 @@ import numpy as np
 from usdface import ipa
 from usdface.errors import PhonemeError
 from usdface.speech import espeak
-from usdface.speech.align_language import align_in, closure_starts, recognize_in
+from usdface.speech.align_language import (
+    ROUNDED_RELEASE_S,
+    align_in,
+    bilabial,
+    closure_starts,
+    recognize_in,
+    rounded,
+    rounded_releases,
+)
 from usdface.speech.audio import from_samples
 from usdface.speech.matching import matched_pairs
 from usdface.track import SILENCE, PhonemeSegment
@@ -267,19 +278,31 @@ def speed_row() -> Row:
                note="goal >= 20x real time on 2 cores; the transcript is the passage's sentences (its last one cut short)")
 
 
-METHODS = {  # column: (method, refine, releases)
+METHODS = {  # column: (method, refine, releases); rounded_releases comes after, fitted leave one language out
     "english": ("english_model", False, False),
     "english_refined": ("english_model", True, False),
-    "shipped": ("english_model", True, True),
+    "english_releases": ("english_model", True, True),
     "warp": ("warp", False, False),
     "warp_refined": ("warp", True, False),
     "warp_releases": ("warp", True, True),
 }
 NOTE = ("english = forced alignment on the English acoustic model (IPA phones as English phones); english_refined = + the "
-        "English-fitted refinement; shipped = + stop releases after pauses; warp = DTW onto espeak-ng's rendering; "
+        "English-fitted refinement; english_releases = + stop releases after pauses; shipped = + closures before rounded "
+        "phones ending rounded_release_ms later (fitted on the other languages); warp = DTW onto espeak-ng's rendering; "
         "warp_refined = warp + refinement; warp_releases = + stop releases; shipped_offset = shipped + per-class start "
         "offsets fitted on the other languages; asr = no transcript; "
         "goals: closed recall >= 90, onsets within 20 ms >= 85, BA >= 80, starts within 50 ms >= 95 (%)")
+
+
+def rounded_release_errors(pairs: list[tuple[Take, list[PhonemeSegment]]]) -> list[float]:
+    """Signed end errors (ours - truth) of the matched bilabials that run into a rounded phone (see ``rounded_releases``)."""
+    found = []
+    for item, ours in pairs:
+        for i, j in matched_pairs([s.phoneme for s in item.truth], [s.phoneme for s in ours]):
+            if j + 1 < len(ours) and abs(ours[j].end - ours[j + 1].start) <= 1e-9 and bilabial(ours[j].phoneme) \
+                    and rounded(ours[j + 1].phoneme):
+                found.append(ours[j].end - item.truth[i].end)
+    return found
 
 
 def run(quick: bool) -> list[Row]:
@@ -291,27 +314,36 @@ def run(quick: bool) -> list[Row]:
         audio = [from_samples(t.samples, SAMPLE_RATE) for t in takes]
         entry: dict[str, list] = {"takes": takes}
         for column, (method, refine, releases) in METHODS.items():
-            entry[column] = [list(align_in(a, t.text, language, method=method, refine=refine, releases=releases).segments)
-                             for a, t in zip(audio, takes)]
+            entry[column] = [list(align_in(a, t.text, language, method=method, refine=refine, releases=releases,
+                                           rounded_release_s=0.0).segments) for a, t in zip(audio, takes)]
         entry["asr"] = [list(recognize_in(a, language).segments) for a in audio]
         results[language] = entry
     rows = []
     for language in languages:
         entry = results[language]
         takes = entry["takes"]
-        fit = [(t, w) for other in languages if other != language for t, w in zip(results[other]["takes"], results[other]["shipped"])]
+        others = [other for other in languages if other != language]
+        fit = [(t, w) for other in others for t, w in zip(results[other]["takes"], results[other]["english_releases"])]
+        release = -float(np.median(rounded_release_errors(fit)))
+        entry["shipped"] = [rounded_releases(w, release) for w in entry["english_releases"]]
+        fit = [(t, w) for other in others for t, w in zip(results[other]["takes"], [rounded_releases(w, release) for w in results[other]["english_releases"]])]
         offsets = {name: float(np.median(values)) for name, values in start_errors(fit).items() if len(values) >= 20}
         columns = {column: entry[column] for column in METHODS}
+        columns["shipped"] = entry["shipped"]
         columns["shipped_offset"] = [with_offsets(w, offsets) for w in entry["shipped"]]
         metrics: dict[str, float] = {}
         for column, segments in columns.items():
             metrics.update(_metrics(column, scores(list(zip(takes, segments)))))
         metrics.update(_metrics("asr", scores(list(zip(takes, entry["asr"])), starts=False)))
         counts = scores(list(zip(takes, entry["shipped"])))
-        metrics.update({"sentences": float(len(takes)), "onsets": counts["onsets"], "starts": counts["starts"]})
+        metrics.update({"sentences": float(len(takes)), "onsets": counts["onsets"], "starts": counts["starts"],
+                        "rounded_release_ms": 1000 * release})
         rows.append(Row("languages", f"held-out language {language}", metrics=metrics, note=NOTE))
     means = {k: float(np.nanmean([r.metrics[k] for r in rows])) for k in rows[0].metrics}
-    rows.append(Row("languages", f"held-out languages, mean of {len(rows)}", metrics=means))
+    every = [(t, w) for language in languages for t, w in zip(results[language]["takes"], results[language]["english_releases"])]
+    means["rounded_release_ms"] = -1000 * float(np.median(rounded_release_errors(every)))  # fitted on all: ROUNDED_RELEASE_S
+    rows.append(Row("languages", f"held-out languages, mean of {len(rows)}", metrics=means,
+                    note=f"rounded_release_ms here is the fit on every language (shipped: {1000 * ROUNDED_RELEASE_S:.1f} ms)"))
     if not quick:
         rows.append(speed_row())
     return rows

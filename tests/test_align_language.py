@@ -7,7 +7,15 @@ import pytest
 
 from usdface.speech import espeak, phonemes_for_audio
 from usdface.speech.align import align_audio
-from usdface.speech.align_language import align_in, closure_starts, render, stop_releases, warp
+from usdface.speech.align_language import (
+    ROUNDED_RELEASE_S,
+    align_in,
+    closure_starts,
+    render,
+    rounded_releases,
+    stop_releases,
+    warp,
+)
 from usdface.speech.audio import from_samples
 from usdface.track import SILENCE, PhonemeSegment
 from usdface.visemes import viseme_set
@@ -115,3 +123,13 @@ def test_a_stop_that_runs_over_a_pause_becomes_a_pause_and_a_stop():
     assert [s.phoneme for s in moved] == ["a", SILENCE, "b", "a"] and moved[2].start == pytest.approx(0.55, abs=0.005)
     short = [PhonemeSegment("a", 0.0, 0.5), PhonemeSegment("p", 0.5, 0.6), PhonemeSegment("a", 0.6, 0.7)]
     assert stop_releases(short, samples, rate) == short  # a closure after a phone keeps its start
+
+
+def test_a_closure_before_a_rounded_vowel_ends_later():
+    segments = [PhonemeSegment("a", 0.0, 0.1), PhonemeSegment("m", 0.1, 0.2), PhonemeSegment("u", 0.2, 0.3),
+                PhonemeSegment("b", 0.3, 0.4), PhonemeSegment("a", 0.4, 0.5), PhonemeSegment("p", 0.5, 0.6), PhonemeSegment("w", 0.6, 0.7)]
+    moved = rounded_releases(segments)
+    assert moved[1].end == moved[2].start == pytest.approx(0.2 + ROUNDED_RELEASE_S)
+    assert moved[3:5] == segments[3:5]  # before an unrounded vowel: unchanged
+    assert moved[5].end == moved[6].start == pytest.approx(0.6 + ROUNDED_RELEASE_S)
+    assert rounded_releases(segments, 0.0) == segments

@@ -79,6 +79,11 @@ COARSE = 4
 COARSE_CELLS = 4_000_000
 BAND_FRAMES = 30  # the fine warp's half width around the coarse path (frames)
 QUIET_SHARE = 0.1  # the recording's quietest share of frames makes the silence template
+# A lip closure before a rounded vowel (or w) ends this much later than the
+# English model and its refinement put it (:func:`rounded_releases`): the
+# median error over the eleven languages of benchmarks/bench_languages.py,
+# where it is measured fitted on the other ten (leave one language out).
+ROUNDED_RELEASE_S = 0.0048
 
 
 @dataclass(frozen=True)
@@ -115,13 +120,14 @@ def english_as_ipa(phoneme: str) -> str:
 
 
 def align_in(audio: Audio, transcript: str, language: str, method: str = "english_model", refine: bool = True,
-             releases: bool = True) -> PhonemeTrack:
+             releases: bool = True, rounded_release_s: float = ROUNDED_RELEASE_S) -> PhonemeTrack:
     """Align ``audio`` with its ``transcript`` in ``language`` (see the module docstring).
 
     ``method`` is ``"english_model"`` (forced alignment on the English
     acoustic model; the warp where that fails, with a warning) or
     ``"warp"``. ``refine`` runs :func:`usdface.speech.refine.refine_segments`
-    after either, then ``releases`` :func:`stop_releases`.
+    after either, then ``releases`` :func:`stop_releases` and
+    :func:`rounded_releases` (by ``rounded_release_s``).
     """
     rendering = render(transcript, language)
     silent = silent_frames(audio)
@@ -146,7 +152,7 @@ def align_in(audio: Audio, transcript: str, language: str, method: str = "englis
 
         segments = refine_segments(audio.samples, audio.sample_rate, finish(segments, audio))
     if releases:
-        segments = stop_releases(finish(segments, audio), audio.samples, audio.sample_rate)
+        segments = rounded_releases(stop_releases(finish(segments, audio), audio.samples, audio.sample_rate), rounded_release_s)
     return PhonemeTrack(finish(segments, audio), audio.duration, "alignment", engine, rendering.spoken, audio.path,
                         warnings, language=language)
 
@@ -307,6 +313,51 @@ def stop_releases(segments: Sequence[PhonemeSegment], samples: np.ndarray, sampl
             result.insert(index, PhonemeSegment(SILENCE, segment.start, start))
             index += 1
         index += 1
+    return result
+
+
+def bilabial(phone: str) -> bool:
+    """Whether ``phone`` starts with the lips closed or nearly (a bilabial stop, nasal or fricative).
+
+    >>> bilabial("m"), bilabial("β"), bilabial("pf"), bilabial("w"), bilabial("f")
+    (True, True, True, False, False)
+    """
+    if phone == SILENCE:
+        return False
+    first = ipa.features(phone).segments[0]
+    return first.kind == ipa.CONSONANT and first.place == "bilabial" and first.manner != "approximant"
+
+
+def rounded(phone: str) -> bool:
+    """Whether ``phone`` starts with the lips rounded: a close or close-mid rounded vowel, or a rounded approximant.
+
+    >>> rounded("u"), rounded("ø"), rounded("w"), rounded("ɔ"), rounded("a")
+    (True, True, True, False, False)
+    """
+    if phone == SILENCE:
+        return False
+    first = ipa.features(phone).segments[0]
+    if not first.rounded:
+        return False
+    return first.height >= 0.5 if first.kind == ipa.VOWEL else first.manner == "approximant"
+
+
+def rounded_releases(segments: Sequence[PhonemeSegment], seconds: float = ROUNDED_RELEASE_S) -> list[PhonemeSegment]:
+    """``segments`` with each bilabial closure that runs into a rounded phone ending ``seconds`` later.
+
+    Each phone keeps at least 5 ms. See :data:`ROUNDED_RELEASE_S`.
+    """
+    result = list(segments)
+    if not seconds:
+        return result
+    for index in range(len(result) - 1):
+        segment, after = result[index], result[index + 1]
+        if abs(segment.end - after.start) > 1e-9 or not bilabial(segment.phoneme) or not rounded(after.phoneme):
+            continue
+        end = min(max(segment.end + seconds, segment.start + 0.005), after.end - 0.005)
+        if segment.start < end < after.end:
+            result[index] = replace(segment, end=end)
+            result[index + 1] = replace(after, start=end)
     return result
 
 
