@@ -8,8 +8,10 @@ and pocketsphinx's English acoustic model force-aligns those pronunciations
 to the recording (:func:`english_model_segments`, the pieces and the English
 start calibration of :func:`usdface.speech.align.align_audio`); the
 English-fitted acoustic refinement (:func:`usdface.speech.refine.refine_segments`)
-then moves each boundary to the change in the audio that marks it, and a
-stop after a pause starts at its release (:func:`stop_releases`). This is
+then moves each boundary to the change in the audio that marks it; a
+stop after a pause starts at its release (:func:`stop_releases`), and a lip
+closure before a rounded vowel ends a little later (:func:`rounded_releases`,
+the one value fitted on the benchmark's languages). This is
 the default (``method="english_model"``) because it measures best on every
 held-out language of ``benchmarks/bench_languages.py``.
 
