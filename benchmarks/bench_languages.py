@@ -24,11 +24,20 @@ alignment on the English acoustic model,
 :func:`usdface.speech.align_language.english_model_segments`),
 ``english_refined`` (then the English-fitted acoustic refinement of
 :mod:`usdface.speech.refine`), ``english_releases`` (then
-:func:`usdface.speech.align_language.stop_releases`), ``shipped`` (then
-:func:`usdface.speech.align_language.rounded_releases` by the median error
-of the other languages: leave one language out; the shipped
-``ROUNDED_RELEASE_S`` is the fit on all of them, the mean row's
-``rounded_release_ms``), ``warp`` (DTW onto espeak-ng's rendering),
+:func:`usdface.speech.align_language.stop_releases`), ``rounded`` (then one
+end shift for every bilabial closure before a rounded phone, the median end
+error of the other languages: the previous shipped path), ``contexts``
+(``english_releases``, then
+:func:`usdface.speech.align_language.bilabial_releases` with a shift per
+closure class and context, each the median end error of the other
+languages), ``murmur`` (``english_releases``, then
+:func:`usdface.speech.align_language.murmur_releases` at the window chosen
+for ``shipped``), ``shipped`` (``murmur``, then ``bilabial_releases``; the
+window is the one of ``MURMUR_WINDOWS`` with the best mean closed F1 on the
+other languages, with the shifts fitted after it there, and the shifts are
+fitted on the other languages: leave one language out; the shipped
+``MURMUR_WINDOW_S`` and ``BILABIAL_RELEASE_S`` are the fit on all of them,
+the mean row's ``murmur_window_ms`` and ``release_ms_*``), ``warp`` (DTW onto espeak-ng's rendering),
 ``warp_refined`` and ``warp_releases`` (the same steps after the warp),
 ``shipped_offset`` (shipped, then a start offset per articulation class
 fitted on the other languages), ``asr`` (no transcript: English phone
@@ -44,6 +53,7 @@ import math
 import tempfile
 import tomllib
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -53,13 +63,17 @@ from usdface import ipa
 from usdface.errors import PhonemeError
 from usdface.speech import espeak
 from usdface.speech.align_language import (
-    ROUNDED_RELEASE_S,
+    BILABIAL_RELEASE_S,
+    MURMUR_WINDOW_S,
     align_in,
     bilabial,
+    bilabial_releases,
     closure_starts,
+    murmur_releases,
     recognize_in,
+    release_class,
+    release_context,
     rounded,
-    rounded_releases,
 )
 from usdface.speech.audio import from_samples
 from usdface.speech.matching import matched_pairs
@@ -278,7 +292,7 @@ def speed_row() -> Row:
                note="goal >= 20x real time on 2 cores; the transcript is the passage's sentences (its last one cut short)")
 
 
-METHODS = {  # column: (method, refine, releases); rounded_releases comes after, fitted leave one language out
+METHODS = {  # column: (method, refine, releases); murmur_releases and bilabial_releases come after, fitted leave one language out
     "english": ("english_model", False, False),
     "english_refined": ("english_model", True, False),
     "english_releases": ("english_model", True, True),
@@ -286,23 +300,74 @@ METHODS = {  # column: (method, refine, releases); rounded_releases comes after,
     "warp_refined": ("warp", True, False),
     "warp_releases": ("warp", True, True),
 }
+MURMUR_WINDOWS = (0.0, 0.01, 0.02, 0.03, 0.04)  # the murmur_releases windows a fit chooses from (s)
+MIN_FIT = 10  # a (class, context) pair of BILABIAL_RELEASE_S is fitted on at least this many closures, else 0
 NOTE = ("english = forced alignment on the English acoustic model (IPA phones as English phones); english_refined = + the "
-        "English-fitted refinement; english_releases = + stop releases after pauses; shipped = + closures before rounded "
-        "phones ending rounded_release_ms later (fitted on the other languages); warp = DTW onto espeak-ng's rendering; "
-        "warp_refined = warp + refinement; warp_releases = + stop releases; shipped_offset = shipped + per-class start "
-        "offsets fitted on the other languages; asr = no transcript; "
+        "English-fitted refinement; english_releases = + stop releases after pauses; rounded = + closures before rounded "
+        "phones ending later (one median, the previous shipped path); contexts = english_releases + a bilabial end shift "
+        "per closure class and context; murmur = english_releases + a nasal's end at its murmur's opening; shipped = "
+        "murmur + the shifts per class and context (window and shifts fitted on the other languages); warp = DTW onto "
+        "espeak-ng's rendering; warp_refined = warp + refinement; warp_releases = + stop releases; shipped_offset = "
+        "shipped + per-class start offsets fitted on the other languages; asr = no transcript; "
         "goals: closed recall >= 90, onsets within 20 ms >= 85, BA >= 80, starts within 50 ms >= 95 (%)")
+Pairs = list[tuple[Take, list[PhonemeSegment]]]
 
 
-def rounded_release_errors(pairs: list[tuple[Take, list[PhonemeSegment]]]) -> list[float]:
-    """Signed end errors (ours - truth) of the matched bilabials that run into a rounded phone (see ``rounded_releases``)."""
-    found = []
+def release_key(phone: str, after: str) -> tuple[str, str] | None:
+    """The key of BILABIAL_RELEASE_S for a closure ``phone`` running into ``after`` (None: not a nasal or stop)."""
+    kind = release_class(phone)
+    return (kind, release_context(after)) if kind else None
+
+
+def release_errors(pairs: Pairs, key: Callable[[str, str], tuple[str, str] | None] = release_key) -> dict[tuple[str, str], list[float]]:
+    """Signed end errors (ours - truth) of the matched bilabial closures that touch the next phone, per ``key``."""
+    found: dict[tuple[str, str], list[float]] = defaultdict(list)
     for item, ours in pairs:
         for i, j in matched_pairs([s.phoneme for s in item.truth], [s.phoneme for s in ours]):
-            if j + 1 < len(ours) and abs(ours[j].end - ours[j + 1].start) <= 1e-9 and bilabial(ours[j].phoneme) \
-                    and rounded(ours[j + 1].phoneme):
-                found.append(ours[j].end - item.truth[i].end)
+            if j + 1 < len(ours) and abs(ours[j].end - ours[j + 1].start) <= 1e-9 and bilabial(ours[j].phoneme):
+                name = key(ours[j].phoneme, ours[j + 1].phoneme)
+                if name is not None:
+                    found[name].append(ours[j].end - item.truth[i].end)
     return found
+
+
+def fitted_shifts(pairs: Pairs) -> dict[tuple[str, str], float]:
+    """BILABIAL_RELEASE_S fitted on ``pairs``: minus the median end error of each pair with at least MIN_FIT closures."""
+    return {name: -float(np.median(errors)) for name, errors in sorted(release_errors(pairs).items()) if len(errors) >= MIN_FIT}
+
+
+def rounded_shifts(pairs: Pairs) -> dict[tuple[str, str], float]:
+    """The previous shipped fit: one median end error of every bilabial closure before a rounded phone."""
+    errors = release_errors(pairs, key=lambda phone, after: ("any", "rounded") if rounded(after) else None)[("any", "rounded")]
+    return {(kind, "rounded"): -float(np.median(errors)) for kind in ("nasal", "voiced", "voiceless")}
+
+
+def closed_f1(pairs_by_language: list[Pairs]) -> float:
+    """The mean over languages of the closed class's F1 (frames; recall and precision as in :func:`scores`)."""
+    values = []
+    for pairs in pairs_by_language:
+        found = scores(pairs, starts=False)
+        recall, precision = found["closed_recall_pct"], found["closed_precision_pct"]
+        values.append(2 * recall * precision / max(recall + precision, 1e-9))
+    return float(np.mean(values))
+
+
+def fitted_release(takes: dict[str, list[Take]], murmured: dict[float, dict[str, list[list[PhonemeSegment]]]],
+                   languages: list[str]) -> tuple[float, dict[tuple[str, str], float]]:
+    """The murmur window (of MURMUR_WINDOWS, best closed F1 with the shifts fitted after it) and the shifts, on ``languages``."""
+    best: tuple[float, float, dict[tuple[str, str], float]] | None = None
+    for window in MURMUR_WINDOWS:
+        shifts = fitted_shifts([(t, w) for language in languages for t, w in zip(takes[language], murmured[window][language])])
+        f1 = closed_f1([list(zip(takes[language], [bilabial_releases(w, shifts) for w in murmured[window][language]]))
+                        for language in languages])
+        if best is None or f1 > best[0] + 1e-9:
+            best = (f1, window, shifts)
+    assert best is not None
+    return best[1], best[2]
+
+
+def _key_name(name: tuple[str, str]) -> str:
+    return f"release_ms_{name[0]}_{name[1]}"
 
 
 def run(quick: bool) -> list[Row]:
@@ -315,35 +380,47 @@ def run(quick: bool) -> list[Row]:
         entry: dict[str, list] = {"takes": takes}
         for column, (method, refine, releases) in METHODS.items():
             entry[column] = [list(align_in(a, t.text, language, method=method, refine=refine, releases=releases,
-                                           rounded_release_s=0.0).segments) for a, t in zip(audio, takes)]
+                                           murmur_window_s=0.0, release_shifts={}).segments) for a, t in zip(audio, takes)]
         entry["asr"] = [list(recognize_in(a, language).segments) for a in audio]
         results[language] = entry
+    takes_of = {language: results[language]["takes"] for language in languages}
+    murmured = {window: {language: [murmur_releases(w, t.samples, SAMPLE_RATE, window)
+                                    for t, w in zip(takes_of[language], results[language]["english_releases"])]
+                         for language in languages} for window in MURMUR_WINDOWS}
     rows = []
     for language in languages:
         entry = results[language]
         takes = entry["takes"]
         others = [other for other in languages if other != language]
-        fit = [(t, w) for other in others for t, w in zip(results[other]["takes"], results[other]["english_releases"])]
-        release = -float(np.median(rounded_release_errors(fit)))
-        entry["shipped"] = [rounded_releases(w, release) for w in entry["english_releases"]]
-        fit = [(t, w) for other in others for t, w in zip(results[other]["takes"], [rounded_releases(w, release) for w in results[other]["english_releases"]])]
-        offsets = {name: float(np.median(values)) for name, values in start_errors(fit).items() if len(values) >= 20}
+        plain = [(t, w) for other in others for t, w in zip(takes_of[other], results[other]["english_releases"])]
+        window, shifts = fitted_release(takes_of, murmured, others)
         columns = {column: entry[column] for column in METHODS}
-        columns["shipped"] = entry["shipped"]
-        columns["shipped_offset"] = [with_offsets(w, offsets) for w in entry["shipped"]]
+        columns["rounded"] = [bilabial_releases(w, rounded_shifts(plain)) for w in entry["english_releases"]]
+        columns["contexts"] = [bilabial_releases(w, fitted_shifts(plain)) for w in entry["english_releases"]]
+        columns["murmur"] = murmured[window][language]
+        columns["shipped"] = [bilabial_releases(w, shifts) for w in murmured[window][language]]
+        fit = [(t, bilabial_releases(w, shifts)) for other in others for t, w in zip(takes_of[other], murmured[window][other])]
+        offsets = {name: float(np.median(values)) for name, values in start_errors(fit).items() if len(values) >= 20}
+        columns["shipped_offset"] = [with_offsets(w, offsets) for w in columns["shipped"]]
         metrics: dict[str, float] = {}
         for column, segments in columns.items():
             metrics.update(_metrics(column, scores(list(zip(takes, segments)))))
         metrics.update(_metrics("asr", scores(list(zip(takes, entry["asr"])), starts=False)))
-        counts = scores(list(zip(takes, entry["shipped"])))
+        counts = scores(list(zip(takes, columns["shipped"])))
         metrics.update({"sentences": float(len(takes)), "onsets": counts["onsets"], "starts": counts["starts"],
-                        "rounded_release_ms": 1000 * release})
+                        "murmur_window_ms": 1000 * window})
+        metrics.update({_key_name(name): 1000 * value for name, value in shifts.items()})
         rows.append(Row("languages", f"held-out language {language}", metrics=metrics, note=NOTE))
-    means = {k: float(np.nanmean([r.metrics[k] for r in rows])) for k in rows[0].metrics}
-    every = [(t, w) for language in languages for t, w in zip(results[language]["takes"], results[language]["english_releases"])]
-    means["rounded_release_ms"] = -1000 * float(np.median(rounded_release_errors(every)))  # fitted on all: ROUNDED_RELEASE_S
+    keys = sorted({k for r in rows for k in r.metrics})
+    means = {k: float(np.nanmean([r.metrics.get(k, 0.0) for r in rows])) for k in keys}
+    window, shifts = fitted_release(takes_of, murmured, languages)  # fitted on all: the shipped constants
+    means["murmur_window_ms"] = 1000 * window
+    means.update({k: 0.0 for k in keys if k.startswith("release_ms_")})
+    means.update({_key_name(name): 1000 * value for name, value in shifts.items()})
+    shipped = ", ".join(f"{a}/{b} {1000 * v:+.1f}" for (a, b), v in sorted(BILABIAL_RELEASE_S.items()))
     rows.append(Row("languages", f"held-out languages, mean of {len(rows)}", metrics=means,
-                    note=f"rounded_release_ms here is the fit on every language (shipped: {1000 * ROUNDED_RELEASE_S:.1f} ms)"))
+                    note=f"murmur_window_ms and release_ms_* here are the fit on every language (shipped: "
+                         f"MURMUR_WINDOW_S {1000 * MURMUR_WINDOW_S:.0f} ms; BILABIAL_RELEASE_S ms {shipped})"))
     if not quick:
         rows.append(speed_row())
     return rows

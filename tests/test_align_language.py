@@ -2,17 +2,22 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from usdface.speech import espeak, phonemes_for_audio
 from usdface.speech.align import align_audio
 from usdface.speech.align_language import (
-    ROUNDED_RELEASE_S,
+    BILABIAL_RELEASE_S,
     align_in,
+    bilabial_nasal,
+    bilabial_releases,
     closure_starts,
+    murmur_releases,
+    opens,
     render,
-    rounded_releases,
     stop_releases,
     warp,
 )
@@ -125,11 +130,42 @@ def test_a_stop_that_runs_over_a_pause_becomes_a_pause_and_a_stop():
     assert stop_releases(short, samples, rate) == short  # a closure after a phone keeps its start
 
 
-def test_a_closure_before_a_rounded_vowel_ends_later():
+def test_a_closure_end_moves_by_its_class_and_what_it_runs_into():
     segments = [PhonemeSegment("a", 0.0, 0.1), PhonemeSegment("m", 0.1, 0.2), PhonemeSegment("u", 0.2, 0.3),
-                PhonemeSegment("b", 0.3, 0.4), PhonemeSegment("a", 0.4, 0.5), PhonemeSegment("p", 0.5, 0.6), PhonemeSegment("w", 0.6, 0.7)]
-    moved = rounded_releases(segments)
-    assert moved[1].end == moved[2].start == pytest.approx(0.2 + ROUNDED_RELEASE_S)
-    assert moved[3:5] == segments[3:5]  # before an unrounded vowel: unchanged
-    assert moved[5].end == moved[6].start == pytest.approx(0.6 + ROUNDED_RELEASE_S)
-    assert rounded_releases(segments, 0.0) == segments
+                PhonemeSegment("b", 0.3, 0.4), PhonemeSegment("a", 0.4, 0.5), PhonemeSegment("p", 0.5, 0.6),
+                PhonemeSegment("w", 0.6, 0.7), PhonemeSegment("b", 0.7, 0.8), PhonemeSegment("d", 0.8, 0.9),
+                PhonemeSegment("f", 0.9, 1.0), PhonemeSegment("a", 1.0, 1.1)]
+    moved = bilabial_releases(segments)
+    assert moved[1].end == moved[2].start == pytest.approx(0.2 + BILABIAL_RELEASE_S["nasal", "rounded"])
+    assert moved[3].end == moved[4].start == pytest.approx(0.4 + BILABIAL_RELEASE_S["voiced", "open"])
+    assert moved[5].end == moved[6].start == pytest.approx(0.6 + BILABIAL_RELEASE_S["voiceless", "rounded"])
+    assert moved[7].end == moved[8].start == pytest.approx(0.8 + BILABIAL_RELEASE_S["voiced", "consonant"])
+    assert moved[9:] == segments[9:]  # not a bilabial: unchanged
+    assert bilabial_releases(segments, {}) == segments
+    assert bilabial_releases(segments, {("voiced", "open"): 0.5})[3:5] == [PhonemeSegment("b", 0.3, 0.495), PhonemeSegment("a", 0.495, 0.5)]
+
+
+def test_an_m_that_ends_before_its_murmur_opens_moves_to_the_rise_of_the_level():
+    text = "Mamie a mis ma main ici."
+    samples, truth = _speech(text, "fr+m3", rate=150)
+    samples = samples + np.random.default_rng(0).normal(0, 0.003, samples.size).astype(np.float32)
+    nasals = [i for i in range(len(truth) - 1) if bilabial_nasal(truth[i].phoneme) and opens(truth[i + 1].phoneme)]
+    assert len(nasals) >= 4
+    early = list(truth)
+    for i in nasals:  # each m ending 25 ms before the vowel's event, inside its murmur
+        end = truth[i].end - 0.025
+        early[i], early[i + 1] = replace(truth[i], end=end), replace(truth[i + 1], start=end)
+    moved = murmur_releases(early, samples, 16000)
+    for i in nasals:  # the level rises where the vowel opens, up to about 15 ms before espeak-ng's vowel event
+        assert moved[i].end == moved[i + 1].start and moved[i].end - early[i].end >= 0.005
+        assert truth[i].end - 0.02 < moved[i].end <= truth[i].end + 0.003
+    assert murmur_releases(early, samples, 16000, 0.0) == early
+    others = [i for i in range(len(early)) if i not in nasals and i - 1 not in nasals]
+    assert [moved[i] for i in others] == [early[i] for i in others]  # only each m and the phone after it move
+
+
+def test_the_shipped_path_is_its_steps_in_turn():
+    samples, _ = _speech(LINES["ru"], "ru+f2", rate=170)
+    audio = from_samples(samples + np.random.default_rng(1).normal(0, 0.003, samples.size).astype(np.float32), 16000)
+    plain = list(align_in(audio, LINES["ru"], "ru", murmur_window_s=0.0, release_shifts={}).segments)
+    assert list(align_in(audio, LINES["ru"], "ru").segments) == bilabial_releases(murmur_releases(plain, audio.samples, 16000))

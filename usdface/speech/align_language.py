@@ -9,9 +9,14 @@ to the recording (:func:`english_model_segments`, the pieces and the English
 start calibration of :func:`usdface.speech.align.align_audio`); the
 English-fitted acoustic refinement (:func:`usdface.speech.refine.refine_segments`)
 then moves each boundary to the change in the audio that marks it; a
-stop after a pause starts at its release (:func:`stop_releases`), and a lip
-closure before a rounded vowel ends a little later (:func:`rounded_releases`,
-the one value fitted on the benchmark's languages). This is
+stop after a pause starts at its release (:func:`stop_releases`); an m
+that opens into a vowel or approximant ends at the strongest rise of the level from its
+murmur, up to :data:`MURMUR_WINDOW_S` later (:func:`murmur_releases`); and
+each lip closure's end moves by a few milliseconds for its class (nasal,
+voiced or voiceless stop) and what it runs into (a rounded phone, another
+vowel or approximant, a consonant, a pause: :func:`bilabial_releases`). The
+window and those shifts are the only values fitted on the benchmark's
+languages. This is
 the default (``method="english_model"``) because it measures best on every
 held-out language of ``benchmarks/bench_languages.py``.
 
@@ -51,7 +56,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -81,11 +86,27 @@ COARSE = 4
 COARSE_CELLS = 4_000_000
 BAND_FRAMES = 30  # the fine warp's half width around the coarse path (frames)
 QUIET_SHARE = 0.1  # the recording's quietest share of frames makes the silence template
-# A lip closure before a rounded vowel (or w) ends this much later than the
-# English model and its refinement put it (:func:`rounded_releases`): the
-# median error over the eleven languages of benchmarks/bench_languages.py,
-# where it is measured fitted on the other ten (leave one language out).
-ROUNDED_RELEASE_S = 0.0048
+# A bilabial closure (its release_class) running into a phone (its
+# release_context) ends this much later (earlier where negative) than the
+# English model, its refinement and murmur_releases put it
+# (:func:`bilabial_releases`): the median end error of each pair over the
+# eleven languages of benchmarks/bench_languages.py (pairs with at least 10
+# closures), where each is measured fitted on the other ten (leave one
+# language out).
+BILABIAL_RELEASE_S: dict[tuple[str, str], float] = {
+    ("nasal", "consonant"): 0.00446, ("nasal", "open"): -0.00086, ("nasal", "pause"): -0.00114, ("nasal", "rounded"): 0.00395,
+    ("voiced", "consonant"): -0.00366, ("voiced", "open"): 0.00399, ("voiced", "rounded"): 0.00327,
+    ("voiceless", "consonant"): -0.00088, ("voiceless", "open"): -0.00011, ("voiceless", "rounded"): 0.00076,
+}
+# A bilabial nasal's end, where its murmur opens into the next phone, moves to
+# the strongest rise of the level up to this much later (:func:`murmur_releases`):
+# of 0, 10, 20, 30 and 40 ms, the one with the best closed F1 (with
+# BILABIAL_RELEASE_S fitted after it) over the eleven languages of
+# benchmarks/bench_languages.py, where it is chosen on the other ten for
+# each (leave one language out).
+MURMUR_WINDOW_S = 0.02
+MURMUR_HOP_S = 0.0025  # the level's hop, and its Hann window of 10 ms
+MURMUR_SPAN = 4  # the rise: the mean level of this many hops after less that of as many before
 
 
 @dataclass(frozen=True)
@@ -122,14 +143,16 @@ def english_as_ipa(phoneme: str) -> str:
 
 
 def align_in(audio: Audio, transcript: str, language: str, method: str = "english_model", refine: bool = True,
-             releases: bool = True, rounded_release_s: float = ROUNDED_RELEASE_S) -> PhonemeTrack:
+             releases: bool = True, murmur_window_s: float = MURMUR_WINDOW_S,
+             release_shifts: Mapping[tuple[str, str], float] = BILABIAL_RELEASE_S) -> PhonemeTrack:
     """Align ``audio`` with its ``transcript`` in ``language`` (see the module docstring).
 
     ``method`` is ``"english_model"`` (forced alignment on the English
     acoustic model; the warp where that fails, with a warning) or
     ``"warp"``. ``refine`` runs :func:`usdface.speech.refine.refine_segments`
-    after either, then ``releases`` :func:`stop_releases` and
-    :func:`rounded_releases` (by ``rounded_release_s``).
+    after either, then ``releases`` :func:`stop_releases`,
+    :func:`murmur_releases` (within ``murmur_window_s``) and
+    :func:`bilabial_releases` (by ``release_shifts``).
     """
     rendering = render(transcript, language)
     silent = silent_frames(audio)
@@ -154,7 +177,9 @@ def align_in(audio: Audio, transcript: str, language: str, method: str = "englis
 
         segments = refine_segments(audio.samples, audio.sample_rate, finish(segments, audio))
     if releases:
-        segments = rounded_releases(stop_releases(finish(segments, audio), audio.samples, audio.sample_rate), rounded_release_s)
+        segments = stop_releases(finish(segments, audio), audio.samples, audio.sample_rate)
+        segments = murmur_releases(segments, audio.samples, audio.sample_rate, murmur_window_s)
+        segments = bilabial_releases(segments, release_shifts)
     return PhonemeTrack(finish(segments, audio), audio.duration, "alignment", engine, rendering.spoken, audio.path,
                         warnings, language=language)
 
@@ -344,17 +369,118 @@ def rounded(phone: str) -> bool:
     return first.height >= 0.5 if first.kind == ipa.VOWEL else first.manner == "approximant"
 
 
-def rounded_releases(segments: Sequence[PhonemeSegment], seconds: float = ROUNDED_RELEASE_S) -> list[PhonemeSegment]:
-    """``segments`` with each bilabial closure that runs into a rounded phone ending ``seconds`` later.
+def bilabial_nasal(phone: str) -> bool:
+    """Whether ``phone`` starts with a bilabial nasal.
 
-    Each phone keeps at least 5 ms. See :data:`ROUNDED_RELEASE_S`.
+    >>> bilabial_nasal("m"), bilabial_nasal("mʲ"), bilabial_nasal("b"), bilabial_nasal("n")
+    (True, True, False, False)
+    """
+    if phone == SILENCE:
+        return False
+    first = ipa.features(phone).segments[0]
+    return first.kind == ipa.CONSONANT and first.place == "bilabial" and first.manner == "nasal"
+
+
+def opens(phone: str) -> bool:
+    """Whether ``phone`` starts with the mouth open: a vowel or a central approximant.
+
+    >>> opens("a"), opens("j"), opens("w"), opens("l"), opens("d"), opens(SILENCE)
+    (True, True, True, False, False, False)
+    """
+    if phone == SILENCE:
+        return False
+    first = ipa.features(phone).segments[0]
+    return first.kind == ipa.VOWEL or first.manner == "approximant"
+
+
+def murmur_releases(segments: Sequence[PhonemeSegment], samples: np.ndarray, sample_rate: int,
+                    window_s: float = MURMUR_WINDOW_S) -> list[PhonemeSegment]:
+    """``segments`` with each bilabial nasal that runs into a phone ending where its murmur opens, up to ``window_s`` later.
+
+    The lips open where the level rises from the nasal murmur into the next
+    phone: the end moves to the strongest rise (the mean level, Hann windows
+    of 10 ms every :data:`MURMUR_HOP_S`, of :data:`MURMUR_SPAN` hops after
+    less that of as many before) from the current end to ``window_s`` later,
+    never earlier and leaving both phones 10 ms, where the next phone
+    :func:`opens`. See :data:`MURMUR_WINDOW_S`.
     """
     result = list(segments)
-    if not seconds:
+    if window_s <= 0:
+        return result
+    hop = max(int(round(MURMUR_HOP_S * sample_rate)), 1)
+    length = 4 * hop
+    weights = np.hanning(length) ** 2
+    for index in range(len(result) - 1):
+        segment, after = result[index], result[index + 1]
+        if abs(segment.end - after.start) > 1e-9 or not bilabial_nasal(segment.phoneme) or not opens(after.phoneme):
+            continue
+        first = max(int(round(segment.end * sample_rate / hop)), int(math.ceil((segment.start + 0.01) * sample_rate / hop)))
+        last = int(round(min(segment.end + window_s, after.end - 0.01) * sample_rate / hop))
+        if last < first:
+            continue
+        centres = np.arange(first - MURMUR_SPAN, last + MURMUR_SPAN) * hop
+        offsets = centres[:, None] - length // 2 + np.arange(length)[None, :]
+        inside = (offsets >= 0) & (offsets < samples.size)
+        window = np.where(inside, np.asarray(samples, dtype=np.float64)[np.clip(offsets, 0, max(samples.size - 1, 0))], 0.0)
+        levels = 10.0 * np.log10((window ** 2 * weights).sum(axis=1) + 1e-12)
+        sums = np.concatenate(([0.0], np.cumsum(levels)))
+        at = np.arange(MURMUR_SPAN, MURMUR_SPAN + last - first + 1)
+        rise = (sums[at + MURMUR_SPAN] - 2.0 * sums[at] + sums[at - MURMUR_SPAN]) / MURMUR_SPAN
+        end = float(first + int(np.argmax(rise))) * hop / sample_rate
+        if segment.start < end < after.end and abs(end - segment.end) > 1e-9:
+            result[index] = replace(segment, end=end)
+            result[index + 1] = replace(after, start=end)
+    return result
+
+
+def release_class(phone: str) -> str | None:
+    """The class of a bilabial closure for :data:`BILABIAL_RELEASE_S`: ``nasal``, ``voiced`` or ``voiceless`` (a stop), else None.
+
+    >>> release_class("m"), release_class("bʰ"), release_class("pf"), release_class("β"), release_class("t")
+    ('nasal', 'voiced', 'voiceless', None, None)
+    """
+    if not bilabial(phone):
+        return None
+    first = ipa.features(phone).segments[0]
+    if first.manner == "nasal":
+        return "nasal"
+    if first.manner == "stop":
+        return "voiced" if first.voiced else "voiceless"
+    return None
+
+
+def release_context(phone: str) -> str:
+    """What a bilabial closure runs into, for :data:`BILABIAL_RELEASE_S`: ``pause``, ``rounded``, ``open`` or ``consonant``.
+
+    >>> [release_context(p) for p in (SILENCE, "u", "w", "a", "j", "l", "t")]
+    ['pause', 'rounded', 'rounded', 'open', 'open', 'consonant', 'consonant']
+    """
+    if phone == SILENCE:
+        return "pause"
+    if rounded(phone):
+        return "rounded"
+    return "open" if opens(phone) else "consonant"
+
+
+def bilabial_releases(segments: Sequence[PhonemeSegment],
+                      shifts: Mapping[tuple[str, str], float] = BILABIAL_RELEASE_S) -> list[PhonemeSegment]:
+    """``segments`` with each bilabial closure ending ``shifts[class, context]`` later (earlier where negative).
+
+    The key is the closure's :func:`release_class` and the
+    :func:`release_context` of the phone it runs into; a closure must touch
+    that phone, and each phone keeps at least 5 ms. See
+    :data:`BILABIAL_RELEASE_S`.
+    """
+    result = list(segments)
+    if not shifts:
         return result
     for index in range(len(result) - 1):
         segment, after = result[index], result[index + 1]
-        if abs(segment.end - after.start) > 1e-9 or not bilabial(segment.phoneme) or not rounded(after.phoneme):
+        if abs(segment.end - after.start) > 1e-9:
+            continue
+        kind = release_class(segment.phoneme)
+        seconds = shifts.get((kind, release_context(after.phoneme)), 0.0) if kind else 0.0
+        if not seconds:
             continue
         end = min(max(segment.end + seconds, segment.start + 0.005), after.end - 0.005)
         if segment.start < end < after.end:
