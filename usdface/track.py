@@ -20,10 +20,10 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
+from .languages import DEFAULT_LANGUAGE  # a track that does not say is English, as every track was before tracks had one
+
 SILENCE = "SIL"
 NO_STRESS = -1
-#: The language of a track that does not say (English, as every track was before tracks had a language).
-DEFAULT_LANGUAGE = "en-us"
 
 Source = Literal["tts", "alignment", "recognition", "manual"]
 

@@ -4,7 +4,7 @@
   returns the engine's own phoneme timing; the track's ``audio`` is the WAV.
 - :func:`align` aligns a recording with its transcript (pocketsphinx).
 - :func:`recognize` recognises phones in a recording without a transcript.
-- :func:`phonemes_for_audio` picks one of the two.
+- :func:`phonemes_for_audio` picks one of the two, in English or any other language.
 
 Every track runs from 0 to the audio's duration with ``SIL`` in the gaps.
 The names load on first use, so importing one module of the package (such
@@ -19,7 +19,8 @@ from types import ModuleType
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from .align import align, phonemes_for_audio
+    from .align import align
+    from .dialogue import phonemes_for_audio
     from .engines import engines, get_engine, synthesize
     from .recognize import recognize
     from .synthesis import Mark, SpeechEngine, Synthesis
@@ -41,7 +42,7 @@ _LAZY = {
     "SpeechEngine": "synthesis",
     "Synthesis": "synthesis",
     "align": "align",
-    "phonemes_for_audio": "align",
+    "phonemes_for_audio": "dialogue",
     "engines": "engines",
     "get_engine": "engines",
     "synthesize": "engines",

@@ -48,7 +48,7 @@ from .audio import Audio, load_audio
 from .calibration import calibration, corrected_times
 from .chunking import HOP_S, Chunk, has_speech, silent_frames, speech_chunks
 from .features import cepstra, model_features
-from .recognize import engine_name, finish, recognition_segments, recognize_audio, silent_track
+from .recognize import engine_name, finish, recognition_segments, silent_track
 from .refine import refine_segments
 
 log = logging.getLogger(__name__)
@@ -61,7 +61,6 @@ _WINDOW_MARGIN = 10
 SAMPLE_S = 9.0
 SAMPLE_WINDOWS = 3
 _BYTES_PER_FRAME = 2 * 160  # 16-bit samples, 10 ms at 16 kHz
-DEFAULT_LANGUAGE = "en-us"
 
 
 @dataclass(frozen=True)
@@ -134,35 +133,6 @@ def align_audio(audio: Audio, transcript: str, workers: int | None = None) -> Ph
         return silent_track(audio, "alignment", spoken)
     pieces = _decode_pieces(audio, speech_chunks(audio, silent=silent), words, silent)
     return _track(audio, pieces, words, spoken, (os.cpu_count() or 1) if workers is None else workers)
-
-
-def phonemes_for_audio(audio: str | os.PathLike[str] | Audio, transcript: str | None = None,
-                       language: str = DEFAULT_LANGUAGE) -> PhonemeTrack:
-    """Align ``audio`` with ``transcript`` when one is given, else recognise its phones.
-
-    ``audio`` is a file, or one already read with :func:`~usdface.speech.audio.load_audio`.
-    ``language`` is an espeak-ng language code or voice: English (``en``,
-    ``en-us``, ``en-gb`` ...) gives ARPAbet phonemes as above; any other
-    language goes to :mod:`usdface.speech.align_language` (IPA phones).
-    """
-    loaded = audio if isinstance(audio, Audio) else load_audio(audio)
-    if not is_english(language):
-        from .align_language import phonemes_for_audio_in
-
-        return phonemes_for_audio_in(loaded, transcript, language)
-    if transcript is None:
-        return recognize_audio(loaded)
-    return align_audio(loaded, transcript)
-
-
-def is_english(language: str) -> bool:
-    """Whether an espeak-ng language code or voice identifier (``en-us``, ``gmw/en-GB-x-rp``, ``en+m3``) is English.
-
-    >>> is_english("en-us"), is_english("EN"), is_english("gmw/en-GB-x-rp"), is_english("fr"), is_english("eu")
-    (True, True, True, False, False)
-    """
-    code = language.strip().lower().partition("+")[0].rsplit("/", 1)[-1]
-    return code.replace("_", "-").split("-")[0] == "en"
 
 
 def transcript_match_sums(audio: Audio, transcript: str) -> tuple[float, float, int] | None:
