@@ -40,8 +40,15 @@ fitted on the other languages: leave one language out; the shipped
 the mean row's ``murmur_window_ms`` and ``release_ms_*``), ``warp`` (DTW onto espeak-ng's rendering),
 ``warp_refined`` and ``warp_releases`` (the same steps after the warp),
 ``shipped_offset`` (shipped, then a start offset per articulation class
-fitted on the other languages), ``asr`` (no transcript: English phone
-recognition, classes only). The speed row times ``usdface sync --language fr`` on a 60 s passage
+fitted on the other languages), and without a transcript (classes only):
+``asr_allphone`` (pocketsphinx's allphone search, the previous path),
+``asr_loop`` (:func:`usdface.speech.align_language.recognize_in`'s loop of
+context-independent English phones, no bias, no delay) and ``asr`` (the
+shipped loop; its class biases, its extra bias for M and its delay chosen
+from ``RECOGNITION_GRID`` by coordinate ascent on the mean closed F1 of
+the other languages: leave one language out; the shipped
+``RECOGNITION_BIAS`` and ``RECOGNITION_DELAY_S`` are the fit on all of them,
+the mean row's ``recognition_*``). The speed row times ``usdface sync --language fr`` on a 60 s passage
 as a whole process (median of 3).
 """
 
@@ -65,11 +72,15 @@ from usdface.speech import espeak
 from usdface.speech.align_language import (
     BILABIAL_RELEASE_S,
     MURMUR_WINDOW_S,
+    RECOGNITION_BIAS,
+    RECOGNITION_DELAY_S,
     align_in,
     bilabial,
     bilabial_releases,
     closure_starts,
     murmur_releases,
+    phone_loop_pieces,
+    phone_loop_segments,
     recognize_in,
     release_class,
     release_context,
@@ -308,9 +319,20 @@ NOTE = ("english = forced alignment on the English acoustic model (IPA phones as
         "per closure class and context; murmur = english_releases + a nasal's end at its murmur's opening; shipped = "
         "murmur + the shifts per class and context (window and shifts fitted on the other languages); warp = DTW onto "
         "espeak-ng's rendering; warp_refined = warp + refinement; warp_releases = + stop releases; shipped_offset = "
-        "shipped + per-class start offsets fitted on the other languages; asr = no transcript; "
+        "shipped + per-class start offsets fitted on the other languages; no transcript: asr_allphone = pocketsphinx "
+        "allphone (the previous path), asr_loop = loop of context-independent English phones, asr = the loop with "
+        "class biases and a delay fitted on the other languages; "
         "goals: closed recall >= 90, onsets within 20 ms >= 85, BA >= 80, starts within 50 ms >= 95 (%)")
 Pairs = list[tuple[Take, list[PhonemeSegment]]]
+# The values recognize_in's biases (by Madsen-4 class, and for the phone M on
+# top of its class's) and its delay (ms) are chosen from; the first of each is
+# where the ascent starts.
+RECOGNITION_GRID: dict[str, tuple[float, ...]] = {
+    "closed": tuple(float(v) for v in range(0, 13)), "oval": tuple(float(v) for v in range(0, 13)),
+    "FV": tuple(float(v) for v in range(0, 13)), "sil": (0.0, -1.0, -2.0, -3.0, -4.0, 1.0, 2.0),
+    "M": (0.0, -1.0, -2.0, -3.0, -4.0, -5.0, -6.0, 1.0, 2.0), "delay_ms": (0.0, 5.0, 10.0, 15.0),
+}
+Recognition = tuple[tuple[str, float], ...]
 
 
 def release_key(phone: str, after: str) -> tuple[str, str] | None:
@@ -366,6 +388,50 @@ def fitted_release(takes: dict[str, list[Take]], murmured: dict[float, dict[str,
     return best[1], best[2]
 
 
+def _recognised(pieces: list[list[tuple[int, np.ndarray]]], setting: Recognition) -> list[list[PhonemeSegment]]:
+    values = dict(setting)
+    bias = {k: v for k, v in values.items() if k != "delay_ms" and v}
+    return [phone_loop_segments(p, bias, values["delay_ms"] / 1000) for p in pieces]
+
+
+def closed_f1_of(found: dict[str, float]) -> float:
+    """The closed class's F1 of :func:`scores`' recall and precision (%)."""
+    recall, precision = found["closed_recall_pct"], found["closed_precision_pct"]
+    return 2 * recall * precision / max(recall + precision, 1e-9)
+
+
+def recognition_objective(found: dict[str, float]) -> float:
+    """What fitted_recognition maximises, the mean over languages of this: the closed F1."""
+    return closed_f1_of(found)
+
+
+def fitted_recognition(takes: dict[str, list[Take]], pieces: dict[str, list[list[tuple[int, np.ndarray]]]],
+                       languages: list[str], memo: dict[tuple[Recognition, str], dict[str, float]]) -> Recognition:
+    """recognize_in's biases and delay on ``languages``: coordinate ascent over RECOGNITION_GRID on the mean recognition_objective (ties: the earlier value)."""
+
+    def objective(setting: Recognition) -> float:
+        values = []
+        for language in languages:
+            if (setting, language) not in memo:
+                memo[setting, language] = scores(list(zip(takes[language], _recognised(pieces[language], setting))), starts=False)
+            values.append(recognition_objective(memo[setting, language]))
+        return float(np.mean(values))
+
+    current = {name: grid[0] for name, grid in RECOGNITION_GRID.items()}
+    best = objective(tuple(current.items()))
+    for _ in range(10):
+        moved = False
+        for name, grid in RECOGNITION_GRID.items():
+            for value in grid:
+                trial = tuple({**current, name: value}.items())
+                found = objective(trial)
+                if found > best + 1e-9:
+                    best, current, moved = found, dict(trial), True
+        if not moved:
+            break
+    return tuple(current.items())
+
+
 def _key_name(name: tuple[str, str]) -> str:
     return f"release_ms_{name[0]}_{name[1]}"
 
@@ -381,12 +447,15 @@ def run(quick: bool) -> list[Row]:
         for column, (method, refine, releases) in METHODS.items():
             entry[column] = [list(align_in(a, t.text, language, method=method, refine=refine, releases=releases,
                                            murmur_window_s=0.0, release_shifts={}).segments) for a, t in zip(audio, takes)]
-        entry["asr"] = [list(recognize_in(a, language).segments) for a in audio]
+        entry["asr_allphone"] = [list(recognize_in(a, language, method="allphone").segments) for a in audio]
+        entry["pieces"] = [list(phone_loop_pieces(a)) for a in audio]
         results[language] = entry
     takes_of = {language: results[language]["takes"] for language in languages}
     murmured = {window: {language: [murmur_releases(w, t.samples, SAMPLE_RATE, window)
                                     for t, w in zip(takes_of[language], results[language]["english_releases"])]
                          for language in languages} for window in MURMUR_WINDOWS}
+    pieces_of = {language: results[language]["pieces"] for language in languages}
+    memo: dict[tuple[Recognition, str], dict[str, float]] = {}
     rows = []
     for language in languages:
         entry = results[language]
@@ -405,7 +474,12 @@ def run(quick: bool) -> list[Row]:
         metrics: dict[str, float] = {}
         for column, segments in columns.items():
             metrics.update(_metrics(column, scores(list(zip(takes, segments)))))
-        metrics.update(_metrics("asr", scores(list(zip(takes, entry["asr"])), starts=False)))
+        setting = fitted_recognition(takes_of, pieces_of, [other for other in languages if other != language], memo)
+        recognised = {"asr_allphone": entry["asr_allphone"], "asr_loop": _recognised(entry["pieces"], (("delay_ms", 0.0),)),
+                      "asr": _recognised(entry["pieces"], setting)}
+        for column, segments in recognised.items():
+            metrics.update(_metrics(column, scores(list(zip(takes, segments)), starts=False)))
+        metrics.update({f"recognition_{name}": value for name, value in setting})
         counts = scores(list(zip(takes, columns["shipped"])))
         metrics.update({"sentences": float(len(takes)), "onsets": counts["onsets"], "starts": counts["starts"],
                         "murmur_window_ms": 1000 * window})
@@ -417,10 +491,13 @@ def run(quick: bool) -> list[Row]:
     means["murmur_window_ms"] = 1000 * window
     means.update({k: 0.0 for k in keys if k.startswith("release_ms_")})
     means.update({_key_name(name): 1000 * value for name, value in shifts.items()})
+    means.update({f"recognition_{name}": value for name, value in fitted_recognition(takes_of, pieces_of, languages, memo)})
     shipped = ", ".join(f"{a}/{b} {1000 * v:+.1f}" for (a, b), v in sorted(BILABIAL_RELEASE_S.items()))
+    recognition = ", ".join(f"{k} {v:+.0f}" for k, v in sorted(RECOGNITION_BIAS.items()))
     rows.append(Row("languages", f"held-out languages, mean of {len(rows)}", metrics=means,
-                    note=f"murmur_window_ms and release_ms_* here are the fit on every language (shipped: "
-                         f"MURMUR_WINDOW_S {1000 * MURMUR_WINDOW_S:.0f} ms; BILABIAL_RELEASE_S ms {shipped})"))
+                    note=f"murmur_window_ms, release_ms_* and recognition_* here are the fit on every language (shipped: "
+                         f"MURMUR_WINDOW_S {1000 * MURMUR_WINDOW_S:.0f} ms; BILABIAL_RELEASE_S ms {shipped}; "
+                         f"RECOGNITION_BIAS {recognition}, RECOGNITION_DELAY_S {1000 * RECOGNITION_DELAY_S:.0f} ms)"))
     if not quick:
         rows.append(speed_row())
     return rows

@@ -43,10 +43,19 @@ time, or more, so the coarse matrix stays under :data:`COARSE_CELLS`) and
 then at 10 ms in a band of :data:`BAND_FRAMES` around the coarse path, so
 time and memory grow linearly with the audio.
 
-Without a transcript, pocketsphinx's English phone recognition gives the
-phones (:func:`usdface.speech.recognize.recognize_audio`), written as the
-IPA phones of the English phonemes recognised: enough for the Madsen-4
-classes (closed, oval, FV, other), not for the language's own phones.
+Without a transcript, free recognition over a loop of the English acoustic
+model's context-independent phones gives the phones (:func:`recognize_in`),
+written as the IPA phones of the English phonemes recognised: enough for
+the Madsen-4 classes (closed, oval, FV, other), not for the language's own
+phones. The loop's phones carry no English phone language model (it would
+favour English sequences); each phone entered costs the loop's insertion
+penalty less a bias for its Madsen-4 class (:data:`RECOGNITION_BIAS`), so
+the rarer classes, the lip closures first, are not swallowed by the many
+phones of ``other``; phones start :data:`RECOGNITION_DELAY_S` after the
+frame that enters them. pocketsphinx's own allphone search over triphones
+with its English phone language model
+(:func:`usdface.speech.recognize.recognize_audio`) remains as
+``method="allphone"``.
 
 The measured approaches and their held-out numbers are in
 ``benchmarks/bench_languages.py`` and ``benchmarks/README.md``.
@@ -54,21 +63,23 @@ The measured approaches and their held-out numbers are in
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .. import ipa
+from .. import ipa, phonemes
 from ..errors import TextError
 from ..track import SILENCE, PhonemeSegment, PhonemeTrack
 from . import espeak
 from . import text as text_module
+from . import viterbi as viterbi_module
 from .audio import SAMPLE_RATE, Audio, frame_levels_db, from_samples
-from .chunking import has_speech, silent_frames
-from .features import cepstra
+from .chunking import has_speech, silent_frames, speech_chunks
+from .features import cepstra, model_features
 from .recognize import engine_name, finish, recognize_audio, silent_track
 
 log = logging.getLogger(__name__)
@@ -107,6 +118,18 @@ BILABIAL_RELEASE_S: dict[tuple[str, str], float] = {
 MURMUR_WINDOW_S = 0.02
 MURMUR_HOP_S = 0.0025  # the level's hop, and its Hann window of 10 ms
 MURMUR_SPAN = 4  # the rise: the mean level of this many hops after less that of as many before
+# Recognition without a transcript (:func:`recognize_in`): the log penalty of
+# each phone the loop enters (that of usdface.speech.viterbi's phone loop),
+# raised by the bias of the phone's Madsen-4 class and, for M, by its own on
+# top (:func:`class_loop`), and how much later than its frames a phone
+# starts. The biases and the delay are the fit on all eleven languages of
+# benchmarks/bench_languages.py with the best mean closed F1 (coordinate
+# ascent over its RECOGNITION_GRID); the benchmark makes the same fit on the
+# other ten for each held-out language (leave one language out). An M, which
+# the loop finds where the speech has an n too, gets less than b and p.
+RECOGNITION_PENALTY = -8.0
+RECOGNITION_BIAS: dict[str, float] = {"closed": 6.0, "FV": 2.0, "sil": -2.0, "M": -4.0}
+RECOGNITION_DELAY_S = 0.01
 
 
 @dataclass(frozen=True)
@@ -126,11 +149,116 @@ def phonemes_for_audio_in(audio: Audio, transcript: str | None, language: str) -
     return align_in(audio, transcript, language)
 
 
-def recognize_in(audio: Audio, language: str) -> PhonemeTrack:
-    """Phone recognition without a transcript: English phone recognition, written as IPA (see the module docstring)."""
-    track = recognize_audio(audio)
-    segments = tuple(s if s.is_silence else replace(s, phoneme=english_as_ipa(s.phoneme)) for s in track.segments)
-    return replace(track, segments=segments, language=language)
+def recognize_in(audio: Audio, language: str, method: str = "phone_loop",
+                 bias: Mapping[str, float] = RECOGNITION_BIAS, delay_s: float = RECOGNITION_DELAY_S) -> PhonemeTrack:
+    """Phone recognition without a transcript: English phones, written as IPA (see the module docstring).
+
+    ``method`` is ``"phone_loop"`` (:func:`phone_loop_segments`, with
+    ``bias`` and ``delay_s``) or ``"allphone"``
+    (pocketsphinx's allphone search, :func:`usdface.speech.recognize.recognize_audio`).
+    """
+    if method == "allphone":
+        track = recognize_audio(audio)
+        named = tuple(s if s.is_silence else replace(s, phoneme=english_as_ipa(s.phoneme)) for s in track.segments)
+        return replace(track, segments=named, language=language)
+    if method != "phone_loop":
+        raise ValueError(f"unknown recognition method {method!r}")
+    silent = silent_frames(audio)
+    if not has_speech(audio, silent):
+        return replace(silent_track(audio, "recognition"), language=language)
+    segments = phone_loop_segments(phone_loop_pieces(audio, silent), bias, delay_s)
+    return PhonemeTrack(finish(segments, audio), audio.duration, "recognition", engine_name("phone loop"), "", audio.path,
+                        language=language)
+
+
+def phone_loop_pieces(audio: Audio, silent: np.ndarray | None = None) -> Iterator[tuple[int, np.ndarray]]:
+    """Each piece of ``audio`` (:func:`usdface.speech.chunking.speech_chunks`): its first frame and its scores under :func:`class_loop`.
+
+    The scores are the (frames, states) log likelihoods of the loop's states,
+    in the same order whatever its biases. The features are the model's of
+    the whole audio (its cepstral mean removed), as the aligner computes them.
+    """
+    from .acoustic_model import load_model
+
+    model = load_model()
+    senones = class_loop().senones
+    features = model_features(cepstra(np.frombuffer(audio.pcm16(), dtype=np.int16)))
+    per_frame = SAMPLE_RATE // FPS
+    for chunk in speech_chunks(audio, silent=silent):
+        frames = features[chunk.start // per_frame: chunk.end // per_frame]
+        if len(frames):
+            yield chunk.start // per_frame, model.senone_scores(frames, senones)
+
+
+def phone_loop_segments(pieces: Iterable[tuple[int, np.ndarray]], bias: Mapping[str, float] = RECOGNITION_BIAS,
+                        delay_s: float = RECOGNITION_DELAY_S) -> list[PhonemeSegment]:
+    """The phones of :func:`phone_loop_pieces` by the search over :func:`class_loop` with ``bias``, as IPA (silence as ``SIL``).
+
+    Each phone starts and ends ``delay_s`` later than its frames.
+    """
+    from .calibration import calibration
+
+    graph = class_loop(tuple(sorted(bias.items())))
+    confidence = calibration().recognition_confidence
+    segments: list[PhonemeSegment] = []
+    for first, scores in pieces:
+        path, _ = viterbi_module.search(graph, scores)
+        offset = first / FPS + delay_s
+        for phone in viterbi_module.phones_of_path(graph, path, scores):
+            start, end = max(offset + phone.start / FPS, 0.0), max(offset + phone.end / FPS, 0.0)
+            if phone.phoneme == SILENCE:
+                segments.append(PhonemeSegment(SILENCE, start, end))
+            else:
+                segments.append(PhonemeSegment(english_as_ipa(phone.phoneme), start, end,
+                                               stress=phonemes.default_stress(phone.phoneme), confidence=confidence))
+    return segments
+
+
+def english_class(phone: str) -> str:
+    """The Madsen-4 class of a pocketsphinx phone (``sil`` for silence and fillers), for :data:`RECOGNITION_BIAS`.
+
+    >>> [english_class(p) for p in ("M", "UW", "F", "T", "SIL", "+NSN+")]
+    ['closed', 'oval', 'FV', 'other', 'sil', 'sil']
+    """
+    from ..visemes import viseme_set
+
+    name = phonemes.from_pocketsphinx(phone)
+    return "sil" if name == SILENCE else str(viseme_set("madsen4").viseme_of(english_as_ipa(name)))
+
+
+@functools.lru_cache(maxsize=16)
+def class_loop(bias: tuple[tuple[str, float], ...] = tuple(sorted(RECOGNITION_BIAS.items())),
+               penalty: float = RECOGNITION_PENALTY) -> viterbi_module.Graph:
+    """Free recognition: any sequence of the model's context-independent phones (SIL included, no other filler).
+
+    Each phone's own three-state HMM (not a triphone's); entering a phone
+    costs ``penalty`` plus the ``bias`` (name, value pairs) of its
+    :func:`english_class` and of the phone itself (``M``: a pocketsphinx
+    phone's name).
+    """
+    from .acoustic_model import load_model
+
+    model = load_model()
+    builder = viterbi_module._Builder(model)
+    biases = dict(bias)
+    firsts: list[tuple[int, float]] = []
+    exits: list[tuple[int, float]] = []
+    for phone in model.ci_phones:
+        if phone.startswith("+"):
+            continue
+        index = model.phone_index(phone)
+        senones = [int(v) for v in model.phone_senones[index]]
+        first = len(builder.senones)
+        builder.units.append(viterbi_module._Unit(phone, "", -1, first))
+        builder.senones.extend(senones)
+        builder.state_unit.extend([len(builder.units) - 1] * len(senones))
+        arcs, leaving = builder._topology(int(model.phone_tmat[index]), len(senones))
+        builder.arcs.extend((first + i, first + j, lp) for i, j, lp in arcs)
+        exits.extend((first + i, lp) for i, lp in leaving)
+        firsts.append((first, penalty + biases.get(english_class(phone), 0.0) + biases.get(phone, 0.0)))
+    for first, cost in firsts:
+        builder.enter(exits, first, cost)
+    return viterbi_module.Graph.build(builder, [(f, 0.0) for f, _ in firsts], [(s, lp, 0) for s, lp in exits])
 
 
 def english_as_ipa(phoneme: str) -> str:
