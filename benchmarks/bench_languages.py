@@ -36,8 +36,8 @@ for ``shipped``), ``shipped`` (``murmur``, then ``bilabial_releases``; the
 window is the one of ``MURMUR_WINDOWS`` with the best mean closed F1 on the
 other languages, with the shifts fitted after it there, and the shifts are
 fitted on the other languages: leave one language out; the shipped
-``MURMUR_WINDOW_S`` and ``BILABIAL_RELEASE_S`` are the fit on all of them,
-the mean row's ``murmur_window_ms`` and ``release_ms_*``), ``warp`` (DTW onto espeak-ng's rendering),
+``MURMUR_WINDOW_S`` and ``BILABIAL_RELEASE_S`` (usdface/speech/data/align_language.toml)
+are the fit on all of them, the mean row's ``murmur_window_ms`` and ``release_ms_*``), ``warp`` (DTW onto espeak-ng's rendering),
 ``warp_refined`` and ``warp_releases`` (the same steps after the warp),
 ``shipped_offset`` (shipped, then a start offset per articulation class
 fitted on the other languages), and without a transcript (classes only):
@@ -47,7 +47,7 @@ context-independent English phones, no bias, no delay) and ``asr`` (the
 shipped loop; its class biases, its extra bias for M and its delay chosen
 from ``RECOGNITION_GRID`` by coordinate ascent on the mean closed F1 of
 the other languages: leave one language out; the shipped
-``RECOGNITION_BIAS`` and ``RECOGNITION_DELAY_S`` are the fit on all of them,
+``RECOGNITION_BIAS`` and ``RECOGNITION_DELAY_S`` (the same file) are the fit on all of them,
 the mean row's ``recognition_*``). The speed row times ``usdface sync --language fr`` on a 60 s passage
 as a whole process (median of 3).
 """

@@ -66,8 +66,10 @@ from __future__ import annotations
 import functools
 import logging
 import math
+import tomllib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -97,39 +99,28 @@ COARSE = 4
 COARSE_CELLS = 4_000_000
 BAND_FRAMES = 30  # the fine warp's half width around the coarse path (frames)
 QUIET_SHARE = 0.1  # the recording's quietest share of frames makes the silence template
+DATA_FILE = Path(__file__).resolve().parent / "data" / "align_language.toml"
+# The fitted values, with how they were fitted and held out (data/align_language.toml).
+_FITTED = tomllib.loads(DATA_FILE.read_text(encoding="utf-8"))
 # A bilabial closure (its release_class) running into a phone (its
-# release_context) ends this much later (earlier where negative) than the
-# English model, its refinement and murmur_releases put it
-# (:func:`bilabial_releases`): the median end error of each pair over the
-# eleven languages of benchmarks/bench_languages.py (pairs with at least 10
-# closures), where each is measured fitted on the other ten (leave one
-# language out).
+# release_context) ends this much later (earlier where negative):
+# :func:`bilabial_releases`.
 BILABIAL_RELEASE_S: dict[tuple[str, str], float] = {
-    ("nasal", "consonant"): 0.00446, ("nasal", "open"): -0.00086, ("nasal", "pause"): -0.00114, ("nasal", "rounded"): 0.00395,
-    ("voiced", "consonant"): -0.00366, ("voiced", "open"): 0.00399, ("voiced", "rounded"): 0.00327,
-    ("voiceless", "consonant"): -0.00088, ("voiceless", "open"): -0.00011, ("voiceless", "rounded"): 0.00076,
+    (closure, context): float(seconds)
+    for closure, contexts in _FITTED["bilabial_release_s"].items() for context, seconds in contexts.items()
 }
 # A bilabial nasal's end, where its murmur opens into the next phone, moves to
-# the strongest rise of the level up to this much later (:func:`murmur_releases`):
-# of 0, 10, 20, 30 and 40 ms, the one with the best closed F1 (with
-# BILABIAL_RELEASE_S fitted after it) over the eleven languages of
-# benchmarks/bench_languages.py, where it is chosen on the other ten for
-# each (leave one language out).
-MURMUR_WINDOW_S = 0.02
+# the strongest rise of the level up to this much later (:func:`murmur_releases`).
+MURMUR_WINDOW_S = float(_FITTED["murmur"]["window_s"])
 MURMUR_HOP_S = 0.0025  # the level's hop, and its Hann window of 10 ms
 MURMUR_SPAN = 4  # the rise: the mean level of this many hops after less that of as many before
 # Recognition without a transcript (:func:`recognize_in`): the log penalty of
 # each phone the loop enters (that of usdface.speech.viterbi's phone loop),
 # raised by the bias of the phone's Madsen-4 class and, for M, by its own on
-# top (:func:`class_loop`), and how much later than its frames a phone
-# starts. The biases and the delay are the fit on all eleven languages of
-# benchmarks/bench_languages.py with the best mean closed F1 (coordinate
-# ascent over its RECOGNITION_GRID); the benchmark makes the same fit on the
-# other ten for each held-out language (leave one language out). An M, which
-# the loop finds where the speech has an n too, gets less than b and p.
-RECOGNITION_PENALTY = -8.0
-RECOGNITION_BIAS: dict[str, float] = {"closed": 6.0, "FV": 2.0, "sil": -2.0, "M": -4.0}
-RECOGNITION_DELAY_S = 0.01
+# top (:func:`class_loop`), and how much later than its frames a phone starts.
+RECOGNITION_PENALTY = float(_FITTED["recognition"]["penalty"])
+RECOGNITION_BIAS: dict[str, float] = {name: float(value) for name, value in _FITTED["recognition"]["bias"].items()}
+RECOGNITION_DELAY_S = float(_FITTED["recognition"]["delay_s"])
 
 
 @dataclass(frozen=True)
