@@ -10,7 +10,7 @@ decaying noise impulse response, RT60 0.15-0.4 s, direct-to-reverberant ratio
 3-12 dB) and mixed with low-tilted noise at 20-35 dB SNR. The reference is
 that test rendering's own IPA phoneme events, clean, with each voiceless
 stop starting at its closure (the near-silence before espeak-ng's release
-event; :func:`usdface.speech.align_language.closure_starts`, as the aligner
+event; :func:`usdface.speech.rendering.closure_starts`, as the aligner
 treats its own rendering).
 
 Scores, per language, at the Madsen-4 level (``viseme_set("madsen4").viseme_of``):
@@ -24,19 +24,19 @@ alignment on the English acoustic model,
 :func:`usdface.speech.align_language.english_model_segments`),
 ``english_refined`` (then the English-fitted acoustic refinement of
 :mod:`usdface.speech.refine`), ``english_releases`` (then
-:func:`usdface.speech.align_language.stop_releases`), ``rounded`` (then one
+:func:`usdface.speech.lip_closures.stop_releases`), ``rounded`` (then one
 end shift for every bilabial closure before a rounded phone, the median end
 error of the other languages: the previous shipped path), ``contexts``
 (``english_releases``, then
-:func:`usdface.speech.align_language.bilabial_releases` with a shift per
+:func:`usdface.speech.lip_closures.bilabial_releases` with a shift per
 closure class and context, each the median end error of the other
 languages), ``murmur`` (``english_releases``, then
-:func:`usdface.speech.align_language.murmur_releases` at the window chosen
+:func:`usdface.speech.lip_closures.murmur_releases` at the window chosen
 for ``shipped``), ``shipped`` (``murmur``, then ``bilabial_releases``; the
 window is the one of ``MURMUR_WINDOWS`` with the best mean closed F1 on the
 other languages, with the shifts fitted after it there, and the shifts are
 fitted on the other languages: leave one language out; the shipped
-``MURMUR_WINDOW_S`` and ``BILABIAL_RELEASE_S`` (usdface/speech/data/align_language.toml)
+``MURMUR_WINDOW_S`` and ``BILABIAL_RELEASE_S`` (usdface/speech/data/lip_closures.toml)
 are the fit on all of them, the mean row's ``murmur_window_ms`` and ``release_ms_*``), ``warp`` (DTW onto espeak-ng's rendering),
 ``warp_refined`` and ``warp_releases`` (the same steps after the warp),
 ``shipped_offset`` (shipped, then a start offset per articulation class
@@ -47,7 +47,7 @@ context-independent English phones, no bias, no delay) and ``asr`` (the
 shipped loop; its class biases, its extra bias for M and its delay chosen
 from ``RECOGNITION_GRID`` by coordinate ascent on the mean closed F1 of
 the other languages: leave one language out; the shipped
-``RECOGNITION_BIAS`` and ``RECOGNITION_DELAY_S`` (the same file) are the fit on all of them,
+``RECOGNITION_BIAS`` and ``RECOGNITION_DELAY_S`` (usdface/speech/data/phone_classes.toml) are the fit on all of them,
 the mean row's ``recognition_*``). The speed row times ``usdface sync --language fr`` on a 60 s passage
 as a whole process (median of 3).
 """
@@ -69,25 +69,21 @@ import numpy as np
 from usdface import ipa
 from usdface.errors import PhonemeError
 from usdface.speech import espeak
-from usdface.speech.align_language import (
+from usdface.speech.align_language import align_in, recognize_in
+from usdface.speech.audio import from_samples
+from usdface.speech.lip_closures import (
     BILABIAL_RELEASE_S,
     MURMUR_WINDOW_S,
-    RECOGNITION_BIAS,
-    RECOGNITION_DELAY_S,
-    align_in,
     bilabial,
     bilabial_releases,
-    closure_starts,
     murmur_releases,
-    phone_loop_pieces,
-    phone_loop_segments,
-    recognize_in,
     release_class,
     release_context,
     rounded,
 )
-from usdface.speech.audio import from_samples
 from usdface.speech.matching import matched_pairs
+from usdface.speech.phone_classes import RECOGNITION_BIAS, RECOGNITION_DELAY_S, phone_loop_pieces, phone_loop_segments
+from usdface.speech.rendering import closure_starts
 from usdface.track import SILENCE, PhonemeSegment
 from usdface.visemes import viseme_set
 

@@ -9,19 +9,18 @@ import pytest
 
 from usdface.speech import espeak, phonemes_for_audio
 from usdface.speech.align import align_audio
-from usdface.speech.align_language import (
+from usdface.speech.align_language import align_in
+from usdface.speech.audio import from_samples
+from usdface.speech.lip_closures import (
     BILABIAL_RELEASE_S,
-    align_in,
     bilabial_nasal,
     bilabial_releases,
-    closure_starts,
     murmur_releases,
     opens,
-    render,
     stop_releases,
-    warp,
 )
-from usdface.speech.audio import from_samples
+from usdface.speech.rendering import closure_starts, render
+from usdface.speech.warp import warp
 from usdface.track import SILENCE, PhonemeSegment
 from usdface.visemes import viseme_set
 

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from usdface.speech.align_language import (
+from usdface.speech.align_language import recognize_in
+from usdface.speech.audio import from_samples
+from usdface.speech.phone_classes import (
     RECOGNITION_BIAS,
     RECOGNITION_PENALTY,
     class_loop,
@@ -13,9 +15,7 @@ from usdface.speech.align_language import (
     english_class,
     phone_loop_pieces,
     phone_loop_segments,
-    recognize_in,
 )
-from usdface.speech.audio import from_samples
 from usdface.speech.recognize import NO_SPEECH_WARNING, recognize_audio
 from usdface.track import SILENCE
 from usdface.visemes import viseme_set
