@@ -54,7 +54,7 @@ def stop_releases(segments: Sequence[PhonemeSegment], samples: np.ndarray, sampl
 
     After a pause (and at the start of the audio) a stop's closure is part of
     the silence, and the stop starts at its release, as espeak-ng's phoneme
-    events and :func:`closure_starts` have it. A forced aligner cannot see
+    events and :func:`usdface.speech.rendering.closure_starts` have it. A forced aligner cannot see
     where silence turns into closure, and it may run a pause into the stop
     after it: a stop that long is a pause and then a stop. The release is
     the strongest rise of the level (5 ms windows, :data:`CLOSURE_HOP_S`
