@@ -77,7 +77,7 @@ def phone_loop_segments(pieces: Iterable[tuple[int, np.ndarray]], bias: Mapping[
             if phone.phoneme == SILENCE:
                 segments.append(PhonemeSegment(SILENCE, start, end))
             else:
-                segments.append(PhonemeSegment(english_as_ipa(phone.phoneme), start, end,
+                segments.append(PhonemeSegment(ipa.from_arpabet(phone.phoneme), start, end,
                                                stress=phonemes.default_stress(phone.phoneme), confidence=confidence))
     return segments
 
@@ -91,7 +91,7 @@ def english_class(phone: str) -> str:
     from ..visemes import viseme_set
 
     name = phonemes.from_pocketsphinx(phone)
-    return "sil" if name == SILENCE else str(viseme_set("madsen4").viseme_of(english_as_ipa(name)))
+    return "sil" if name == SILENCE else str(viseme_set("madsen4").viseme_of(ipa.from_arpabet(name)))
 
 
 @functools.lru_cache(maxsize=16)
@@ -107,33 +107,6 @@ def class_loop(bias: tuple[tuple[str, float], ...] = tuple(sorted(RECOGNITION_BI
     from .acoustic_model import load_model
 
     model = load_model()
-    builder = viterbi_module._Builder(model)
     biases = dict(bias)
-    firsts: list[tuple[int, float]] = []
-    exits: list[tuple[int, float]] = []
-    for phone in model.ci_phones:
-        if phone.startswith("+"):
-            continue
-        index = model.phone_index(phone)
-        senones = [int(v) for v in model.phone_senones[index]]
-        first = len(builder.senones)
-        builder.units.append(viterbi_module._Unit(phone, "", -1, first))
-        builder.senones.extend(senones)
-        builder.state_unit.extend([len(builder.units) - 1] * len(senones))
-        arcs, leaving = builder._topology(int(model.phone_tmat[index]), len(senones))
-        builder.arcs.extend((first + i, first + j, lp) for i, j, lp in arcs)
-        exits.extend((first + i, lp) for i, lp in leaving)
-        firsts.append((first, penalty + biases.get(english_class(phone), 0.0) + biases.get(phone, 0.0)))
-    for first, cost in firsts:
-        builder.enter(exits, first, cost)
-    return viterbi_module.Graph.build(builder, [(f, 0.0) for f, _ in firsts], [(s, lp, 0) for s, lp in exits])
-
-
-def english_as_ipa(phoneme: str) -> str:
-    """The IPA phone of an ARPAbet phoneme (the inventory's English table).
-
-    >>> english_as_ipa("M"), english_as_ipa("UW"), english_as_ipa("F")
-    ('m', 'u', 'f')
-    """
-    return str(ipa._table()["english"][phoneme])
-
+    costs = {phone: penalty + biases.get(english_class(phone), 0.0) + biases.get(phone, 0.0) for phone in model.ci_phones}
+    return viterbi_module.phone_loop(model, costs, own_hmms=True)

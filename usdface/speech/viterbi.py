@@ -19,7 +19,7 @@ likelihoods.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,8 +66,17 @@ class _Builder:
         self._topologies: dict[int, tuple[list[tuple[int, int, float]], list[tuple[int, float]]]] = {}
 
     def hmm(self, phone: str, left: str, right: str, position: str, word: str, slot: int) -> list[tuple[int, float]]:
-        """Add one HMM; returns its exits (state, log probability of leaving)."""
+        """Add one HMM (the triphone's in this context); returns its exits (state, log probability of leaving)."""
         tmat, senones = self.model.hmm(phone, left, right, position)
+        return self._add(phone, tmat, senones, word, slot)
+
+    def own_hmm(self, phone: str) -> list[tuple[int, float]]:
+        """Add the context-independent phone's own HMM (no word); returns its exits."""
+        index = self.model.phone_index(phone)
+        senones = [int(v) for v in self.model.phone_senones[index]]
+        return self._add(phone, int(self.model.phone_tmat[index]), senones, "", -1)
+
+    def _add(self, phone: str, tmat: int, senones: Sequence[int], word: str, slot: int) -> list[tuple[int, float]]:
         first = len(self.senones)
         unit = len(self.units)
         self.units.append(_Unit(phone, word, slot, first))
@@ -181,18 +190,25 @@ def transcript_graph(pronunciations: Sequence[Sequence[Sequence[str]]], words: S
     return Graph.build(builder, starts, ends)
 
 
-def phone_loop(model: AcousticModel | None = None) -> Graph:
-    """Free recognition: any sequence of the context-independent phones and silence."""
+def phone_loop(model: AcousticModel | None = None, entry_costs: Mapping[str, float] | None = None,
+               own_hmms: bool = False) -> Graph:
+    """Free recognition: any sequence of the context-independent phones and silence.
+
+    Entering a phone costs its ``entry_costs`` (log; :data:`PHONE_PENALTY`
+    for a phone not there). Each phone is its triphone between silences, or
+    with ``own_hmms`` its own context-independent HMM.
+    """
     model = model or load_model()
     builder = _Builder(model)
+    costs = entry_costs or {}
     phones = [p for p in model.ci_phones if not p.startswith("+")]
     exits: list[tuple[int, float]] = []
     firsts = []
     for phone in phones:
         firsts.append(len(builder.senones))
-        exits.extend(builder.hmm(phone, _SILENCE_PHONE, _SILENCE_PHONE, "s", "", -1))
-    for first in firsts:
-        builder.enter(exits, first, PHONE_PENALTY)
+        exits.extend(builder.own_hmm(phone) if own_hmms else builder.hmm(phone, _SILENCE_PHONE, _SILENCE_PHONE, "s", "", -1))
+    for phone, first in zip(phones, firsts, strict=True):
+        builder.enter(exits, first, costs.get(phone, PHONE_PENALTY))
     return Graph.build(builder, [(f, 0.0) for f in firsts], [(s, lp, 0) for s, lp in exits])
 
 
