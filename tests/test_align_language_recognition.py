@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from usdface import ipa
 from usdface.speech.align_language import recognize_in
 from usdface.speech.audio import from_samples
 from usdface.speech.phone_classes import (
     RECOGNITION_BIAS,
     RECOGNITION_PENALTY,
     class_loop,
-    english_as_ipa,
     english_class,
     phone_loop_pieces,
     phone_loop_segments,
@@ -77,7 +77,7 @@ def test_the_previous_allphone_path_remains_a_method():
     audio = from_samples(samples, 16000)
     track = recognize_in(audio, "ru", method="allphone")
     english = recognize_audio(audio)
-    assert [s.phoneme for s in track.segments] == [s.phoneme if s.is_silence else english_as_ipa(s.phoneme) for s in english.segments]
+    assert [s.phoneme for s in track.segments] == [s.phoneme if s.is_silence else ipa.from_arpabet(s.phoneme) for s in english.segments]
     with pytest.raises(ValueError):
         recognize_in(audio, "ru", method="nonsense")
 

@@ -189,6 +189,15 @@ def segment_distance(a: Segment, b: Segment) -> float:
                  + weights["rounded"] * (a.rounded != b.rounded) + weights["rhotic"] * (a.rhotic != b.rhotic))
 
 
+def from_arpabet(phoneme: str) -> str:
+    """The IPA phone an English ARPAbet phoneme is written as (the inventory's ``[english]`` table).
+
+    >>> from_arpabet("M"), from_arpabet("UW"), from_arpabet("F")
+    ('m', 'u', 'f')
+    """
+    return str(_table()["english"][phoneme])
+
+
 @cache
 def _english() -> dict[str, PhoneFeatures]:
     excluded = set(_table()["nearest"]["excluded"])

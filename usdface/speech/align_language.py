@@ -37,7 +37,7 @@ from ..track import SILENCE, PhonemeSegment, PhonemeTrack
 from .audio import Audio
 from .chunking import has_speech, silent_frames
 from .lip_closures import BILABIAL_RELEASE_S, MURMUR_WINDOW_S, bilabial_releases, murmur_releases, stop_releases
-from .phone_classes import RECOGNITION_BIAS, RECOGNITION_DELAY_S, english_as_ipa, phone_loop_pieces, phone_loop_segments
+from .phone_classes import RECOGNITION_BIAS, RECOGNITION_DELAY_S, phone_loop_pieces, phone_loop_segments
 from .recognize import engine_name, finish, recognize_audio, silent_track
 from .rendering import Rendering, render
 from .warp import warped_segments
@@ -62,7 +62,7 @@ def recognize_in(audio: Audio, language: str, method: str = "phone_loop",
     """
     if method == "allphone":
         track = recognize_audio(audio)
-        named = tuple(s if s.is_silence else replace(s, phoneme=english_as_ipa(s.phoneme)) for s in track.segments)
+        named = tuple(s if s.is_silence else replace(s, phoneme=ipa.from_arpabet(s.phoneme)) for s in track.segments)
         return replace(track, segments=named, language=language)
     if method != "phone_loop":
         raise ValueError(f"unknown recognition method {method!r}")
