@@ -12,10 +12,12 @@ of the studio; with ``USDFACE_DOCS_SCREENSHOT=1`` it replaces
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import os
 import shutil
 import subprocess
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -66,10 +68,10 @@ def browser():
         launched.close()
 
 
-@pytest.fixture
-def page(browser, shot):
-    """A fresh page on this test's own studio server for its own shot; no page error may happen on it."""
-    with Studio(shot) as studio:
+@contextlib.contextmanager
+def studio_page(browser, folder: Path) -> Iterator:
+    """A fresh page on a studio server of its own for the shot in ``folder``; no page error may happen on it."""
+    with Studio(folder) as studio:
         tab = browser.new_page(viewport={"width": 1400, "height": 760})
         errors: list[str] = []
         tab.on("pageerror", lambda error: errors.append(str(error)))
@@ -80,6 +82,13 @@ def page(browser, shot):
         finally:
             tab.close()
     assert not errors, errors
+
+
+@pytest.fixture
+def page(browser, shot):
+    """A fresh page on this test's own studio server for its own shot."""
+    with studio_page(browser, shot) as tab:
+        yield tab
 
 
 def state(page) -> dict:
@@ -384,21 +393,12 @@ def test_an_arabic_shot_reads_right_to_left_in_its_own_script(browser, tmp_path)
     paths = prepare_folder(tmp_path / "arabic")
     soundfile.write(paths.dialogue, np.zeros(int(track.duration * 16000) + 1, dtype=np.int16), 16000)
     build_shot(track, paths, ShotOptions(language="ar", level_articulation=False), paths.dialogue)
-    with Studio(paths.folder) as studio:
-        tab = browser.new_page(viewport={"width": 1400, "height": 760})
-        errors: list[str] = []
-        tab.on("pageerror", lambda error: errors.append(str(error)))
-        try:
-            tab.goto(studio.url)
-            tab.wait_for_function("window.usdfaceStudio && window.usdfaceStudio.ready", timeout=60_000)
-            row = tab.locator("#row-words")
-            assert row.get_attribute("lang") == "ar" and row.get_attribute("dir") == "rtl"
-            words = tab.locator("#row-words .block")
-            assert sorted(words.all_inner_texts()) == sorted(w for w, _ in LINES["ar"][1])
-            assert words.first.evaluate("e => getComputedStyle(e).direction") == "rtl"
-            assert tab.locator("#row-phonemes").get_attribute("lang") == "ar-fonipa"
-            assert "ħ" in tab.locator("#row-phonemes").inner_text()
-            assert "ar" in tab.inner_text(".label.words")
-        finally:
-            tab.close()
-    assert not errors, errors
+    with studio_page(browser, paths.folder) as tab:
+        row = tab.locator("#row-words")
+        assert row.get_attribute("lang") == "ar" and row.get_attribute("dir") == "rtl"
+        words = tab.locator("#row-words .block")
+        assert sorted(words.all_inner_texts()) == sorted(w for w, _ in LINES["ar"][1])
+        assert words.first.evaluate("e => getComputedStyle(e).direction") == "rtl"
+        assert tab.locator("#row-phonemes").get_attribute("lang") == "ar-fonipa"
+        assert "ħ" in tab.locator("#row-phonemes").inner_text()
+        assert "ar" in tab.inner_text(".label.words")

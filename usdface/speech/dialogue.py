@@ -7,7 +7,6 @@ import os
 from ..languages import DEFAULT_LANGUAGE, is_english
 from ..track import PhonemeTrack
 from .align import align_audio
-from .align_language import phonemes_for_audio_in
 from .audio import Audio, load_audio
 from .recognize import recognize_audio
 
@@ -25,6 +24,8 @@ def phonemes_for_audio(audio: str | os.PathLike[str] | Audio, transcript: str | 
     """
     loaded = audio if isinstance(audio, Audio) else load_audio(audio)
     if not is_english(language):
+        from .align_language import phonemes_for_audio_in  # only another language's sync loads it
+
         return phonemes_for_audio_in(loaded, transcript, language)
     if transcript is None:
         return recognize_audio(loaded)

@@ -41,11 +41,16 @@ MURMUR_HOP_S = 0.0025  # the level's hop, and its Hann window of 10 ms
 MURMUR_SPAN = 4  # the rise: the mean level of this many hops after less that of as many before
 
 
+def _onset(phone: str) -> ipa.Segment | None:
+    """The first segment of an IPA phone (None for silence)."""
+    return None if phone == SILENCE else ipa.features(phone).segments[0]
+
+
 def _stop(phone: str) -> bool:
     """Whether ``phone`` starts with a stop closure (a stop or an affricate, voiced or not)."""
-    if phone == SILENCE:
+    first = _onset(phone)
+    if first is None:
         return False
-    first = ipa.features(phone).segments[0]
     return first.kind == ipa.CONSONANT and first.manner == "stop"
 
 
@@ -106,9 +111,9 @@ def bilabial(phone: str) -> bool:
     >>> bilabial("m"), bilabial("β"), bilabial("pf"), bilabial("w"), bilabial("f")
     (True, True, True, False, False)
     """
-    if phone == SILENCE:
+    first = _onset(phone)
+    if first is None:
         return False
-    first = ipa.features(phone).segments[0]
     return first.kind == ipa.CONSONANT and first.place == "bilabial" and first.manner != "approximant"
 
 
@@ -118,9 +123,9 @@ def rounded(phone: str) -> bool:
     >>> rounded("u"), rounded("ø"), rounded("w"), rounded("ɔ"), rounded("a")
     (True, True, True, False, False)
     """
-    if phone == SILENCE:
+    first = _onset(phone)
+    if first is None:
         return False
-    first = ipa.features(phone).segments[0]
     if not first.rounded:
         return False
     return first.height >= 0.5 if first.kind == ipa.VOWEL else first.manner == "approximant"
@@ -132,9 +137,9 @@ def bilabial_nasal(phone: str) -> bool:
     >>> bilabial_nasal("m"), bilabial_nasal("mʲ"), bilabial_nasal("b"), bilabial_nasal("n")
     (True, True, False, False)
     """
-    if phone == SILENCE:
+    first = _onset(phone)
+    if first is None:
         return False
-    first = ipa.features(phone).segments[0]
     return first.kind == ipa.CONSONANT and first.place == "bilabial" and first.manner == "nasal"
 
 
@@ -144,9 +149,9 @@ def opens(phone: str) -> bool:
     >>> opens("a"), opens("j"), opens("w"), opens("l"), opens("d"), opens(SILENCE)
     (True, True, True, False, False, False)
     """
-    if phone == SILENCE:
+    first = _onset(phone)
+    if first is None:
         return False
-    first = ipa.features(phone).segments[0]
     return first.kind == ipa.VOWEL or first.manner == "approximant"
 
 
@@ -196,9 +201,9 @@ def release_class(phone: str) -> str | None:
     >>> release_class("m"), release_class("bʰ"), release_class("pf"), release_class("β"), release_class("t")
     ('nasal', 'voiced', 'voiceless', None, None)
     """
-    if not bilabial(phone):
+    first = _onset(phone)
+    if first is None or not bilabial(phone):
         return None
-    first = ipa.features(phone).segments[0]
     if first.manner == "nasal":
         return "nasal"
     if first.manner == "stop":

@@ -206,11 +206,7 @@ def normalise(text: str, language: str = DEFAULT_LANGUAGE) -> str:
     if not _WORD.search(result.lower()):
         shown = text if len(text) <= 60 else text[:57] + "..."
         raise TextError(f"nothing to pronounce in the text {shown!r}")
-    if len(result) > 2 * MAX_TEXT_CHARS:
-        raise InputLimitError(
-            f"the text reads as {len(result):,} characters once numbers and symbols are spelt out; "
-            f"usdface reads at most {2 * MAX_TEXT_CHARS:,}: split it into several lines"
-        )
+    _check_spelt_length(result)
     longest = max(re.findall(r"[A-Za-z]+", result), key=len)
     if len(longest) > MAX_WORD_LETTERS:
         raise InputLimitError(
@@ -440,12 +436,17 @@ def _check_words(text: str) -> None:
             raise InputLimitError(f"the word {word[:24]}... has {letters:,} letters; words are limited to {limit} letters")
 
 
-def _check_other(result: str, given: str) -> None:
-    if not any(_is_word_char(c) for c in result):
-        shown = given if len(given) <= 60 else given[:57] + "..."
-        raise TextError(f"nothing to pronounce in the text {shown!r}")
+def _check_spelt_length(result: str) -> None:
+    """An InputLimitError for text that spells out to more than twice :data:`MAX_TEXT_CHARS`."""
     if len(result) > 2 * MAX_TEXT_CHARS:
         raise InputLimitError(
             f"the text reads as {len(result):,} characters once numbers and symbols are spelt out; "
             f"usdface reads at most {2 * MAX_TEXT_CHARS:,}: split it into several lines"
         )
+
+
+def _check_other(result: str, given: str) -> None:
+    if not any(_is_word_char(c) for c in result):
+        shown = given if len(given) <= 60 else given[:57] + "..."
+        raise TextError(f"nothing to pronounce in the text {shown!r}")
+    _check_spelt_length(result)
