@@ -10,6 +10,7 @@ written as time samples of ``/Shot/Face/Anim.blendShapeWeights`` in
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
@@ -44,6 +45,8 @@ ARTICULATION_FLOOR = 0.6
 OVERLAP_TOLERANCE = 1e-6
 # Markers and keys may end this far past the line's last sample (rounding of generated times).
 RANGE_TOLERANCE = 1e-3
+# Audio files whose loudness envelope is kept in memory (one shot per studio; a batch bakes each shot once).
+LOUDNESS_CACHE_FILES = 4
 
 
 @dataclass(frozen=True)
@@ -144,15 +147,40 @@ def articulation_curve(composed: ComposedTrack, folder: Path, fps: float, frames
     """
     curve = np.full(frames, composed.info.modifier, dtype=np.float32)
     if composed.info.level_articulation and composed.info.audio:
-        from ..speech.audio import load_audio, loudness_envelope
+        from ..speech.audio import loudness_envelope
 
         path = folder / composed.info.audio
-        if audio is None or audio.path is None or Path(audio.path).resolve() != path.resolve():
-            audio = load_audio(path)
-        level = loudness_envelope(audio, fps)[:frames]
+        if audio is not None and audio.path is not None and Path(audio.path).resolve() == path.resolve():
+            level = loudness_envelope(audio, fps)
+        else:
+            level = file_loudness(path, fps)
+        level = level[:frames]
         level = np.pad(level, (0, frames - level.shape[0]), constant_values=0.0)
         curve *= ARTICULATION_FLOOR + (1.0 - ARTICULATION_FLOOR) * level.astype(np.float32)
     return curve
+
+
+def file_loudness(path: Path, fps: float) -> np.ndarray:
+    """The loudness envelope of an audio file (read-only), read again only when the file changed.
+
+    An edit re-bakes without touching the audio, so a process making many
+    edits of one shot (the studio) reads and resamples it once.
+    """
+    try:
+        status = path.stat()
+    except OSError:
+        status = None  # load_audio reports the missing file
+    identity = (status.st_dev, status.st_ino, status.st_mtime_ns, status.st_size) if status else None
+    return _file_loudness(str(path), identity, float(fps))
+
+
+@functools.lru_cache(maxsize=LOUDNESS_CACHE_FILES)
+def _file_loudness(path: str, identity: tuple[int, int, int, int] | None, fps: float) -> np.ndarray:
+    from ..speech.audio import load_audio, loudness_envelope
+
+    level = loudness_envelope(load_audio(path), fps)
+    level.setflags(write=False)
+    return level
 
 
 def compute_weights(composed: ComposedTrack, channels: Sequence[str], fps: float, frames: int, articulation: np.ndarray) -> np.ndarray:
