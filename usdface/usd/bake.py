@@ -58,6 +58,7 @@ class BakeResult:
     frames: int
     fps: float
     weights: np.ndarray  # (frames, channels)
+    composed: ComposedTrack  # the track it baked, so a caller can show it without reading the stage again
 
 
 def face_channels(stage: Usd.Stage, face: Sdf.Path = FACE_PRIM) -> tuple[str, ...]:
@@ -230,7 +231,7 @@ def bake_stage(stage: Usd.Stage, paths: ShotPaths, composed: ComposedTrack | Non
     weights = compute_weights(composed, channels, fps, frames, articulation_curve(composed, paths.folder, fps, frames, audio))
     if not np.isfinite(weights).all():
         raise EditError(f"the composed track of {paths.shot} bakes to weights that are not finite")
-    return BakeResult(paths.anim, tuple(channels), frames, fps, weights)
+    return BakeResult(paths.anim, tuple(channels), frames, fps, weights, composed)
 
 
 def write_bake(result: BakeResult) -> Path:
