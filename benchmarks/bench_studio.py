@@ -1,4 +1,4 @@
-"""Studio: an edit request to the new weights shown in the page (10 s and 60 s shots), and preview frame rate in headless chromium on the built-in and ICT-FaceKit heads."""
+"""Studio: an edit request to the new weights shown in the page (10 s and 65 s lines), and preview frame rate in headless chromium on the built-in and ICT-FaceKit heads."""
 
 from __future__ import annotations
 
@@ -22,12 +22,15 @@ CHROMIUM_ARGS = [
     "--autoplay-policy=no-user-gesture-required",
 ]
 SENTENCE = "Bob and Pam met by the palm bay, and maybe papa will bring the map back before the boat leaves. "
+# espeak-ng (en-us, its default rate) says the sentence in about 5.44 s: twelve of them last 65.3 s.
+SENTENCE_S = 5.44
 PLAY_S = 3.0
+# Issue 25's goals: edit -> new weights in the page, per line length (s -> ms).
+EDIT_GOAL_MS = {10: 100.0, 65: 200.0}
 
 
 def _line(seconds: float) -> str:
-    # espeak-ng says the sentence in about 5 s.
-    return SENTENCE * max(1, round(seconds / 5))
+    return SENTENCE * max(1, round(seconds / SENTENCE_S))
 
 
 def _open(browser, url: str):
@@ -97,7 +100,7 @@ def run(quick: bool) -> list[Row]:
     with tempfile.TemporaryDirectory() as tmp, sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
         try:
-            for seconds in (10, 60):
+            for seconds, goal in EDIT_GOAL_MS.items():
                 shot = usdface.speak(_line(seconds), Path(tmp) / f"shot{seconds}")
                 with Studio(shot) as studio:
                     page = _open(browser, studio.url)
@@ -110,8 +113,8 @@ def run(quick: bool) -> list[Row]:
                 if fps is not None:
                     metrics["preview_fps"] = fps
                 rows.append(Row("studio", f"built-in head, {duration:.1f} s line at 24 fps: edit -> new weights in the page",
-                                metrics=metrics, ratios={"page/goal": page_ms / 200.0},
-                                note=f"median of {repeat} intensity edits; goal <= 200 ms for 10 s; fps while playing, SwiftShader WebGL"))
+                                metrics=metrics, ratios={"page/goal": page_ms / goal, "http/goal": server_ms / goal},
+                                note=f"median of {repeat} intensity edits; goal <= {goal:.0f} ms; fps while playing, SwiftShader WebGL"))
             if (ICT_DIR / "generic_neutral_mesh.obj").is_file():
                 from usdface.face import import_ict, write_face_asset
 
