@@ -18,6 +18,8 @@ from usdface.visemes.sets import viseme_sets
 
 FIXTURE = Path(__file__).parent / "fixtures" / "english_markers.json"
 DURATIONS = (0.03, 0.09, 0.05, 0.12, 0.02, 0.07, 0.15, 0.04)  # short ones, so the drop rules fire
+# The marker fields the fixture's digests were made of (markers gained ``confidence`` later; checked on its own).
+FIXTURE_FIELDS = ("name", "viseme", "start", "duration", "phonemes", "word", "word_index", "intensity", "reduction", "reason")
 
 
 def english_track() -> PhonemeTrack:
@@ -49,7 +51,9 @@ def english_markers() -> dict[str, dict[str, str]]:
     found = {}
     for name in viseme_sets():
         for level in (1, 2, 3, 4):
-            markers = [dataclasses.asdict(m) for m in markers_from_phonemes(track, name, reduction=level)]
+            made = markers_from_phonemes(track, name, reduction=level)
+            assert all(m.confidence == 1.0 for m in made)  # the track's phonemes have the default confidence
+            markers = [{key: value for key, value in dataclasses.asdict(m).items() if key in FIXTURE_FIELDS} for m in made]
             digest = hashlib.sha256(json.dumps(markers, sort_keys=True).encode()).hexdigest()
             found[f"{name}/{level}"] = {"visemes": " ".join(m["viseme"] for m in markers), "sha256": digest}
     return found

@@ -2,16 +2,27 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from pxr import Sdf
+from pxr import Sdf, Usd
 
 from usdface.errors import StageError
 from usdface.expressions import ExpressionKey
+from usdface.track import PhonemeSegment
 from usdface.usd import track_prims, usda_text
 from usdface.usd.shot import TRACK_PRIM
-from usdface.usd.track_prims import TrackInfo, write_expression_key, write_marker, write_track_layer
+from usdface.usd.track_prims import (
+    TrackInfo,
+    read_marker,
+    read_phones,
+    read_track,
+    write_expression_key,
+    write_marker,
+    write_track_layer,
+)
 from usdface.visemes.markers import REDUCTION_STATES, VisemeMarker
 
 INFO = TrackInfo(viseme_set="fd16", reduction=1, source="tts", engine="espeak-ng", transcript='He said "no".', audio="dialogue.wav", duration=3.0)
@@ -19,7 +30,13 @@ PLAIN_MARKERS = [
     VisemeMarker("sil_start", "sil", 0.0, 0.011972789115646, ("SIL",), reason=""),
     VisemeMarker("w000_p00", "MBP", 0.011972789115646, 0.1, ("B",), "Bob's", 0, 0.7, "kept", "bilabial"),
     VisemeMarker("w000_p01", "AA", 0.111972789115646, 0.25, ("AA", "B"), "Bob's", 0, 1.0, "merged", "merged with B"),
-    VisemeMarker("w001_p00", "FV", 2.0, 1.0, (), "five", 1, 0.0, "dropped", "shorter than a frame"),
+    VisemeMarker("w001_p00", "FV", 2.0, 1.0, (), "five", 1, 0.0, "dropped", "shorter than a frame", confidence=0.25),
+]
+PHONES = [
+    PhonemeSegment("SIL", 0.0, 0.011972789115646),
+    PhonemeSegment("B", 0.011972789115646, 0.111972789115646, "Bob's", 0, -1, 0.75),
+    PhonemeSegment("AA", 0.111972789115646, 0.3, "Bob's", 0, 1, 0.1),  # read back as float32
+    PhonemeSegment("F", 2.0, 2.5, 'say "five"', 1, -1, 1.0),
 ]
 PLAIN_KEYS = [ExpressionKey("blink_000", "blink", 0.5, 0.15, 1.0, 0.08), ExpressionKey("brow_000", "browInnerUp", 1.0, 1.5, 0.35, 0.3, "manual")]
 
@@ -35,11 +52,33 @@ def _sdf_layer(markers, keys) -> Sdf.Layer:
 
 
 def test_a_plain_track_is_written_byte_for_byte_as_sdf_writes_it(tmp_path, monkeypatch):
-    text_written = write_track_layer(tmp_path / "text.usda", INFO, PLAIN_MARKERS, PLAIN_KEYS).read_text()
+    text_written = write_track_layer(tmp_path / "text.usda", INFO, PLAIN_MARKERS, PLAIN_KEYS, PHONES).read_text()
     monkeypatch.setattr(usda_text, "with_children", lambda layer_text, children: None)  # as if Sdf laid text out otherwise
-    sdf_written = write_track_layer(tmp_path / "sdf.usda", INFO, PLAIN_MARKERS, PLAIN_KEYS).read_text()
+    sdf_written = write_track_layer(tmp_path / "sdf.usda", INFO, PLAIN_MARKERS, PLAIN_KEYS, PHONES).read_text()
     assert text_written == sdf_written
     assert text_written.count("def UsdFaceVisemeMarker") == len(PLAIN_MARKERS)
+
+
+def test_phones_lexicon_and_confidence_read_back(tmp_path):
+    info = TrackInfo("fd16", 1, "alignment", duration=3.0, lexicon="TSAAK  T S AA1 K\n")
+    stage = Usd.Stage.Open(str(write_track_layer(tmp_path / "track.usda", info, PLAIN_MARKERS, (), PHONES)))
+    assert read_phones(stage) == (*PHONES[:2], replace(PHONES[2], confidence=0.10000000149011612), PHONES[3])
+    assert read_track(stage).info.lexicon == info.lexicon
+    markers = stage.GetPrimAtPath(TRACK_PRIM).GetAllChildren()  # the layer alone: /Shot is an over, so no marker is defined
+    assert [read_marker(prim).confidence for prim in markers] == [1.0, 1.0, 1.0, 0.25]
+
+
+def test_a_track_written_without_phones_has_none(tmp_path):
+    stage = Usd.Stage.Open(str(write_track_layer(tmp_path / "track.usda", INFO, PLAIN_MARKERS)))
+    assert read_phones(stage) == ()
+    assert "phones" not in (tmp_path / "track.usda").read_text()
+
+
+def test_phone_arrays_of_different_lengths_are_refused(tmp_path):
+    stage = Usd.Stage.Open(str(write_track_layer(tmp_path / "track.usda", INFO, [], (), PHONES)))
+    stage.GetPrimAtPath(TRACK_PRIM).GetAttribute("phoneEnds").Set([1.0])
+    with pytest.raises(StageError, match="phone arrays must be as long as each other"):
+        read_phones(stage)
 
 
 def test_a_track_with_no_markers_is_the_track_prim_alone(tmp_path):

@@ -1,13 +1,17 @@
-"""Viseme markers and expression keys as USD prims, written and read back.
+"""Viseme markers, expression keys and phones as USD prims, written and read back.
 
 The generated track layer (``track.usda``) defines ``/Shot/VisemeTrack``
 (a ``UsdFaceVisemeTrack``) with one ``UsdFaceVisemeMarker`` child per
-marker and one ``UsdFaceExpressionKey`` per generated expression key. The
-track prim is authored with the Sdf API and its children are written as USDA
-text (:mod:`usdface.usd.usda_text`), since a long line has thousands of them;
-edits author markers with Sdf (:func:`write_marker`). :func:`read_track` reads
-the *composed* result back, after a person's overrides, and reports edits
-whose marker no longer exists.
+marker and one ``UsdFaceExpressionKey`` per generated expression key; the
+track prim also holds the line's timed phones as parallel arrays
+(``phones``, ``phoneStarts`` ...). The track prim is authored with the Sdf API
+and its children are written as USDA text (:mod:`usdface.usd.usda_text`),
+since a long line has thousands of them; edits author markers with Sdf
+(:func:`write_marker`). A person's correction of a word is a
+``UsdFaceWordEdit`` child (:func:`write_word_edit`) whose phones replace the
+generated ones inside its stretch (:func:`read_phones`). :func:`read_track`
+reads the *composed* result back, after a person's overrides, and reports
+edits whose marker no longer exists.
 """
 
 from __future__ import annotations
@@ -15,18 +19,19 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 import struct
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import get_args
+from typing import Any, get_args
 
 from pxr import Sdf, Usd
 
 from .. import schema
 from ..errors import StageError
 from ..expressions import ExpressionKey, Origin
-from ..track import DEFAULT_LANGUAGE
+from ..track import DEFAULT_LANGUAGE, PhonemeSegment
 from ..visemes.markers import ReductionState, VisemeMarker
 from . import usda_text
 from .layers import save_layer, save_layer_text
@@ -55,6 +60,8 @@ class TrackInfo:
 
     ``language`` is the espeak-ng code of the language spoken; a track prim
     without one (a shot made before tracks had a language) reads as English.
+    ``lexicon`` is the CMU-dictionary text of the lexicon entries the line
+    used (empty when it used none).
     """
 
     viseme_set: str
@@ -68,6 +75,53 @@ class TrackInfo:
     modifier: float = 1.0
     level_articulation: bool = True
     language: str = DEFAULT_LANGUAGE
+    lexicon: str = ""
+
+
+@dataclass(frozen=True)
+class WordEdit:
+    """A ``UsdFaceWordEdit``: a word retyped or re-pronounced, and the phones of its stretch timed again.
+
+    ``phones`` (in line time, within ``start``..``end``) replace the generated
+    phones inside the stretch; ``number`` orders the edits (they apply in
+    that order) and names the prim and its markers (:func:`word_edit_name`).
+    """
+
+    number: int
+    word_index: int
+    old_text: str
+    new_text: str
+    start: float
+    end: float
+    phones: tuple[PhonemeSegment, ...] = ()
+    pronunciation: str = ""
+
+    @property
+    def name(self) -> str:
+        return word_edit_name(self.number)
+
+    @property
+    def marker_prefix(self) -> str:
+        """What the names of the markers this edit made start with (``e3_``)."""
+        return f"e{self.number}_"
+
+
+def word_edit_name(number: int) -> str:
+    """The prim name of word edit ``number``; its markers' names start with ``e{number}_``.
+
+    >>> word_edit_name(3)
+    'e3_edit'
+    """
+    return f"e{number}_edit"
+
+
+_WORD_EDIT_NAME = re.compile(r"^e([0-9]+)_edit$")
+
+
+def word_edit_number(name: str) -> int | None:
+    """The number in a word edit's prim name (None for a name not made by :func:`word_edit_name`)."""
+    match = _WORD_EDIT_NAME.match(name)
+    return int(match.group(1)) if match else None
 
 
 @dataclass(frozen=True)
@@ -112,6 +166,18 @@ _TRACK_ATTRIBUTES = (
     ("interpolation", Sdf.ValueTypeNames.Token, "interpolation"),
     ("modifier", Sdf.ValueTypeNames.Float, "modifier"),
     ("levelArticulation", Sdf.ValueTypeNames.Bool, "level_articulation"),
+    ("lexicon", Sdf.ValueTypeNames.String, "lexicon"),
+)
+# (attribute, value type, field of PhonemeSegment) of the parallel phone arrays
+# on the track prim and on a word edit.
+_PHONE_ARRAYS = (
+    ("phones", Sdf.ValueTypeNames.TokenArray, "phoneme"),
+    ("phoneStarts", Sdf.ValueTypeNames.DoubleArray, "start"),
+    ("phoneEnds", Sdf.ValueTypeNames.DoubleArray, "end"),
+    ("phoneWords", Sdf.ValueTypeNames.StringArray, "word"),
+    ("phoneWordIndices", Sdf.ValueTypeNames.IntArray, "word_index"),
+    ("phoneStresses", Sdf.ValueTypeNames.IntArray, "stress"),
+    ("phoneConfidences", Sdf.ValueTypeNames.FloatArray, "confidence"),
 )
 
 
@@ -130,6 +196,7 @@ def _set(spec: Sdf.PrimSpec, name: str, type_name: Sdf.ValueTypeName, value: obj
 # (attribute, value type, field) of a marker and of an expression key, in the
 # name order Sdf writes attributes in.
 _MARKER_ATTRIBUTES = (
+    ("confidence", Sdf.ValueTypeNames.Float, "confidence"),
     ("duration", Sdf.ValueTypeNames.Double, "duration"),
     ("intensity", Sdf.ValueTypeNames.Float, "intensity"),
     ("phonemes", Sdf.ValueTypeNames.TokenArray, "phonemes"),
@@ -155,12 +222,14 @@ def write_track_layer(
     info: TrackInfo,
     markers: Sequence[VisemeMarker],
     expressions: Iterable[ExpressionKey] = (),
+    phones: Sequence[PhonemeSegment] = (),
 ) -> Path:
     """Write the generated track layer (replacing any previous one atomically).
 
-    The track prim is authored with Sdf; its marker and key prims are
-    formatted as USDA text (:mod:`usdface.usd.usda_text`), which is much
-    quicker for thousands of them and reads back to the same values.
+    The track prim is authored with Sdf, ``phones`` (the line's timed phones,
+    silences included) as its parallel phone arrays; its marker and key
+    prims are formatted as USDA text (:mod:`usdface.usd.usda_text`), which is
+    much quicker for thousands of them and reads back to the same values.
     """
     expressions = list(expressions)
     _check_names(markers, expressions)
@@ -174,6 +243,8 @@ def write_track_layer(
         _set(track, "reductionLevel", Sdf.ValueTypeNames.Token, reduction_token(info.reduction), uniform=True)
         if info.audio:
             _set(track, "audio", Sdf.ValueTypeNames.Asset, Sdf.AssetPath(info.audio), uniform=True)
+        if phones:
+            _set_phones(track, phones, uniform=True)
     children = [_prim_text(schema.VISEME_MARKER, marker, _MARKER_ATTRIBUTES) for marker in markers]
     children += [_prim_text(schema.EXPRESSION_KEY, key, _KEY_ATTRIBUTES) for key in expressions]
     text = usda_text.with_children(layer.ExportToString(), children)
@@ -185,6 +256,12 @@ def write_track_layer(
         for key in expressions:
             write_expression_key(layer, key)
     return save_layer(layer, path)
+
+
+def _set_phones(spec: Sdf.PrimSpec, phones: Sequence[PhonemeSegment], uniform: bool = False) -> None:
+    """Author ``phones`` as the parallel phone arrays of ``spec`` (one array value per attribute)."""
+    for name, type_name, field_name in _PHONE_ARRAYS:
+        _set(spec, name, type_name, type_name.type.pythonClass([getattr(p, field_name) for p in phones]), uniform)
 
 
 def _check_names(markers: Sequence[VisemeMarker], expressions: Sequence[ExpressionKey]) -> None:
@@ -220,6 +297,25 @@ def write_marker(layer: Sdf.Layer, marker: VisemeMarker) -> Sdf.PrimSpec:
 def write_expression_key(layer: Sdf.Layer, key: ExpressionKey) -> Sdf.PrimSpec:
     """Define ``key`` as a ``UsdFaceExpressionKey`` prim under the track in ``layer``."""
     return _define_with(layer, schema.EXPRESSION_KEY, key, _KEY_ATTRIBUTES)
+
+
+_WORD_EDIT_ATTRIBUTES = (
+    ("end", Sdf.ValueTypeNames.Double, "end"),
+    ("newText", Sdf.ValueTypeNames.String, "new_text"),
+    ("oldText", Sdf.ValueTypeNames.String, "old_text"),
+    ("pronunciation", Sdf.ValueTypeNames.String, "pronunciation"),
+    ("start", Sdf.ValueTypeNames.Double, "start"),
+    ("wordIndex", Sdf.ValueTypeNames.Int, "word_index"),
+)
+
+
+def write_word_edit(layer: Sdf.Layer, edit: WordEdit) -> Sdf.PrimSpec:
+    """Define ``edit`` as a ``UsdFaceWordEdit`` prim under the track in ``layer``."""
+    spec = _define(layer, TRACK_PRIM.AppendChild(edit.name), schema.WORD_EDIT)
+    for name, value_type, field_name in _WORD_EDIT_ATTRIBUTES:
+        _set(spec, name, value_type, getattr(edit, field_name))
+    _set_phones(spec, edit.phones)
+    return spec
 
 
 def _get(prim: Usd.Prim, name: str) -> object:
@@ -277,6 +373,7 @@ def _read_info(track: Usd.Prim) -> TrackInfo:
         modifier=_number(track, "modifier"),
         level_articulation=articulation,
         language=_text(track, "language") or DEFAULT_LANGUAGE,
+        lexicon=_text(track, "lexicon"),
     )
 
 
@@ -313,6 +410,7 @@ def read_marker(prim: Usd.Prim) -> VisemeMarker:
         intensity=_number(prim, "intensity", "a number within 0..1"),
         reduction=reduction,
         reason=_text(prim, "reason"),
+        confidence=_number(prim, "confidence", "a number within 0..1"),
     )
 
 
@@ -341,14 +439,20 @@ def _layers_with_opinions(prim: Usd.Prim, exclude: str | None) -> tuple[str, ...
     return tuple(names)
 
 
+def _float32(value: float) -> float:
+    return float(struct.unpack("f", struct.pack("f", value))[0])
+
+
 def as_stored(marker: VisemeMarker) -> VisemeMarker:
-    """``marker`` with the values a read of its prim gives back (``intensity`` is a float32 attribute).
+    """``marker`` with the values a read of its prim gives back (``intensity`` and ``confidence`` are float32 attributes).
 
     >>> as_stored(VisemeMarker("w000_p00", "AA", 0.0, 0.1, intensity=0.7)).intensity
     0.699999988079071
     """
-    stored = struct.unpack("f", struct.pack("f", marker.intensity))[0]
-    return marker if stored == marker.intensity else dataclasses.replace(marker, intensity=stored)
+    intensity, confidence = _float32(marker.intensity), _float32(marker.confidence)
+    if intensity == marker.intensity and confidence == marker.confidence:
+        return marker
+    return dataclasses.replace(marker, intensity=intensity, confidence=confidence)
 
 
 def read_track(stage: Usd.Stage, generated_layer: str | None = None,
@@ -361,9 +465,7 @@ def read_track(stage: Usd.Stage, generated_layer: str | None = None,
     :func:`as_stored` gives them: one that no other layer has an opinion on
     is taken from there instead of being read back.
     """
-    track = stage.GetPrimAtPath(TRACK_PRIM)
-    if not track or track.GetTypeName() != schema.VISEME_TRACK:
-        raise StageError(f"no {schema.VISEME_TRACK} at {TRACK_PRIM} in {stage.GetRootLayer().identifier}")
+    track = _track_prim(stage)
     markers: list[ComposedMarker] = []
     expressions: list[ExpressionKey] = []
     orphans: list[Orphan] = []
@@ -377,6 +479,93 @@ def read_track(stage: Usd.Stage, generated_layer: str | None = None,
             markers.append(ComposedMarker(read_marker(prim) if known is None else known, prim.IsActive(), edited))
         elif type_name == schema.EXPRESSION_KEY and prim.IsActive():
             expressions.append(read_expression_key(prim))
+        # a UsdFaceWordEdit is neither a marker nor an orphan: read_word_edits reads it
     markers.sort(key=lambda c: (c.marker.start, c.marker.name))
     expressions.sort(key=lambda k: (k.start, k.name))
     return ComposedTrack(_read_info(track), tuple(markers), tuple(expressions), tuple(orphans))
+
+
+def _phone_arrays(prim: Usd.Prim) -> tuple[PhonemeSegment, ...]:
+    """The phones a prim's parallel phone arrays hold (:class:`StageError` when they are not parallel)."""
+    columns: list[Sequence[Any]] = []
+    for name, _, _ in _PHONE_ARRAYS:
+        value = _get(prim, name)
+        columns.append(() if value is None else value)  # type: ignore[arg-type]
+    count = len(columns[0])
+    if any(len(column) != count for column in columns):
+        lengths = ", ".join(f"{name} {len(column)}" for (name, _, _), column in zip(_PHONE_ARRAYS, columns))
+        raise StageError(f"{prim.GetPath()}: the phone arrays must be as long as each other; got {lengths}")
+    phonemes, starts, ends, words, indices, stresses, confidences = columns
+    return tuple(
+        PhonemeSegment(str(phonemes[i]), float(starts[i]), float(ends[i]), str(words[i]), int(indices[i]),
+                       int(stresses[i]), float(confidences[i]))
+        for i in range(count)
+    )
+
+
+def _track_prim(stage: Usd.Stage) -> Usd.Prim:
+    track = stage.GetPrimAtPath(TRACK_PRIM)
+    if not track or track.GetTypeName() != schema.VISEME_TRACK:
+        raise StageError(f"no {schema.VISEME_TRACK} at {TRACK_PRIM} in {stage.GetRootLayer().identifier}")
+    return track
+
+
+def read_word_edit(prim: Usd.Prim) -> WordEdit:
+    """The composed values of one ``UsdFaceWordEdit`` prim."""
+    number = word_edit_number(prim.GetName())
+    if number is None:
+        raise StageError(f"{prim.GetPath()}: a word edit's name must be e<number>_edit")
+    start, end = _number(prim, "start", "a time in seconds"), _number(prim, "end", "a time in seconds")
+    if not end >= start:
+        raise _wrong_value(prim, "end", end, f"a time at or after its start ({start:g} s)")
+    return WordEdit(
+        number=number,
+        word_index=_integer(prim, "wordIndex"),
+        old_text=_text(prim, "oldText"),
+        new_text=_text(prim, "newText"),
+        start=start,
+        end=end,
+        phones=_phone_arrays(prim),
+        pronunciation=_text(prim, "pronunciation"),
+    )
+
+
+def read_word_edits(stage: Usd.Stage) -> tuple[WordEdit, ...]:
+    """The active word edits on the composed track, in the order they were made (and apply)."""
+    track = _track_prim(stage)
+    prims = [prim for prim in track.GetChildren() if prim.GetTypeName() == schema.WORD_EDIT]
+    return tuple(sorted((read_word_edit(prim) for prim in prims), key=lambda edit: edit.number))
+
+
+def spliced(phones: Sequence[PhonemeSegment], start: float, end: float,
+            replacement: Sequence[PhonemeSegment]) -> tuple[PhonemeSegment, ...]:
+    """``phones`` with those inside ``start``..``end`` replaced by ``replacement``.
+
+    A phone is inside when its middle is; one that reaches into the stretch
+    from outside is cut at the stretch's edge.
+
+    >>> old = [PhonemeSegment("AA", 0.0, 1.0), PhonemeSegment("B", 1.0, 2.0), PhonemeSegment("K", 2.0, 3.0)]
+    >>> [(p.phoneme, p.start, p.end) for p in spliced(old, 0.9, 2.0, [PhonemeSegment("P", 0.9, 2.0)])]
+    [('AA', 0.0, 0.9), ('P', 0.9, 2.0), ('K', 2.0, 3.0)]
+    """
+    before, after = [], []
+    for phone in phones:
+        middle = (phone.start + phone.end) / 2
+        if middle < start:
+            before.append(dataclasses.replace(phone, end=start) if phone.end > start else phone)
+        elif middle >= end:
+            after.append(dataclasses.replace(phone, start=end) if phone.start < end else phone)
+    return (*before, *sorted(replacement, key=lambda p: p.start), *after)
+
+
+def read_phones(stage: Usd.Stage) -> tuple[PhonemeSegment, ...]:
+    """The composed phones of the line: the generated ones with every word edit's stretch replaced, in edit order.
+
+    Empty for a shot made before phones were stored.
+    """
+    phones = _phone_arrays(_track_prim(stage))
+    if not phones:
+        return ()
+    for edit in read_word_edits(stage):
+        phones = spliced(phones, edit.start, edit.end, edit.phones)
+    return phones

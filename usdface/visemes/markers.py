@@ -3,7 +3,8 @@
 :func:`markers_from_phonemes` maps each timed phoneme to a viseme of the
 chosen set, applies the reduction level (see :mod:`usdface.visemes.reduction`
 for the rules and for how ``viseme_set`` and ``reduction`` combine), and
-returns one :class:`VisemeMarker` per event, silences included:
+returns one :class:`VisemeMarker` per event, silences included (each with
+its first phoneme's confidence):
 
 - consecutive kept phonemes of one word with the same viseme become one
   marker (``reduction="merged"``, the phonemes in ``phonemes``, the reason
@@ -60,7 +61,12 @@ REDUCTION_STATES = ("kept", "dropped", "merged", "inserted")
 
 @dataclass(frozen=True)
 class VisemeMarker:
-    """One viseme event from ``start`` for ``duration`` seconds."""
+    """One viseme event from ``start`` for ``duration`` seconds.
+
+    ``confidence`` is how sure the aligner is of the start (its first
+    phoneme's :attr:`~usdface.track.PhonemeSegment.confidence`; 1 for
+    synthesised speech and for markers a person made).
+    """
 
     name: str
     viseme: str
@@ -72,6 +78,7 @@ class VisemeMarker:
     intensity: float = 1.0
     reduction: ReductionState = "kept"
     reason: str = ""
+    confidence: float = 1.0
 
     def __post_init__(self) -> None:
         if not IDENTIFIER.match(self.name):
@@ -80,6 +87,8 @@ class VisemeMarker:
             raise EditError(f"marker {self.name}: start {self.start} and duration {self.duration} must be finite, duration >= 0")
         if not (math.isfinite(self.intensity) and self.intensity >= 0.0):
             raise EditError(f"marker {self.name}: intensity {self.intensity} must be finite and >= 0")
+        if not (math.isfinite(self.confidence) and 0.0 <= self.confidence <= 1.0):
+            raise EditError(f"marker {self.name}: confidence {self.confidence} must be within 0..1")
         if self.reduction not in REDUCTION_STATES:
             raise EditError(f"marker {self.name}: reduction {self.reduction!r} is not one of {', '.join(REDUCTION_STATES)}")
 
@@ -130,6 +139,7 @@ def markers_from_phonemes(
             word_index=s.word_index,
             reduction="dropped" if reason else "kept",
             reason=reason,
+            confidence=s.confidence,
         )
         for s, name, reason in zip(segments, names, dropped)
     ]
