@@ -5,6 +5,8 @@
 - :func:`align` aligns a recording with its transcript (pocketsphinx).
 - :func:`recognize` recognises phones in a recording without a transcript.
 - :func:`phonemes_for_audio` picks one of the two, in English or any other language.
+- :func:`read_lexicon` reads a pronunciation lexicon (:class:`Lexicon`) that
+  the others take as ``lexicon=``: its words are said as it says.
 
 Every track runs from 0 to the audio's duration with ``SIL`` in the gaps.
 The names load on first use, so importing one module of the package (such
@@ -22,10 +24,12 @@ if TYPE_CHECKING:
     from .align import align
     from .dialogue import phonemes_for_audio
     from .engines import engines, get_engine, synthesize
+    from .lexicon import Lexicon, read_lexicon
     from .recognize import recognize
     from .synthesis import Mark, SpeechEngine, Synthesis
 
 __all__ = [
+    "Lexicon",
     "Mark",
     "SpeechEngine",
     "Synthesis",
@@ -33,11 +37,14 @@ __all__ = [
     "engines",
     "get_engine",
     "phonemes_for_audio",
+    "read_lexicon",
     "recognize",
     "synthesize",
 ]
 
 _LAZY = {
+    "Lexicon": "lexicon",
+    "read_lexicon": "lexicon",
     "Mark": "synthesis",
     "SpeechEngine": "synthesis",
     "Synthesis": "synthesis",

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import phonemes
-from ..errors import SpeechEngineError
+from ..errors import OptionError, SpeechEngineError
 from ..progress import advance, stage
 from ..track import NO_STRESS, SILENCE, PhonemeSegment, PhonemeTrack
 from . import adaptation, g2p, sphinx, viterbi
@@ -48,6 +48,8 @@ from .audio import Audio, load_audio
 from .calibration import calibration, corrected_times
 from .chunking import HOP_S, Chunk, has_speech, silent_frames, speech_chunks
 from .features import cepstra, model_features
+from .lexicon import Lexicon, aligner_phones
+from .lexicon import stresses as lexicon_stresses
 from .recognize import engine_name, finish, recognition_segments, silent_track
 from .refine import refine_segments
 
@@ -115,24 +117,42 @@ class _Piece:
         return None if sums is None else _match_score(*sums)
 
 
-def align(audio_path: str | os.PathLike[str], transcript: str) -> PhonemeTrack:
+def align(audio_path: str | os.PathLike[str], transcript: str, lexicon: Lexicon | None = None) -> PhonemeTrack:
     """Align an audio file with its transcript (falls back to recognition with a warning)."""
-    return align_audio(load_audio(audio_path), transcript)
+    return align_audio(load_audio(audio_path), transcript, lexicon=lexicon)
 
 
-def align_audio(audio: Audio, transcript: str, workers: int | None = None) -> PhonemeTrack:
+def align_audio(audio: Audio, transcript: str, workers: int | None = None, lexicon: Lexicon | None = None) -> PhonemeTrack:
     """Align loaded audio with its transcript; see the module docstring.
 
     ``workers`` processes recognise pieces whose transcript does not match
-    (default: one per core); the result does not depend on it.
+    (default: one per core); the result does not depend on it. A word in
+    ``lexicon`` (English, ARPAbet) is said only as the lexicon says
+    (:func:`pronunciation_lists`).
     """
     words = text_module.words(transcript)
     spoken = " ".join(words)
     silent = silent_frames(audio)
     if not has_speech(audio, silent):
         return silent_track(audio, "alignment", spoken)
-    pieces = _decode_pieces(audio, speech_chunks(audio, silent=silent), words, silent)
-    return _track(audio, pieces, words, spoken, (os.cpu_count() or 1) if workers is None else workers)
+    pieces = _decode_pieces(audio, speech_chunks(audio, silent=silent), words, silent, pronunciation_lists(words, lexicon))
+    return _track(audio, pieces, words, spoken, (os.cpu_count() or 1) if workers is None else workers, lexicon)
+
+
+def pronunciation_lists(words: Sequence[str], lexicon: Lexicon | None = None) -> list[tuple[tuple[str, ...], ...]]:
+    """Each word's pronunciations as pocketsphinx phones: the lexicon's where it has the word, else the dictionary's or G2P's.
+
+    >>> from usdface.speech.lexicon import parse_lexicon
+    >>> pronunciation_lists(["zyxthor", "the"], parse_lexicon("ZYXTHOR  Z IH1 K S TH AO0 R"))
+    [(('Z', 'IH', 'K', 'S', 'TH', 'AO', 'R'),), (('DH', 'AH'), ('DH', 'IY'))]
+    """
+    if lexicon is not None and not lexicon.english:
+        raise OptionError(f"the English aligner takes an English (ARPAbet) lexicon, not one in {lexicon.language}")
+    result = []
+    for word in words:
+        given = lexicon.lookup(word) if lexicon is not None else ()
+        result.append(tuple(aligner_phones(p) for p in given) if given else sphinx.pronunciations(word))
+    return result
 
 
 def transcript_match_sums(audio: Audio, transcript: str) -> tuple[float, float, int] | None:
@@ -150,7 +170,8 @@ def transcript_match_sums(audio: Audio, transcript: str) -> tuple[float, float, 
     return sum(a for a, _, _ in sums), sum(r for _, r, _ in sums), sum(f for _, _, f in sums)
 
 
-def _track(audio: Audio, pieces: Sequence[_Piece], words: Sequence[str], spoken: str, workers: int) -> PhonemeTrack:
+def _track(audio: Audio, pieces: Sequence[_Piece], words: Sequence[str], spoken: str, workers: int,
+           lexicon: Lexicon | None = None) -> PhonemeTrack:
     limit = calibration().min_match_score
     total = _total_match_score(pieces)
     failed_samples = sum(p.chunk.end - p.chunk.start for p in pieces if p.error)
@@ -169,7 +190,7 @@ def _track(audio: Audio, pieces: Sequence[_Piece], words: Sequence[str], spoken:
         if not piece.words:
             continue  # the transcript says nothing here: silence
         if id(piece) not in recognised:
-            segments.extend(_aligned_segments(piece, words, reference))
+            segments.extend(_aligned_segments(piece, words, reference, lexicon))
             continue
         segments.extend(recognition_segments(recognised[id(piece)], piece.chunk.offset))
         end = piece.chunk.end / audio.sample_rate
@@ -432,7 +453,8 @@ def _reference_curve(piece: _Piece, frames: int, default: float) -> np.ndarray:
     return curve
 
 
-def _aligned_segments(piece: _Piece, words: Sequence[str], default_reference: float) -> list[PhonemeSegment]:
+def _aligned_segments(piece: _Piece, words: Sequence[str], default_reference: float,
+                      lexicon: Lexicon | None = None) -> list[PhonemeSegment]:
     aligned = piece.aligned or ()
     scores = sphinx.frame_scores(piece.scored, max(aligned[-1].end, piece.scored[-1].end))
     whole = piece.whole_recognition
@@ -440,7 +462,7 @@ def _aligned_segments(piece: _Piece, words: Sequence[str], default_reference: fl
         reference = sphinx.frame_scores(whole, max(aligned[-1].end, whole[-1].end if whole else 0))
     else:
         reference = _reference_curve(piece, max(aligned[-1].end, piece.frames), default_reference)
-    stresses = _stresses(aligned)
+    stresses = _stresses(aligned, lexicon)
     cal = calibration()
     segments = []
     for phone, (start, end), stress in zip(aligned, corrected_times(aligned, "alignment", piece.chunk.offset), stresses):
@@ -453,8 +475,8 @@ def _aligned_segments(piece: _Piece, words: Sequence[str], default_reference: fl
     return segments
 
 
-def _stresses(aligned: Sequence[sphinx.Phone]) -> list[int]:
-    """Stress for each aligned phone, from the pronunciation the aligner chose."""
+def _stresses(aligned: Sequence[sphinx.Phone], lexicon: Lexicon | None = None) -> list[int]:
+    """Stress for each aligned phone, from the pronunciation the aligner chose (the lexicon's first)."""
     stresses = [NO_STRESS] * len(aligned)
     start = 0
     while start < len(aligned):
@@ -464,16 +486,24 @@ def _stresses(aligned: Sequence[sphinx.Phone]) -> list[int]:
             stop += 1
         if slot >= 0:
             said = [p.phoneme for p in aligned[start:stop]]
-            stresses[start:stop] = _word_stress(aligned[start].word, said)
+            stresses[start:stop] = _word_stress(aligned[start].word, said, lexicon)
         start = stop
     return stresses
 
 
-def _word_stress(word: str, said: list[str]) -> list[int]:
-    candidates = list(g2p.cmu_pronunciations(word))
+def _word_stress(word: str, said: list[str], lexicon: Lexicon | None = None) -> list[int]:
+    given = lexicon.lookup(word) if lexicon is not None else ()
+    candidates = [_spelt_stresses(p) for p in given] or list(g2p.cmu_pronunciations(word))
     if not candidates:
         candidates = [g2p.pronounce(word)]
     for pronunciation in candidates:
         if [p for p, _ in pronunciation] == said:
             return [s for _, s in pronunciation]
     return [phonemes.default_stress(p) for p in said]
+
+
+def _spelt_stresses(pronunciation: tuple[str, ...]) -> g2p.Pronunciation:
+    """A lexicon pronunciation's (phone, stress) as the aligner spells it (YU as Y UW, each taking its stress)."""
+    return tuple((phone, stress if phonemes.is_vowel(phone) else NO_STRESS)
+                 for base, stress in lexicon_stresses(pronunciation)
+                 for phone in aligner_phones((base,)))

@@ -31,8 +31,10 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
-from .. import ipa
+from .. import ipa, phonemes
+from ..errors import OptionError
 from ..track import SILENCE, PhonemeSegment, PhonemeTrack
 from .audio import Audio
 from .chunking import has_speech, silent_frames
@@ -42,14 +44,17 @@ from .recognize import engine_name, finish, recognize_audio, silent_track
 from .rendering import Rendering, render
 from .warp import warped_segments
 
+if TYPE_CHECKING:
+    from .lexicon import Lexicon
+
 log = logging.getLogger(__name__)
 
 
-def phonemes_for_audio_in(audio: Audio, transcript: str | None, language: str) -> PhonemeTrack:
-    """The phones of ``audio`` in ``language`` (not English): aligned with ``transcript``, else recognised."""
+def phonemes_for_audio_in(audio: Audio, transcript: str | None, language: str, lexicon: Lexicon | None = None) -> PhonemeTrack:
+    """The phones of ``audio`` in ``language`` (not English): aligned with ``transcript`` (and ``lexicon``), else recognised."""
     if transcript is None:
         return recognize_in(audio, language)
-    return align_in(audio, transcript, language)
+    return align_in(audio, transcript, language, lexicon=lexicon)
 
 
 def recognize_in(audio: Audio, language: str, method: str = "phone_loop",
@@ -76,7 +81,8 @@ def recognize_in(audio: Audio, language: str, method: str = "phone_loop",
 
 def align_in(audio: Audio, transcript: str, language: str, method: str = "english_model", refine: bool = True,
              releases: bool = True, murmur_window_s: float = MURMUR_WINDOW_S,
-             release_shifts: Mapping[tuple[str, str], float] = BILABIAL_RELEASE_S) -> PhonemeTrack:
+             release_shifts: Mapping[tuple[str, str], float] = BILABIAL_RELEASE_S,
+             lexicon: Lexicon | None = None) -> PhonemeTrack:
     """Align ``audio`` with its ``transcript`` in ``language`` (see the module docstring).
 
     ``method`` is ``"english_model"`` (forced alignment on the English
@@ -84,9 +90,11 @@ def align_in(audio: Audio, transcript: str, language: str, method: str = "englis
     ``"warp"``. ``refine`` runs :func:`usdface.speech.refine.refine_segments`
     after either, then ``releases`` :func:`stop_releases`,
     :func:`murmur_releases` (within ``murmur_window_s``) and
-    :func:`bilabial_releases` (by ``release_shifts``).
+    :func:`bilabial_releases` (by ``release_shifts``). A word in ``lexicon``
+    (IPA, :mod:`usdface.speech.lexicon`) has the lexicon's phones in place of
+    espeak-ng's (:func:`with_lexicon`).
     """
-    rendering = render(transcript, language)
+    rendering = with_lexicon(render(transcript, language), lexicon, language)
     silent = silent_frames(audio)
     if not has_speech(audio, silent):
         track = silent_track(audio, "alignment", rendering.spoken)
@@ -114,6 +122,37 @@ def align_in(audio: Audio, transcript: str, language: str, method: str = "englis
         segments = bilabial_releases(segments, release_shifts)
     return PhonemeTrack(finish(segments, audio), audio.duration, "alignment", engine, rendering.spoken, audio.path,
                         warnings, language=language)
+
+
+def with_lexicon(rendering: Rendering, lexicon: Lexicon | None, language: str) -> Rendering:
+    """``rendering`` with each word of ``lexicon`` said as its first pronunciation, the phones sharing the word's time evenly.
+
+    An English (ARPAbet) lexicon is an :class:`~usdface.errors.OptionError`.
+    """
+    if lexicon is None or not len(lexicon):
+        return rendering
+    if lexicon.english:
+        raise OptionError(f"the lexicon is English (ARPAbet); a line in {language} takes an IPA lexicon read with its language")
+    result: list[PhonemeSegment] = []
+    segments = rendering.segments
+    index = 0
+    while index < len(segments):
+        segment = segments[index]
+        given = () if segment.is_silence else lexicon.lookup(segment.word)
+        if not given:
+            result.append(segment)
+            index += 1
+            continue
+        last = index
+        while last + 1 < len(segments) and segments[last + 1].word_index == segment.word_index and not segments[last + 1].is_silence:
+            last += 1
+        start, end, phones = segment.start, segments[last].end, given[0]
+        step = (end - start) / len(phones)
+        for k, phone in enumerate(phones):
+            result.append(replace(segment, phoneme=phone, start=start + k * step, end=end if k == len(phones) - 1 else start + (k + 1) * step,
+                                  stress=phonemes.default_stress(phone)))
+        index = last + 1
+    return replace(rendering, segments=tuple(result))
 
 
 def english_model_segments(audio: Audio, rendering: Rendering) -> tuple[list[PhonemeSegment], str]:

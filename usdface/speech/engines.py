@@ -15,10 +15,14 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 from importlib import import_module
+from typing import TYPE_CHECKING
 
 from ..errors import SpeechEngineError
 from ..track import PhonemeTrack
 from .synthesis import SpeechEngine, registered
+
+if TYPE_CHECKING:
+    from .lexicon import Lexicon
 
 #: The modules of this package that register the built-in engines when they load.
 BUILTIN_MODULES = ("espeak", "flite")
@@ -47,11 +51,15 @@ def synthesize(
     rate: float | None = None,
     pitch: float | None = None,
     volume: float | None = None,
+    lexicon: Lexicon | None = None,
 ) -> PhonemeTrack:
     """Speak ``text`` into ``out_wav`` (a temporary WAV when None) and return its timed phonemes.
 
     ``rate`` is in words per minute (80–450, 175 normal), ``pitch`` 0–100
     (50 normal), ``volume`` 0–200 (100 normal); None keeps the engine's
-    default. The durations sum exactly to the audio's length.
+    default. The durations sum exactly to the audio's length. A word in
+    ``lexicon`` (:mod:`usdface.speech.lexicon`) is spoken as the lexicon
+    says, and its phonemes are the lexicon's (espeak-ng; flite cannot be
+    given a pronunciation and raises :class:`~usdface.errors.OptionError`).
     """
-    return get_engine(engine).synthesize(text, out_wav, voice=voice, rate=rate, pitch=pitch, volume=volume).track
+    return get_engine(engine).synthesize(text, out_wav, voice=voice, rate=rate, pitch=pitch, volume=volume, lexicon=lexicon).track

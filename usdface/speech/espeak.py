@@ -33,8 +33,8 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from functools import cached_property, lru_cache
 
 import numpy as np
@@ -44,6 +44,9 @@ from ..errors import ConfigurationError, OptionError, PhonemeError, SpeechEngine
 from ..track import NO_STRESS, SILENCE, PhonemeSegment
 from . import espeak_native
 from . import text as text_module
+from .lexicon import Lexicon, Pronunciation
+from .lexicon import data as lexicon_data
+from .lexicon import stresses as lexicon_stresses
 from .matching import matched_pairs
 from .synthesis import Mark, Speech, SpeechEngine, register
 
@@ -275,34 +278,180 @@ class EspeakEngine(SpeechEngine):
             languages = library().languages()
         return tuple(sorted(languages))
 
-    def speak(self, text: str, voice: str, *, rate: float | None, pitch: float | None, volume: float | None) -> Speech:
+    def speak(self, text: str, voice: str, *, rate: float | None, pitch: float | None, volume: float | None,
+              lexicon: Lexicon | None = None) -> Speech:
         english = speaks_english(voice)
         language = voice_language(voice)
         plain = text_module.normalise(text, language=language)
         spoken = text_module.normalise_keeping_marks(text, language=language)
         has_marks = bool(text_module.MARK_PATTERN.search(spoken))
         said = spoken if has_marks else plain
-        raw = raw_synthesis(said, voice, has_marks, ipa=not english, rate=rate, pitch=pitch, volume=volume)
+        spans = text_module.word_spans(said, language=language)
+        given = lexicon_pronunciations(spans, lexicon, voice)
+        phoneme_text, spans = phoneme_input(said, spans, {index: mnemonics(p, voice) for index, p in given.items()})
+        raw = raw_synthesis(phoneme_text, voice, has_marks, ipa=not english, rate=rate, pitch=pitch, volume=volume)
         if raw.pcm.size == 0:
             raise TextError(f"espeak-ng produced no audio for {text!r}")
         if english:
-            segments = track_segments(raw, said, text_to_phonemes(plain, voice), voice)
+            segments = track_segments(raw, said, text_to_phonemes(plain, voice), voice, spans)
         else:
-            segments = ipa_track_segments(raw, said, ipa_words(plain, voice), voice)
+            segments = ipa_track_segments(raw, said, ipa_words(plain, voice), voice, spans)
+        segments, relabel_warnings = lexicon_labels(segments, given, voice)
         marks = tuple(Mark(e.value, e.sample / raw.sample_rate) for e in raw.events if e.kind == "mark")
-        warnings = () if english else reading_warnings(raw, said, voice)
+        warnings = relabel_warnings + (() if english else reading_warnings(raw, said, voice, spans))
         return Speech(raw.pcm, raw.sample_rate, segments, f"espeak-ng {raw.version} voice {voice}", plain, marks, warnings)
 
 
-def reading_warnings(raw: RawSynthesis, spoken: str, voice: str) -> tuple[str, ...]:
+def lexicon_pronunciations(spans: Sequence[tuple[int, int, str]], lexicon: Lexicon | None, voice: str) -> dict[int, Pronunciation]:
+    """The lexicon's first pronunciation of each word of ``spans`` it has, by word index.
+
+    The lexicon is in the voice's language: ARPAbet for an English voice,
+    IPA of the same language otherwise (an :class:`OptionError` when not).
+    """
+    if lexicon is None or not len(lexicon):
+        return {}
+    language = voice_language(voice)
+    if lexicon.english != speaks_english(voice) or (
+            not lexicon.english and lexicon.language.lower().partition("-")[0] != language.partition("-")[0]):
+        raise OptionError(f"the lexicon is in {lexicon.language} but espeak-ng's voice {voice!r} speaks {language}; "
+                          "give a lexicon read in the voice's language")
+    found = {index: lexicon.lookup(word) for index, (_, _, word) in enumerate(spans)}
+    return {index: pronunciations[0] for index, pronunciations in found.items() if pronunciations}
+
+
+def mnemonics(pronunciation: Pronunciation, voice: str) -> tuple[str, ...]:
+    """espeak-ng's mnemonics for each phone of a lexicon pronunciation (``data/lexicon.toml``), stress marks included.
+
+    An English phone's stress digit becomes espeak-ng's stress mark. A phone
+    the language's table lacks cannot be given to espeak-ng: a
+    :class:`PhonemeError` names every such phone.
+
+    >>> mnemonics(("Z", "IH1", "K", "S", "TH", "AO0", "R"), "en-us")
+    ('z', "'I", 'k', 's', 'T', 'O:', 'r')
+    >>> mnemonics(("ʒ", "e", "ʁ", "a", "ʁ"), "fr")
+    ('Z', 'e', 'r', 'a', 'r')
+    """
+    tables = lexicon_data()
+    if speaks_english(voice):
+        spoken, unstressed = tables["english"]["espeak"], tables["english"]["unstressed"]
+        result = []
+        for phone in pronunciation:
+            base, digit = phone.rstrip("012"), phone[len(phone.rstrip("012")):]
+            *onset, nucleus = (unstressed[base] if digit == "0" and base in unstressed else spoken[base]).split("|")
+            result.append("|".join([*onset, {"1": "'", "2": ","}.get(digit, "") + nucleus]))
+        return tuple(result)
+    language = voice_language(voice)
+    table = tables["espeak"].get(language) or tables["espeak"].get(language.partition("-")[0])
+    if table is None:
+        raise PhonemeError(f"usdface cannot give espeak-ng's {language} voice phones from a lexicon (no verified table for "
+                           f"{language}; it has one for {', '.join(sorted(tables['espeak']))})")
+    missing = [phone for phone in pronunciation if phone not in table]
+    if missing:
+        raise PhonemeError(f"espeak-ng's {language} voice cannot be given the phone{'s' if len(missing) > 1 else ''} "
+                           f"{', '.join(dict.fromkeys(missing))} from a lexicon; it takes {' '.join(sorted(table))}")
+    return tuple(table[phone] for phone in pronunciation)
+
+
+def phoneme_input(said: str, spans: Sequence[tuple[int, int, str]],
+                  replaced: Mapping[int, tuple[str, ...]]) -> tuple[str, list[tuple[int, int, str]]]:
+    """``said`` with each word of ``replaced`` (by index) as espeak-ng phoneme input, ``[[m|n]]``, and the words' spans in it.
+
+    A replaced word's span covers its mnemonics from the first phoneme (a
+    stress mark before it is not in it, as espeak-ng's word event is not);
+    its word stays the text's.
+
+    >>> phoneme_input("hello zyxthor there", [(0, 5, "hello"), (6, 13, "zyxthor"), (14, 19, "there")], {1: ("'z", "I")})
+    ("hello [['z|I]] there", [(0, 5, 'hello'), (9, 12, 'zyxthor'), (15, 20, 'there')])
+    """
+    if not replaced:
+        return said, list(spans)
+    out: list[str] = []
+    length = cursor = 0
+    result = []
+    for index, (start, end, word) in enumerate(spans):
+        out.append(said[cursor:start])
+        length += start - cursor
+        if index in replaced:
+            piece = "|".join(replaced[index])
+            out.append(f"[[{piece}]]")
+            marks = len(piece) - len(piece.lstrip("',"))  # espeak-ng's word starts at its first phoneme
+            result.append((length + 2 + marks, length + 2 + len(piece), word))
+            length += len(piece) + 4
+        else:
+            out.append(said[start:end])
+            result.append((length, length + end - start, word))
+            length += end - start
+        cursor = end
+    out.append(said[cursor:])
+    return "".join(out), result
+
+
+def lexicon_labels(segments: list[PhonemeSegment], given: Mapping[int, Pronunciation],
+                   voice: str) -> tuple[list[PhonemeSegment], tuple[str, ...]]:
+    """``segments`` with each lexicon word's phonemes named and stressed as its pronunciation (``given`` by word index).
+
+    espeak-ng names the phonemes it was given (a YU as its Y and UW, which
+    join again); where it said a word with another number of phonemes, its
+    own names stay and a warning says so.
+    """
+    if not given:
+        return segments, ()
+    english = speaks_english(voice)
+    result = list(segments)
+    warnings = []
+    for index, pronunciation in sorted(given.items(), reverse=True):
+        places = [k for k, s in enumerate(result) if s.word_index == index and not s.is_silence]
+        if english:
+            parts = [(phone, stress, len(lexicon_data()["english"]["espeak"][phone].split("|")))
+                     for phone, stress in lexicon_stresses(pronunciation)]
+        else:
+            parts = [(phone, phonemes.default_stress(phone), 1) for phone in pronunciation]
+        if not places or len(places) != sum(count for _, _, count in parts) or places != list(range(places[0], places[-1] + 1)):
+            word = result[places[0]].word if places else str(index)
+            warnings.append(f"espeak-ng said {word!r} with {len(places)} phonemes where the lexicon gives "
+                            f"{' '.join(pronunciation)}; its phonemes are espeak-ng's")
+            continue
+        named = []
+        cursor = places[0]
+        for phone, stress, count in parts:
+            first, last = result[cursor], result[cursor + count - 1]
+            if not phonemes.is_vowel(phone):
+                stress = NO_STRESS
+            named.append(PhonemeSegment(phone, first.start, last.end, first.word, first.word_index, stress))
+            cursor += count
+        result[places[0]: places[-1] + 1] = _with_time(named)
+    return result, tuple(reversed(warnings))
+
+
+def _with_time(named: list[PhonemeSegment]) -> list[PhonemeSegment]:
+    """A word's phonemes, each one espeak-ng gave no time (a final r before a pause) taking half of its neighbour's."""
+    result = list(named)
+    for k, segment in enumerate(result):
+        if segment.end > segment.start or len(result) < 2:
+            continue
+        if k > 0:
+            before = result[k - 1]
+            middle = (before.start + before.end) / 2
+            result[k - 1], result[k] = replace(before, end=middle), replace(segment, start=middle, end=before.end)
+        else:
+            after = result[1]
+            middle = (after.start + after.end) / 2
+            result[0], result[1] = replace(segment, start=after.start, end=middle), replace(after, start=middle)
+    return result
+
+
+def reading_warnings(raw: RawSynthesis, spoken: str, voice: str,
+                     spans: Sequence[tuple[int, int, str]] | None = None) -> tuple[str, ...]:
     """A warning per language espeak-ng switched to from ``voice``'s own, naming the words of ``spoken`` it said so.
+
+    ``spans`` are the words' places in the text espeak-ng was given (by default, ``spoken``'s).
 
     espeak-ng speaks a word it takes as foreign, or cannot read (kanji, to its
     Japanese voice), in another language, usually English: the visemes
     follow what it said, not what the language would say.
     """
     language = voice_language(voice)
-    spans = text_module.word_spans(spoken, language=language)
+    spans = list(spans) if spans is not None else text_module.word_spans(spoken, language=language)
     own = language.partition("-")[0]
     current = own
     foreign: dict[str, dict[str, None]] = {}  # language -> the words said in it, in order
@@ -321,7 +470,7 @@ def reading_warnings(raw: RawSynthesis, spoken: str, voice: str) -> tuple[str, .
 
 
 def track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple[str, int | None]]],
-                   voice: str = DEFAULT_VOICE) -> list[PhonemeSegment]:
+                   voice: str = DEFAULT_VOICE, spans: Sequence[tuple[int, int, str]] | None = None) -> list[PhonemeSegment]:
     """The timed phonemes of an English synthesis (before silence filling).
 
     Each phoneme event runs to the next phoneme event (the last to the end of
@@ -334,16 +483,17 @@ def track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple
     def pronounce(word: str) -> list[str]:
         return [m for spoken_word in text_to_phonemes(word, voice) for m, _ in spoken_word]
 
-    return _timed_segments(raw, text_module.word_spans(spoken), stress_words, lambda value: value, phonemes.from_espeak, pronounce)
+    spans = list(spans) if spans is not None else text_module.word_spans(spoken)
+    return _timed_segments(raw, spans, stress_words, lambda value: value, phonemes.from_espeak, pronounce)
 
 
 def ipa_track_segments(raw: RawSynthesis, spoken: str, stress_words: list[list[tuple[str, int | None]]],
-                       voice: str) -> list[PhonemeSegment]:
+                       voice: str, spans: Sequence[tuple[int, int, str]] | None = None) -> list[PhonemeSegment]:
     """The timed IPA phones of a synthesis in another language (events named in IPA), as :func:`track_segments`."""
     def pronounce(word: str) -> list[str]:
         return [phone for spoken_word in ipa_words(word, voice) for phone, _ in spoken_word]
 
-    spans = text_module.word_spans(spoken, language=voice_language(voice))
+    spans = list(spans) if spans is not None else text_module.word_spans(spoken, language=voice_language(voice))
     return _timed_segments(raw, spans, stress_words, ipa.normalise, _ipa_parts, pronounce)
 
 

@@ -19,6 +19,7 @@ import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import soundfile
@@ -29,6 +30,9 @@ from ..track import SILENCE, PhonemeSegment
 from . import g2p
 from . import text as text_module
 from .synthesis import Speech, SpeechEngine, register
+
+if TYPE_CHECKING:
+    from .lexicon import Lexicon
 
 log = logging.getLogger(__name__)
 
@@ -92,7 +96,13 @@ class FliteEngine(SpeechEngine):
     def voices(self) -> tuple[str, ...]:
         return self._voices
 
-    def speak(self, text: str, voice: str, *, rate: float | None, pitch: float | None, volume: float | None) -> Speech:
+    def speak(self, text: str, voice: str, *, rate: float | None, pitch: float | None, volume: float | None,
+              lexicon: Lexicon | None = None) -> Speech:
+        if lexicon is not None:
+            used = [word for word in text_module.words(text) if word in lexicon]
+            if used:
+                raise OptionError(f"flite cannot be given a pronunciation, so it cannot say {', '.join(map(repr, dict.fromkeys(used)))} "
+                                  "as the lexicon says; speak with espeak-ng, which can")
         if voice not in self.voices():
             raise OptionError(f"flite has no voice {voice!r}; known: {', '.join(self.voices())}")
         if volume is not None and not 0 <= volume <= 200:

@@ -19,12 +19,16 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 import numpy as np
 import soundfile
 
 from ..fileio import atomic_path
 from ..track import PhonemeSegment, PhonemeTrack, fill_silence
+
+if TYPE_CHECKING:
+    from .lexicon import Lexicon
 
 
 @dataclass(frozen=True)
@@ -72,9 +76,15 @@ class SpeechEngine(ABC):
         rate: float | None = None,
         pitch: float | None = None,
         volume: float | None = None,
+        lexicon: Lexicon | None = None,
     ) -> Synthesis:
-        """Speak ``text`` into ``out_wav`` (a temporary file when None); None keeps the engine's default."""
-        speech = self.speak(text, voice or self.default_voice, rate=rate, pitch=pitch, volume=volume)
+        """Speak ``text`` into ``out_wav`` (a temporary file when None); None keeps the engine's default.
+
+        A word in ``lexicon`` is said as the lexicon says (an engine that cannot be told raises :class:`OptionError`);
+        an engine is asked with a lexicon only when one is given.
+        """
+        given = {} if lexicon is None else {"lexicon": lexicon}
+        speech = self.speak(text, voice or self.default_voice, rate=rate, pitch=pitch, volume=volume, **given)
         path = write_wav(output_path(out_wav, self.name), speech.pcm, speech.sample_rate)
         duration = speech.pcm.size / speech.sample_rate
         track = PhonemeTrack(cover(speech.segments, duration), duration, "tts",
@@ -82,8 +92,9 @@ class SpeechEngine(ABC):
         return Synthesis(track, speech.sample_rate, speech.marks)
 
     @abstractmethod
-    def speak(self, text: str, voice: str, *, rate: float | None, pitch: float | None, volume: float | None) -> Speech:
-        """The audio and timed phonemes of ``text`` in ``voice``."""
+    def speak(self, text: str, voice: str, *, rate: float | None, pitch: float | None, volume: float | None,
+              lexicon: Lexicon | None = None) -> Speech:
+        """The audio and timed phonemes of ``text`` in ``voice``, the words of ``lexicon`` said as it says."""
 
     @abstractmethod
     def voices(self) -> tuple[str, ...]:
