@@ -10,13 +10,14 @@ The manifest has a header row. Each row is one line of dialogue:
 - optional per-row options: ``face``, ``fps``, ``visemes``, ``reduction``,
   ``interp``, ``modifier``, ``seed``, ``expressions``, ``engine``, ``voice``,
   ``language`` (an espeak-ng language code: ``fr``, ``de``, ``ru`` ...; see
-  :func:`usdface.languages.language`) (empty cells take the batch's
-  defaults; a row without a language takes the batch's, else its voice's,
-  else English).
+  :func:`usdface.languages.language`), ``lexicon`` (a pronunciation lexicon
+  file, :mod:`usdface.speech.lexicon`, relative to the manifest) (empty
+  cells take the batch's defaults; a row without a language takes the
+  batch's, else its voice's, else English).
 
 A row whose shot is up to date is skipped: its folder holds the shot and a
 ``.usdface-batch.json`` stamp naming the row's inputs (the row's cells, the
-recording's size and modification time, the usdface version), written only
+recording's size and modification time, the lexicon's contents, the usdface version), written only
 after the shot is complete. So a batch that was killed redoes only the rows
 that had not finished. A failing row is reported and the others go on.
 
@@ -55,7 +56,8 @@ STAMP = ".usdface-batch.json"
 SUMMARY = "batch_summary.csv"
 FACES = "faces"
 NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
-OPTION_COLUMNS = ("face", "fps", "visemes", "reduction", "interp", "modifier", "seed", "expressions", "engine", "voice", "language")
+OPTION_COLUMNS = ("face", "fps", "visemes", "reduction", "interp", "modifier", "seed", "expressions", "engine", "voice", "language",
+                  "lexicon")
 COLUMNS = ("name", "text", "audio", "transcript", *OPTION_COLUMNS)
 SUMMARY_COLUMNS = ("row", "name", "kind", "status", "shot", "audio_seconds", "wall_seconds", "error")
 
@@ -86,8 +88,18 @@ class BatchRow:
                 audio = f"{self.audio}:{stat.st_size}:{stat.st_mtime_ns}"
             except OSError:
                 audio = self.audio
-        document = json.dumps([__version__, self.kind, self.text, audio, self.transcript, list(self.options)])
+        lexicon = dict(self.options).get("lexicon")
+        document = json.dumps([__version__, self.kind, self.text, audio, self.transcript, list(self.options),
+                               _contents_digest(lexicon) if lexicon else ""])
         return hashlib.sha256(document.encode()).hexdigest()
+
+
+def _contents_digest(path: str) -> str:
+    """The SHA-256 of a file's bytes (of its absence, when it cannot be read), so a changed lexicon makes the row run again."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return "unreadable"
 
 
 @dataclass(frozen=True)
@@ -118,11 +130,18 @@ class BatchResult:
         return [r for r in self.rows if r.status == "failed"]
 
 
-def read_manifest(manifest: str | os.PathLike[str], out_dir: str | os.PathLike[str], language: str | None = None) -> list[BatchRow]:
-    """The rows of ``manifest`` (errors name the row and column); ``language`` is the language of rows whose cell is empty."""
+def read_manifest(manifest: str | os.PathLike[str], out_dir: str | os.PathLike[str], language: str | None = None,
+                  lexicon: str | os.PathLike[str] | None = None) -> list[BatchRow]:
+    """The rows of ``manifest`` (errors name the row and column).
+
+    ``language`` and ``lexicon`` (a lexicon file) are those of the rows
+    whose cell is empty; a row's own lexicon is relative to the manifest.
+    """
     path = Path(manifest)
     if not path.is_file():
         raise InputFileError(f"no manifest at {path}")
+    if lexicon is not None and not Path(lexicon).is_file():
+        raise InputFileError(f"no lexicon file {lexicon}")
     try:
         with path.open(newline="", encoding="utf-8-sig") as handle:
             reader = csv.DictReader(handle)
@@ -155,6 +174,12 @@ def read_manifest(manifest: str | os.PathLike[str], out_dir: str | os.PathLike[s
         audio_path = str((base / audio).resolve()) if audio else ""
         if language and not cells.get("language"):
             cells["language"] = language
+        if cells.get("lexicon"):
+            cells["lexicon"] = str((base / cells["lexicon"]).resolve())
+        elif lexicon is not None:
+            cells["lexicon"] = str(Path(lexicon).resolve())
+        if cells.get("lexicon") and not Path(cells["lexicon"]).is_file():
+            raise InputFileError(f"{where}: no lexicon file {cells['lexicon']}")
         options = tuple((c, cells[c]) for c in OPTION_COLUMNS if cells.get(c))
         rows.append(
             BatchRow(number, name, "speak" if text else "sync", text, audio_path, cells.get("transcript") or None, options, str(Path(out_dir) / name))
@@ -191,7 +216,7 @@ def _shot_options(row: BatchRow, shared_face: str | None):
     cells = dict(row.options)
     converters: dict[str, Callable[[str], object]] = {"fps": int, "reduction": int, "modifier": float, "seed": int, "expressions": _boolean}
     values: dict[str, object] = {}
-    for column in ("face", "fps", "visemes", "reduction", "interp", "modifier", "seed", "expressions", "language"):
+    for column in ("face", "fps", "visemes", "reduction", "interp", "modifier", "seed", "expressions", "language", "lexicon"):
         if column in cells:
             try:
                 values["interpolation" if column == "interp" else column] = converters.get(column, str)(cells[column])
@@ -256,13 +281,17 @@ def run_batch(
     on_result: Callable[[RowResult], None] | None = None,
     on_start: Callable[[int], None] | None = None,
     language: str | None = None,
+    lexicon: str | os.PathLike[str] | None = None,
 ) -> BatchResult:
     """Make every row's shot under ``out_dir``; rows that are up to date are skipped unless ``force``.
 
     ``on_start(total)`` is called once with the number of rows, ``on_result``
     once per row as it finishes (skipped rows first). ``language`` is the
     language of the rows whose ``language`` cell is empty (an unknown code
-    is an :class:`~usdface.errors.OptionError` before any row runs).
+    is an :class:`~usdface.errors.OptionError` before any row runs), and
+    ``lexicon`` the pronunciation lexicon file of those without a
+    ``lexicon`` cell (a missing one is an :class:`InputFileError` before
+    any row runs). A row whose lexicon changed runs again.
     """
     if workers < 1:
         raise BatchError(f"workers must be >= 1, got {workers}")
@@ -275,7 +304,7 @@ def run_batch(
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out} is a file, not a folder for the batch")
     out.mkdir(parents=True, exist_ok=True)
-    rows = read_manifest(manifest, out, language)
+    rows = read_manifest(manifest, out, language, lexicon)
     report = on_result or (lambda result: None)
     if on_start:
         on_start(len(rows))

@@ -62,13 +62,14 @@ def _emit(record: dict) -> None:
 
 
 def batch(
-    manifest: Path = typer.Argument(..., help="CSV with columns name, text or audio, transcript, and optional per-row options (language among them)."),
+    manifest: Path = typer.Argument(..., help="CSV with columns name, text or audio, transcript, and optional per-row options (language and lexicon among them)."),
     out: Path = typer.Option(..., "-o", "--out", callback=params.output_folder, help="Folder for one shot folder per row and batch_summary.csv."),
     workers: int = typer.Option(max(1, min(4, os.cpu_count() or 1)), "--workers", help="Worker processes (each keeps the acoustic model loaded)."),
     scheduler: str | None = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:8786) to run rows on a cluster."),
     force: bool = typer.Option(False, "--force", help="Redo rows whose shot is up to date."),
     jsonl: bool = typer.Option(False, "--jsonl", help="Print one JSON object per finished row (and a summary) on stdout."),
     language: str | None = typer.Option(None, "--language", help="The language of rows whose 'language' cell is empty: an espeak-ng language code (fr, de, ru, ...; see 'usdface languages'). Default: each row's voice's language, else English."),
+    lexicon: Path | None = typer.Option(None, "--lexicon", help="Pronunciation lexicon (CMU dictionary lines; see 'usdface lexicon') of rows whose 'lexicon' cell is empty; a changed lexicon makes its rows run again."),
 ) -> None:
     """Make a shot for every row of MANIFEST under OUT; rows already done are skipped, failed rows are reported."""
     from ..batch import BatchError, run_batch
@@ -78,7 +79,7 @@ def batch(
 
     with _reporter(jsonl, sys.stderr.isatty() and not jsonl) as (on_start, on_result):
         result = run_batch(manifest, out, workers=workers, scheduler=scheduler, force=force, on_result=on_result, on_start=on_start,
-                           language=language)
+                           language=language, lexicon=lexicon)
     audio = sum(r.audio_seconds for r in result.rows if r.status == "done")
     if jsonl:
         _emit({"event": "summary", **result.counts, "audio_seconds": round(audio, 3), "wall_seconds": round(result.wall_seconds, 3), "summary": str(result.summary)})
