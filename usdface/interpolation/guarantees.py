@@ -17,7 +17,9 @@
 
 from __future__ import annotations
 
+import heapq
 import logging
+import math
 
 import numpy as np
 
@@ -29,22 +31,28 @@ FLICKER_THRESHOLD = 0.01
 
 
 def widen_short_keys(timeline: KeyTimeline, min_duration: float) -> KeyTimeline:
-    """``timeline`` with every key at least ``min_duration`` long (see the module notes)."""
-    start, end = timeline.start.copy(), timeline.end.copy()
-    alive = np.ones(len(timeline), dtype=bool)
-    stuck = np.zeros(len(timeline), dtype=bool)
+    """``timeline`` with every key at least ``min_duration`` long (see the module notes).
+
+    The shortest key is taken first (the earliest of equal ones), again
+    after each change, from a heap of the keys' lengths.
+    """
+    start, end = timeline.start.tolist(), timeline.end.tolist()
+    keys = len(start)
+    alive = [True] * keys
+    stuck = [False] * keys
     tolerance = 1e-9 * max(1.0, min_duration)
-    while True:
-        length = np.where(alive & ~stuck, end - start, np.inf)
-        key = int(np.argmin(length)) if len(length) else 0
-        if not len(length) or length[key] >= min_duration - tolerance:
-            break
+    heap = [(end[k] - start[k], k) for k in range(keys) if end[k] - start[k] < min_duration - tolerance]
+    heapq.heapify(heap)
+    while heap:
+        length, key = heapq.heappop(heap)
+        if not alive[key] or stuck[key] or end[key] - start[key] != length:
+            continue  # stale: the key was folded, stuck, or changed and queued again
         before = _neighbour(alive, key, -1)
         after = _neighbour(alive, key, +1)
         spare_before = start[key] if before < 0 else end[before] - start[before] - min_duration
-        spare_after = np.inf if after < 0 else end[after] - start[after] - min_duration
+        spare_after = math.inf if after < 0 else end[after] - start[after] - min_duration
         spare_before, spare_after = max(spare_before, 0.0), max(spare_after, 0.0)
-        deficit = min_duration - length[key]
+        deficit = min_duration - length
         if spare_before + spare_after >= deficit - tolerance:
             take_before = min(spare_before, max(deficit / 2, deficit - spare_after))
             take_after = deficit - take_before
@@ -54,8 +62,10 @@ def widen_short_keys(timeline: KeyTimeline, min_duration: float) -> KeyTimeline:
                 end[before] = start[key]
             if after >= 0:
                 start[after] = end[key]
+            changed: tuple[int, ...] = (key, before, after)
         elif timeline.closed[key]:
-            stuck[key] = True
+            stuck[key] = True  # enforce_closures gives it its frame
+            continue
         else:
             middle = 0.5 * (start[key] + end[key])
             if before >= 0:
@@ -63,12 +73,19 @@ def widen_short_keys(timeline: KeyTimeline, min_duration: float) -> KeyTimeline:
             if after >= 0:
                 start[after] = middle
             alive[key] = False
+            changed = (before, after)
             log.debug("marker %s is shorter than a frame with no room to widen: folded into its neighbours", timeline.names[key])
-    widened = KeyTimeline(timeline.names, start, end, timeline.column, timeline.intensity, timeline.closed, timeline.representative)
-    return widened if alive.all() else widened.select(alive)
+        for other in changed:
+            if other >= 0 and alive[other] and not stuck[other] and end[other] - start[other] < min_duration - tolerance:
+                heapq.heappush(heap, (end[other] - start[other], other))
+    widened = KeyTimeline(
+        timeline.names, np.array(start, dtype=np.float64), np.array(end, dtype=np.float64),
+        timeline.column, timeline.intensity, timeline.closed, timeline.representative,
+    )
+    return widened if all(alive) else widened.select(np.array(alive, dtype=bool))
 
 
-def _neighbour(alive: np.ndarray, key: int, step: int) -> int:
+def _neighbour(alive: list[bool], key: int, step: int) -> int:
     index = key + step
     while 0 <= index < len(alive) and not alive[index]:
         index += step
@@ -101,17 +118,19 @@ def enforce_closures(weights: np.ndarray, timeline: KeyTimeline, fps: float) -> 
     frames = len(weights)
     closures = np.zeros(weights.shape, dtype=bool)
     closure_levels: dict[int, float] = {}
-    for key in np.flatnonzero(timeline.closed & (timeline.column >= 0)):
-        start, end = timeline.start[key], timeline.end[key]
+    keys = np.flatnonzero(timeline.closed & (timeline.column >= 0))
+    # Python floats and ints from here: a key costs a few microseconds, not a dozen numpy scalar calls.
+    starts, ends = timeline.start[keys].tolist(), timeline.end[keys].tolist()
+    columns, intensities = timeline.column[keys].tolist(), timeline.intensity[keys].tolist()
+    for start, end, column, intensity in zip(starts, ends, columns, intensities):
         if frames == 0 or end * fps < -0.5 or start * fps > frames - 0.5:
             continue
-        column = int(timeline.column[key])
-        first, last = max(int(np.ceil(start * fps)), 0), min(int(np.ceil(end * fps)) - 1, frames - 1)
+        first, last = max(math.ceil(start * fps), 0), min(math.ceil(end * fps) - 1, frames - 1)
         if first <= last:
             frame = first + int(np.argmax(weights[first : last + 1, column]))
         else:
-            frame = int(np.clip(np.rint(0.5 * (start + end) * fps), 0, frames - 1))
-        level = max(min(float(timeline.intensity[key]), 1.0), closure_levels.get(frame, 0.0))
+            frame = min(max(round(0.5 * (start + end) * fps), 0), frames - 1)
+        level = max(min(intensity, 1.0), closure_levels.get(frame, 0.0))
         closure_levels[frame] = level
         weights[frame] = 0.0
         weights[frame, column] = level
