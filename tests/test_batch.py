@@ -11,9 +11,12 @@ from pathlib import Path
 
 import pytest
 
-from usdface.batch import BatchError, read_manifest, run_batch
+from usdface.batch import BatchError, _shot_options, read_manifest, run_batch
+from usdface.errors import InputFileError
 from usdface.speech import synthesize
 from usdface.testing import assert_stage_valid
+from usdface.usd.shot import ShotPaths, open_shot
+from usdface.usd.track_prims import read_phones, read_track
 
 from .conftest import usdface_command
 
@@ -134,3 +137,44 @@ def test_two_hundred_lines_killed_halfway_redo_only_unfinished_rows(tmp_path, re
     assert events[-1]["event"] == "summary" and events[-1]["done"] == 200 - len(skipped)
     for name in ("line000", "line001", "line199"):
         assert_stage_valid(out / name / "shot.usda")
+
+
+def test_a_rows_lexicon_is_resolved_and_part_of_its_key(tmp_path):
+    names = tmp_path / "names.dict"
+    names.write_text("ZYXTHOR  Z IH1 K S TH AO0 R\n", encoding="utf-8")
+    (tmp_path / "fr").mkdir()
+    (tmp_path / "fr" / "names.dict").write_text("zyxthor  z i k s t ɔ ʁ\n", encoding="utf-8")
+    manifest = tmp_path / "lines.csv"
+    manifest.write_text("name,text,language,lexicon\nen,Hello Zyxthor.,,\nfr,Bonjour Zyxthor.,fr,fr/names.dict\n", encoding="utf-8")
+    plain, french = read_manifest(manifest, tmp_path / "out", lexicon=names)
+    assert dict(plain.options)["lexicon"] == str(names.resolve())  # the batch's lexicon where the cell is empty
+    assert dict(french.options)["lexicon"] == str((tmp_path / "fr" / "names.dict").resolve())  # relative to the manifest
+    assert _shot_options(french, None).lexicon == dict(french.options)["lexicon"]
+    key = plain.key()
+    assert read_manifest(manifest, tmp_path / "out", lexicon=names)[0].key() == key
+    names.write_text("ZYXTHOR  Z AY1 K S TH AO0 R\n", encoding="utf-8")
+    assert plain.key() != key  # a changed lexicon runs the row again
+    assert "lexicon" not in dict(read_manifest(manifest, tmp_path / "out")[0].options)
+    with pytest.raises(InputFileError, match="no lexicon file"):
+        read_manifest(manifest, tmp_path / "out", lexicon=tmp_path / "absent.dict")
+    manifest.write_text("name,text,lexicon\nen,Hello Zyxthor.,absent.dict\n", encoding="utf-8")
+    with pytest.raises(InputFileError, match="row 1: no lexicon file"):
+        read_manifest(manifest, tmp_path / "out")
+
+
+@pytest.mark.slow
+def test_batch_lexicon_says_the_rows_names_and_the_shots_record_it(tmp_path):
+    names = tmp_path / "names.dict"
+    names.write_text("ZYXTHOR  Z IH1 K S TH AO0 R\nKLAATU  K L AA1 T UW0\n", encoding="utf-8")
+    manifest = _manifest(tmp_path / "lines.csv", [{"name": "said", "text": "Hello Zyxthor."}])
+    out = tmp_path / "out"
+    command = [*usdface_command(), "batch", str(manifest), "-o", str(out), "--workers", "1", "--lexicon", str(names)]
+    first = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    paths = ShotPaths(out / "said")
+    stage = open_shot(paths.shot)
+    assert read_track(stage, generated_layer=str(paths.track.resolve())).info.lexicon == "ZYXTHOR  Z IH1 K S TH AO0 R\n"
+    assert [s.phoneme for s in read_phones(stage) if s.word == "zyxthor"] == ["Z", "IH", "K", "S", "TH", "AO", "R"]
+    assert "1 up to date" in subprocess.run(command, capture_output=True, text=True, timeout=300).stdout
+    names.write_text("ZYXTHOR  Z AY1 K S TH ER0\n", encoding="utf-8")
+    assert "1 done" in subprocess.run(command, capture_output=True, text=True, timeout=300).stdout
