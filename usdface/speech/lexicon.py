@@ -35,7 +35,8 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from .. import ipa, phonemes
+from .. import ipa
+from .. import phonemes as inventory
 from ..errors import InputFileError, PhonemeError
 from ..fileio import atomic_write_text
 from ..languages import DEFAULT_LANGUAGE, is_english
@@ -117,9 +118,9 @@ def parse_pronunciation(text: str, language: str = DEFAULT_LANGUAGE) -> Pronunci
 def _arpabet(token: str) -> str:
     name = token.upper()
     base, digit = (name[:-1], name[-1]) if name[-1:].isdigit() else (name, "")
-    if base not in phonemes.inventory():
-        raise PhonemeError(f"unknown ARPAbet phoneme {token!r}; expected one of {', '.join(phonemes.inventory())}")
-    if digit and (not phonemes.is_vowel(base) or digit not in "012"):
+    if base not in inventory.inventory():
+        raise PhonemeError(f"unknown ARPAbet phoneme {token!r}; expected one of {', '.join(inventory.inventory())}")
+    if digit and (not inventory.is_vowel(base) or digit not in "012"):
         raise PhonemeError(f"{token!r}: only a vowel takes a stress digit, and only 0, 1 or 2")
     return name
 
@@ -215,8 +216,8 @@ def read_lexicon(path: str | os.PathLike[str], language: str = DEFAULT_LANGUAGE)
     return parse_lexicon(text, language, str(file))
 
 
-def add_entry(path: str | os.PathLike[str], word: str, phones: str | Iterable[str], language: str = DEFAULT_LANGUAGE) -> Lexicon:
-    """Say ``word`` as ``phones`` in the lexicon file at ``path`` (created when absent); the lexicon written.
+def add_entry(path: str | os.PathLike[str], word: str, phonemes: str | Iterable[str], language: str = DEFAULT_LANGUAGE) -> Lexicon:
+    """Say ``word`` as ``phonemes`` (a pronunciation's text or its phones) in the lexicon file at ``path`` (created when absent); the lexicon written.
 
     The word's earlier lines (alternates too) give way to the new one, which
     takes the place of the first; comments and other lines stay as they
@@ -225,7 +226,7 @@ def add_entry(path: str | os.PathLike[str], word: str, phones: str | Iterable[st
     file = Path(path)
     text = file.read_text(encoding="utf-8-sig") if file.is_file() else ""
     parse_lexicon(text, language, str(file))  # refuse to rewrite a file that does not read
-    pronunciation = parse_pronunciation(phones if isinstance(phones, str) else " ".join(phones), language)
+    pronunciation = parse_pronunciation(phonemes if isinstance(phonemes, str) else " ".join(phonemes), language)
     if not _one_word(word, language):
         raise InputFileError(f"{word!r} is not one word as a transcript reads it (letters and apostrophes)")
     key = entry_word(word, language)
@@ -257,7 +258,7 @@ def aligner_phones(pronunciation: Pronunciation) -> Pronunciation:
 
 def stresses(pronunciation: Pronunciation) -> tuple[tuple[str, int], ...]:
     """An English pronunciation as (phoneme, stress): a vowel's digit, else the default (:func:`usdface.phonemes.default_stress`)."""
-    return tuple((_base(p), int(p[-1]) if p[-1:].isdigit() else phonemes.default_stress(_base(p))) for p in pronunciation)
+    return tuple((_base(p), int(p[-1]) if p[-1:].isdigit() else inventory.default_stress(_base(p))) for p in pronunciation)
 
 
 def _base(phone: str) -> str:
