@@ -75,6 +75,20 @@ def _server_latencies(studio: Studio, repeat: int) -> list[float]:
     return times
 
 
+def _session_latencies(studio: Studio, repeat: int) -> list[float]:
+    """The same edit made on the studio's session in this process: the server's work alone, without HTTP or JSON."""
+    session = studio.session
+    state = session.state()
+    marker = next(m for m in state["markers"] if m["active"] and m["wordIndex"] >= 0 and m["reduction"] != "dropped")
+    version = state["version"]
+    times = []
+    for number in range(repeat):
+        started = time.perf_counter()
+        version = session.edit({"type": "intensity", "marker": marker["name"], "value": 0.6 + 0.1 * (number % 2)}, version)["version"]
+        times.append((time.perf_counter() - started) * 1000)
+    return times
+
+
 def _fps(page) -> float:
     return page.evaluate(
         """(seconds) => new Promise((resolve) => {
@@ -108,13 +122,15 @@ def run(quick: bool) -> list[Row]:
                     fps = _fps(page) if seconds == 10 else None
                     page.close()
                     server_ms = statistics.median(_server_latencies(studio, repeat))
+                    session_ms = statistics.median(_session_latencies(studio, repeat))
                     frames, duration = studio.session.state()["frames"], studio.session.state()["duration"]
-                metrics = {"page_ms": page_ms, "http_ms": server_ms, "frames": frames}
+                metrics = {"page_ms": page_ms, "http_ms": server_ms, "session_ms": session_ms, "frames": frames}
                 if fps is not None:
                     metrics["preview_fps"] = fps
                 rows.append(Row("studio", f"built-in head, {duration:.1f} s line at 24 fps: edit -> new weights in the page",
                                 metrics=metrics, ratios={"page/goal": page_ms / goal, "http/goal": server_ms / goal},
-                                note=f"median of {repeat} intensity edits; goal <= {goal:.0f} ms; fps while playing, SwiftShader WebGL"))
+                                note=f"median of {repeat} intensity edits each way (the page; HTTP alone; ShotSession.edit in process); "
+                                     f"goal <= {goal:.0f} ms; fps while playing, SwiftShader WebGL"))
             if (ICT_DIR / "generic_neutral_mesh.obj").is_file():
                 from usdface.face import import_ict, write_face_asset
 
