@@ -7,11 +7,13 @@ import os
 import pytest
 from typer.testing import CliRunner
 
+from usdface import ipa
 from usdface.cli.lexicon import lexicon_app
 from usdface.errors import InputFileError, OptionError, PhonemeError
+from usdface.phonemes import is_vowel
 from usdface.speech import phonemes_for_audio, synthesize
 from usdface.speech.align import pronunciation_lists
-from usdface.speech.lexicon import Lexicon, add_entry, parse_lexicon, parse_pronunciation, read_lexicon
+from usdface.speech.lexicon import Lexicon, add_entry, data, parse_lexicon, parse_pronunciation, read_lexicon
 
 ZYXTHOR = ("Z", "IH1", "K", "S", "TH", "AO0", "R")
 LINE = "Hello Zyxthor, come here."
@@ -193,3 +195,38 @@ def test_lexicon_cli_errors_exit_with_their_codes(tmp_path, monkeypatch):
     assert isinstance(language.exception, OptionError) and language.exception.exit_code == 64
     assert runner.invoke(lexicon_app, ["add", "Zyxthor"]).exit_code == 2  # no phonemes: a usage error
     assert not (tmp_path / "lexicon.dict").exists()
+
+
+# -- the mnemonic tables speak their phones ------------------------------------------------------
+def _names(count: int) -> list[str]:
+    """``count`` invented words, one per phone under test (zyxa, zyxb, ... zyxba, ...)."""
+    letters = "abcdefghijklmnopqrstuvwxyz"
+    return [f"zyx{letters[k // 26]}{letters[k % 26]}" for k in range(count)]
+
+
+def _each_said(tmp_path, voice: str, lexicon: Lexicon) -> dict[str, list[str]]:
+    """What espeak-ng said for every word of ``lexicon``, spoken in one line (no warnings)."""
+    words = list(lexicon.entries)
+    track = synthesize(", ".join(words) + ".", tmp_path / f"{voice}.wav", voice=voice, lexicon=lexicon)
+    assert not track.warnings, track.warnings
+    return {word: [s.phoneme for s in track.segments if s.word == word.casefold()] for word in words}
+
+
+def test_every_english_mnemonic_speaks_its_phoneme(tmp_path):
+    table = data()["english"]["espeak"]
+    entries = {}
+    for name, phone in zip(_names(len(table)), table):
+        entries[name.upper()] = (("HH", f"{phone}1", "D") if is_vowel(phone) else ("AA1", phone, "AA0"),)
+    said = _each_said(tmp_path, "en-us", Lexicon("en-us", entries))
+    assert {word: said[word] for word in entries} == {word: [p.rstrip("01") for p in given[0]] for word, given in entries.items()}
+
+
+@pytest.mark.parametrize("language", sorted(data()["espeak"]))
+def test_every_ipa_mnemonic_speaks_its_phone(tmp_path, language):
+    table = data()["espeak"][language]
+    vowel = next(v for v in ("a", "ə", "ɑ", "e", "i") if v in table)
+    entries = {}
+    for name, phone in zip(_names(len(table)), table):
+        entries[name] = (("p", phone) if ipa.features(phone).kind == ipa.VOWEL else (vowel, phone, vowel),)
+    said = _each_said(tmp_path, language, Lexicon(language, entries))
+    assert said == {word: list(given[0]) for word, given in entries.items()}
