@@ -230,3 +230,15 @@ def test_every_ipa_mnemonic_speaks_its_phone(tmp_path, language):
         entries[name] = (("p", phone) if ipa.features(phone).kind == ipa.VOWEL else (vowel, phone, vowel),)
     said = _each_said(tmp_path, language, Lexicon(language, entries))
     assert said == {word: list(given[0]) for word, given in entries.items()}
+
+
+def test_a_file_heading_says_which_phones_it_holds(tmp_path):
+    english, french = tmp_path / "en.dict", tmp_path / "fr.dict"
+    add_entry(english, "Zyxthor", "Z IH1 K S TH AO0 R")
+    add_entry(french, "Gérard", "ʒ e ʁ a ʁ", language="fr")
+    assert english.read_text(encoding="utf-8").splitlines()[0] == ";;; usdface pronunciation lexicon (ARPAbet, en-us)"
+    assert french.read_text(encoding="utf-8").splitlines()[0] == ";;; usdface pronunciation lexicon (IPA, fr)"
+    with pytest.raises(InputFileError, match="en.dict:1: this lexicon holds ARPAbet phones; read it in English"):
+        read_lexicon(english, language="fr")
+    with pytest.raises(InputFileError, match="fr.dict:1: this lexicon holds IPA phones; read it in its language, fr"):
+        add_entry(french, "Zyxthor", "Z IH1 K")

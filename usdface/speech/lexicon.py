@@ -45,6 +45,7 @@ DATA_FILE = Path(__file__).resolve().parent / "data" / "lexicon.toml"
 
 Pronunciation = tuple[str, ...]
 _ALTERNATE = re.compile(r"^(?P<word>.+?)\((?P<number>\d+)\)$")
+_HEADING = re.compile(r";;; usdface pronunciation lexicon \((?P<kind>ARPAbet|IPA), ?(?P<language>[^)]*)\)")
 
 
 @cache
@@ -159,9 +160,17 @@ def _is_letter(char: str) -> bool:
 
 
 def parse_lexicon(text: str, language: str = DEFAULT_LANGUAGE, source: str = "the lexicon") -> Lexicon:
-    """A lexicon from the text of a lexicon file; errors name ``source`` and the line."""
+    """A lexicon from the text of a lexicon file; errors name ``source`` and the line.
+
+    A file whose heading (written by :func:`add_entry`) gives another kind
+    of phones than ``language`` takes is an :class:`InputFileError`.
+    """
     entries: dict[str, dict[int, Pronunciation]] = {}
     for number, line in enumerate(text.splitlines(), 1):
+        heading = _HEADING.fullmatch(line.strip())
+        if heading and (heading["kind"] == "ARPAbet") != is_english(language):
+            wanted = "English, without --language" if heading["kind"] == "ARPAbet" else f"its language, {heading['language']}"
+            raise InputFileError(f"{source}:{number}: this lexicon holds {heading['kind']} phones; read it in {wanted}")
         parsed = _parse_line(line, language, f"{source}:{number}")
         if parsed is not None:
             word, alternate, pronunciation = parsed
@@ -243,7 +252,7 @@ def add_entry(path: str | os.PathLike[str], word: str, phonemes: str | Iterable[
         kept.append(line)
     if not placed:
         if not kept:
-            kept.append(f";;; usdface pronunciation lexicon ({'ARPAbet' if is_english(language) else f'IPA, {language}'})")
+            kept.append(f";;; usdface pronunciation lexicon ({'ARPAbet' if is_english(language) else 'IPA'}, {language})")
         kept.append(new)
     result = "".join(f"{line}\n" for line in kept)
     atomic_write_text(file, result)
