@@ -20,7 +20,11 @@ only), and closed recall (frames at 100 fps where the truth's Madsen-4
 viseme is ``closed`` and ours is too, over the truth's closed frames), raw,
 with the previous calibration's procedure (linear start model on flite slt,
 awb, rms), refitted on the other voices, and refitted + refined; and how well
-boundary confidence flags the starts missed by 20 ms. The own-voice rows fit
+the boundary confidence (:mod:`usdface.speech.confidence`, fitted on the
+other voices' lists 1, 3, 5 like the rest, its threshold flagging 12 % of
+their starts) flags the held-out starts off by 20 ms or more: AUC, the share
+flagged and how much likelier a flagged start is off than an unflagged one
+(per voice, their mean, and over all held-out starts pooled). The own-voice rows fit
 the same parameters on the reported voice's own lists 1, 3, 5, stops
 included: what this calibration reaches when it knows the voice it is measured on.
 Those takes (audio, truth, raw alignment) are cached under
@@ -49,6 +53,7 @@ from usdface.speech import (
     acoustic_model,
     adaptation,
     calibrate,
+    confidence,
     refine,
     sphinx,
     viterbi,
@@ -196,7 +201,6 @@ CACHE = Path(__file__).resolve().parent / ".cache" / "speech_accuracy"
 LOVO_VOICES = calibrate.ALIGNMENT_VOICES
 QUICK_VOICES = (("flite", "slt"), ("flite", "awb"), ("espeak-ng", "en-us"))
 CLOSED = viseme_set("madsen4")
-FLAG_BELOW = 0.5  # boundary confidence under which a start is flagged for a person to look at
 CLOSED_FPS = 100
 
 
@@ -290,31 +294,35 @@ def _summary(takes: list[Take], segments: dict[int, list[PhonemeSegment]]) -> di
             "boundaries": float(error.size)}
 
 
-def _refined(take: Take, start_models: dict, models: dict) -> list[PhonemeSegment]:
+def _refined(take: Take, start_models: dict, models: dict,
+             scorer: confidence.ConfidenceModel | None = None) -> list[PhonemeSegment]:
     samples, rate = take.samples()
-    return refine.refine_segments(samples, rate, fitting.corrected_segments(take.phones, start_models), models)
+    return refine.refine_segments(samples, rate, fitting.corrected_segments(take.phones, start_models), models, scorer)
 
 
-def _flag_metrics(takes: list[Take], segments: dict[int, list[PhonemeSegment]], models: dict) -> dict[str, float]:
-    """How well :func:`usdface.speech.refine.boundary_confidence` below FLAG_BELOW flags the starts missed by 20 ms or more."""
-    flagged, missed, values = [], [], []
+def _scored_starts(takes: list[Take], segments: dict[int, list[PhonemeSegment]]) -> tuple[np.ndarray, np.ndarray]:
+    """The confidence of every matched start and whether it is off by 20 ms or more."""
+    values, missed = [], []
     for take in takes:
         ours = segments[id(take)]
-        confidence = refine.boundary_confidence(*take.samples(), ours, models)
-        for index, true_start in fitting.matched_starts([p.phoneme for p in take.phones], take.truth):
-            values.append(confidence[index])
-            flagged.append(confidence[index] < FLAG_BELOW)
+        for index, true_start in fitting.matched_starts([s.phoneme for s in ours], take.truth):
+            values.append(ours[index].confidence)
             missed.append(abs(ours[index].start - true_start) >= 0.02)
-    flagged_array, missed_array, value_array = np.array(flagged), np.array(missed), np.array(values)
+    return np.array(values, dtype=np.float64), np.array(missed, dtype=bool)
+
+
+def _flag_metrics(values: np.ndarray, missed: np.ndarray, flagged: np.ndarray) -> dict[str, float]:
+    """How well the confidence ``values`` rank, and ``flagged`` picks out, the starts ``missed`` by 20 ms or more."""
     # the chance that a missed start has lower confidence than a hit one (ties count half)
-    low, high = value_array[missed_array], value_array[~missed_array]
+    low, high = values[missed], values[~missed]
     auc = float((low[:, None] < high[None, :]).mean() + 0.5 * (low[:, None] == high[None, :]).mean()) if low.size and high.size else float("nan")
 
     def rate(mask: np.ndarray) -> float:
-        return float(missed_array[mask].mean() * 100) if mask.any() else float("nan")
+        return float(missed[mask].mean() * 100) if mask.any() else float("nan")
 
-    return {"flag_auc": auc, "flagged_pct": float(flagged_array.mean() * 100), "missed_when_flagged_pct": rate(flagged_array),
-            "missed_when_not_flagged_pct": rate(~flagged_array)}
+    when, otherwise = rate(flagged), rate(~flagged)
+    return {"flag_auc": auc, "flagged_pct": float(flagged.mean() * 100), "missed_when_flagged_pct": when,
+            "missed_when_not_flagged_pct": otherwise, "flag_ratio": when / otherwise if otherwise else float("inf")}
 
 
 def _pipeline_track(take: Take) -> PhonemeTrack:
@@ -322,8 +330,9 @@ def _pipeline_track(take: Take) -> PhonemeTrack:
     import importlib
 
     align, calibration, chunking = (importlib.import_module(f"usdface.speech.{m}") for m in ("align", "calibration", "chunking"))
-    key = _source_key(align, sphinx, chunking, calibration, refine)
-    key = hashlib.sha1(f"{key}|{DATA_FILE.read_bytes()!r}|{refine.DATA_FILE.read_bytes()!r}|{take.wav.name}".encode()).hexdigest()[:16]
+    key = _source_key(align, sphinx, chunking, calibration, refine, confidence)
+    data = b"|".join(f.read_bytes() for f in (DATA_FILE, refine.DATA_FILE, confidence.DATA_FILE))
+    key = hashlib.sha1(f"{key}|{data!r}|{take.wav.name}".encode()).hexdigest()[:16]
     path = take.wav.parent / f"track-{key}.json"
     if path.is_file():
         return PhonemeTrack.from_json(path.read_text())
@@ -342,10 +351,14 @@ def pipeline_rows(takes: list[Take]) -> list[Row]:
     rows = []
     for speaker in dict.fromkeys(t.speaker for t in takes):
         test = [t for t in takes if t.speaker == speaker and not t.train]
-        summary = _summary(test, {id(t): list(_pipeline_track(t).segments) for t in test})
+        segments = {id(t): list(_pipeline_track(t).segments) for t in test}
+        summary = _summary(test, segments)
         metrics = {f"align_audio_{k}": v for k, v in summary.items() if k != "boundaries"}
+        values, missed = _scored_starts(test, segments)
+        metrics.update({f"align_audio_{k}": v for k, v in _flag_metrics(values, missed, values < confidence.FLAG_BELOW).items()})
         rows.append(Row("speech_accuracy", f"align_audio, {speaker} ({len(test)} sentences)", metrics=metrics,
-                        note="shipped calibration and refinement; voices seen in fitting, sentences not"))
+                        note="shipped calibration, refinement and confidence (segment.confidence, flagged under "
+                             "FLAG_BELOW); voices seen in fitting, sentences not"))
     return rows
 
 
@@ -378,35 +391,46 @@ def leave_one_voice_out(quick: bool) -> list[Row]:
     """The per held-out voice rows, the own-voice rows and the shipped pipeline's rows."""
     takes, failed = _takes(quick)
     rows = []
+    pooled: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     speakers = list(dict.fromkeys(t.speaker for t in takes))
     for speaker in speakers:
         fit = [t for t in takes if t.speaker != speaker and t.train]
         test = [t for t in takes if t.speaker == speaker and not t.train]
         start_models = fitting.fit_start_models(fit)
         refine_models = fitting.fit_refinement(fit, start_models)
+        scorer = fitting.fit_confidence(fit, start_models, refine_models)
         before = fitting.fit_start_models([t for t in fit if t.engine == "flite" and t.voice in FLITE_VOICES])
         columns = {
             "raw": {id(t): fitting.corrected_segments(t.phones, {}) for t in test},
             "before": {id(t): fitting.corrected_segments(t.phones, before) for t in test},
             "refit": {id(t): fitting.corrected_segments(t.phones, start_models) for t in test},
-            "refined": {id(t): _refined(t, start_models, refine_models) for t in test},
+            "refined": {id(t): _refined(t, start_models, refine_models, scorer) for t in test},
         }
         metrics = {}
         for name, segments in columns.items():
             summary = _summary(test, segments)
             metrics.update({f"{name}_{k}": v for k, v in summary.items() if k != "boundaries"})
         metrics["boundaries"] = summary["boundaries"]
-        metrics.update(_flag_metrics(test, columns["refined"], refine_models))
+        values, missed = _scored_starts(test, columns["refined"])
+        metrics.update({**_flag_metrics(values, missed, values < scorer.flag_below), "flag_below": scorer.flag_below})
+        pooled.append((values, missed, values < scorer.flag_below))
         rows.append(Row(
             "speech_accuracy", f"held-out voice {speaker} ({len(test)} sentences)", metrics=metrics,
             ratios={"refined/raw within20": metrics["refined_within20_pct"] / metrics["raw_within20_pct"]},
             note="fitted without this voice; raw = decoder, before = linear start model on flite slt, awb, rms (the "
                  "previous calibration), refit = linear start model on the other voices, refined = refit + acoustic "
-                 "refinement; flag_* = boundary_confidence < 0.5; goal >= 90 / 97 % within 20 / 50 ms, >= 90 % closed recall",
+                 "refinement; flag_* = boundary confidence (fitted on the other voices) under its flag_below: "
+                 "AUC, share flagged, % off by >= 20 ms when flagged / not, their ratio; goal >= 90 / 97 % within "
+                 "20 / 50 ms, >= 90 % closed recall; confidence goal AUC >= 0.75, ratio >= 3, <= 15 % flagged",
         ))
     means = {k: float(np.mean([r.metrics[k] for r in rows])) for k in rows[0].metrics if k != "boundaries"}
     rows.append(Row("speech_accuracy", f"held-out voices, mean of {len(rows)}", metrics={**means, "unaligned_takes": float(failed)},
                     note="mean over the held-out voice rows"))
+    values, missed, flagged = (np.concatenate(parts) for parts in zip(*pooled))
+    rows.append(Row("speech_accuracy", f"boundary confidence, held-out voices pooled ({int(missed.size)} starts)",
+                    metrics=_flag_metrics(values, missed, flagged),
+                    note="every held-out start together, each scored and flagged by the fit without its voice; "
+                         "goal AUC >= 0.75, ratio >= 3, <= 15 % flagged"))
     rows += own_voice_rows(takes)
     rows += pipeline_rows(takes)
     return rows

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from usdface.speech import refine
-from usdface.speech.refine import MAX_SHIFT_S, BoundaryModel, boundary_confidence, boundary_models, refine_segments
+from usdface.speech.refine import MAX_SHIFT_S, BoundaryModel, boundary_models, refine_segments
 from usdface.track import PhonemeSegment
 
 RATE = 16000
@@ -132,16 +132,6 @@ def test_the_shipped_models_load_and_name_known_classes():
         assert model.detector in refine.DETECTORS
         assert 0 <= model.search_s <= MAX_SHIFT_S + 1e-9 and abs(model.offset_s) <= MAX_SHIFT_S
         assert 0 < model.reliability <= 1
-
-
-def test_a_sharp_boundary_is_more_confident_than_one_in_steady_sound(rng):
-    audio = np.concatenate([_vowel(0.4, rng), _hiss(0.4, rng, 0.5)])
-    segments = _segments(("AA", 0.0, 0.2), ("AH", 0.2, 0.4), ("S", 0.4, 0.8))
-    confidence = boundary_confidence(audio, RATE, segments, {})
-    assert confidence[0] == 1.0
-    assert confidence[2] > 0.9 and 0.5 <= confidence[1] < 0.6
-    unreliable = {"fricative": BoundaryModel("none", reliability=0.4)}
-    assert boundary_confidence(audio, RATE, segments, unreliable)[2] == pytest.approx(0.4 * confidence[2], abs=1e-3)
 
 
 def test_unknown_detectors_are_refused():

@@ -2,13 +2,13 @@
 
 The voices of ALIGNMENT_VOICES speak the Harvard sentence lists of
 FIT_LISTS; their engines' own phone times are the truth for the alignment
-start correction and the boundary refinement. The flite voices of
+start correction, the boundary refinement and the boundary confidence. The flite voices of
 FLITE_VOICES are also recognised without a transcript (the recognition start
 correction and confidence), and the transcript match test is measured on
 them, on espeak-ng, on long espeak-ng clips and on the pocketsphinx-testdata
 recordings with wrong transcripts. :mod:`usdface.speech.calibration_fit`
-fits the parameters; this module measures and rewrites ``data/alignment.toml``
-and ``data/refine.toml`` (atomically). It takes some minutes.
+fits the parameters; this module measures and rewrites ``data/alignment.toml``,
+``data/refine.toml`` and ``data/confidence.toml`` (atomically). It takes some minutes.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import ConfigurationError, UsdFaceError
 from ..fileio import atomic_write_text, remove_stale_temporaries
 from ..track import PhonemeTrack
-from . import calibration, calibration_fit, refine, synthesize
+from . import calibration, calibration_fit, confidence, refine, synthesize
 from . import text as text_module
 from .align import align_phones, recognise_phones, score_gap, transcript_match_sums
 from .audio import load_audio
@@ -154,8 +154,9 @@ def recording_trials(folder: Path = RECORDINGS) -> list[MatchTrial]:
     return trials
 
 
-def measure_and_fit(folder: Path, recordings: Path = RECORDINGS) -> tuple[calibration.Calibration, dict[str, refine.BoundaryModel]]:
-    """Speak, align and recognise the fitting sentences in ``folder``; the fitted calibration and refinement models."""
+def measure_and_fit(folder: Path, recordings: Path = RECORDINGS
+                    ) -> tuple[calibration.Calibration, dict[str, refine.BoundaryModel], confidence.ConfidenceModel]:
+    """Speak, align and recognise the fitting sentences in ``folder``; the fitted calibration, refinement and confidence models."""
     lines = sentences(FIT_LISTS)
     takes = []
     for engine, voice in ALIGNMENT_VOICES:
@@ -169,12 +170,13 @@ def measure_and_fit(folder: Path, recordings: Path = RECORDINGS) -> tuple[calibr
     start_models = calibration_fit.fit_start_models(takes)
     log.info("fitting the refinement on %d takes", len(takes))
     refine_models = calibration_fit.fit_refinement(takes, start_models)
+    confidence_model = calibration_fit.fit_confidence(takes, start_models, refine_models)
     log.info("measuring the match test")
     flite = [c for voice in FLITE_VOICES for c in decode_clips("flite", voice, lines, folder / "clips")]
     espeak = decode_clips("espeak-ng", MATCH_ESPEAK_VOICE, lines, folder / "clips")
     fitted = calibration_fit.fit_calibration(start_models, flite, espeak, long_trials(lines, folder / "long"),
                                              recording_trials(recordings))
-    return fitted, refine_models
+    return fitted, refine_models, confidence_model
 
 
 def _numbers(values: Sequence[int]) -> str:
@@ -284,31 +286,64 @@ def refine_toml(models: Mapping[str, refine.BoundaryModel], stamp: str) -> str:
 # usdface.speech.calibration_fit) by the gain in starts within 20 ms over the
 # unrefined boundary, averaged per engine ("none" with no offset: left alone; a pair without a
 # gain is absent and takes its class's model). reliability: the share of
-# training starts the model placed within 20 ms (per engine, then averaged),
-# which boundary_confidence weighs.
+# training starts the model placed within 20 ms (per engine, then averaged).
 [boundary]
 {body}
+"""
+
+
+def confidence_toml(model: confidence.ConfidenceModel, stamp: str) -> str:
+    """The text of ``data/confidence.toml`` for ``model``, measured on ``stamp`` (a date)."""
+    weights = "\n".join(f'"{name}" = {model.weights[name]:.6g}' for name in confidence.feature_names() if name in model.weights)
+    return f"""# Boundary confidence (usdface.speech.confidence): the probability that an
+# aligned phone's start is within 20 ms of where it was said.
+#
+# Measured {stamp} with
+#     python -m usdface.speech.calibrate
+# on Harvard lists {_numbers(FIT_LISTS)} spoken by
+#     flite {_voices("flite")}
+#     espeak-ng {_voices("espeak-ng")}
+# (truth: the engines' own phone times, every start, stops included), aligned
+# and then corrected and refined with alignment.toml and refine.toml.
+# benchmarks/bench_speech_accuracy.py fits it the same way without the voice
+# it reports (leave one voice out) and measures it on lists 2 and 4.
+#
+# A logistic regression (calibration_fit.fit_confidence: Newton's method,
+# L2 penalty {calibration_fit.CONFIDENCE_L2:g} on standardised inputs) of "within 20 ms" on the
+# measures of usdface.speech.refine.boundary_measures (ms, dB, ln of
+# duration / 80 ms) and indicators of the classes of the phones either side
+# and of their pair (a pair with fewer than {calibration_fit.CONFIDENCE_MIN_PAIR} fitting starts has none).
+# The weights are for the inputs as they are (not standardised); an input
+# absent weighs 0. flag_below: the confidence under which a start is flagged
+# for review, the {calibration_fit.FLAG_SHARE:.0%} quantile of the fitting starts' confidences.
+[model]
+intercept = {model.intercept:.6g}
+flag_below = {model.flag_below:.4f}
+
+[model.weights]
+{weights}
 """
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m usdface.speech.calibrate", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=calibration.DATA_FILE.parent,
-                        help="folder to write alignment.toml and refine.toml into (default: the package's data)")
+                        help="folder to write alignment.toml, refine.toml and confidence.toml into (default: the package's data)")
     parser.add_argument("--recordings", type=Path, default=RECORDINGS, help=f"recordings with transcripts (default: {RECORDINGS})")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     try:
         with tempfile.TemporaryDirectory(prefix="usdface-calibrate-") as scratch:
-            fitted, refinement = measure_and_fit(Path(scratch), args.recordings)
+            fitted, refinement, boundary_confidence = measure_and_fit(Path(scratch), args.recordings)
         stamp = datetime.now(UTC).strftime("%Y-%m-%d")
         remove_stale_temporaries(args.out)
         atomic_write_text(args.out / calibration.DATA_FILE.name, alignment_toml(fitted, stamp))
         atomic_write_text(args.out / refine.DATA_FILE.name, refine_toml(refinement, stamp))
+        atomic_write_text(args.out / confidence.DATA_FILE.name, confidence_toml(boundary_confidence, stamp))
     except UsdFaceError as error:
         log.error("%s", error)
         return error.exit_code
-    log.info("wrote %s and %s in %s", calibration.DATA_FILE.name, refine.DATA_FILE.name, args.out)
+    log.info("wrote %s, %s and %s in %s", calibration.DATA_FILE.name, refine.DATA_FILE.name, confidence.DATA_FILE.name, args.out)
     return 0
 
 

@@ -2,7 +2,8 @@
 
 Pure functions from measurements to parameters: the per-class start
 correction of :mod:`usdface.speech.calibration`, the boundary models of
-:mod:`usdface.speech.refine` and the transcript match test's limits.
+:mod:`usdface.speech.refine`, the boundary confidence of
+:mod:`usdface.speech.confidence` and the transcript match test's limits.
 :mod:`usdface.speech.calibrate` measures TTS voices and writes what these
 return into the data files; ``benchmarks/bench_speech_accuracy.py`` fits
 them leaving one voice out.
@@ -19,7 +20,7 @@ import numpy as np
 
 from .. import phonemes
 from ..track import SILENCE, PhonemeSegment, PhonemeTrack
-from . import refine
+from . import confidence, refine
 from .align import scaled_gap
 from .calibration import Calibration, StartModel, corrected_times
 from .sphinx import FRAME_S, Phone
@@ -58,6 +59,14 @@ REFINE_ALLOWED: dict[str, tuple[str, ...]] = {
 HIT_S = 0.02
 NEAR_S = 0.01
 NEAR_WEIGHT = 0.3
+# The boundary confidence: a start is off when it misses the truth by
+# HIT_S or more; the logistic regression's L2 penalty on standardised
+# inputs; the threshold flags this share of the fitting starts (held-out
+# voices, flagged more where they differ from the fitting ones, stay under
+# 15 %).
+CONFIDENCE_L2 = 1.0
+FLAG_SHARE = 0.12
+CONFIDENCE_MIN_PAIR = 150  # fitting starts a class pair needs for its own weight
 # The power of recognition's score per frame that the match test divides the
 # score gap by (see usdface.speech.align.scaled_gap).
 MATCH_POWER = 0.25
@@ -283,6 +292,72 @@ def fit_refinement(takes: Iterable[Take], start_models: Mapping[str, StartModel]
         within = np.abs(where - truth) < HIT_S
         models[key] = replace(chosen, reliability=round(float(np.mean([within[e].mean() for e in engines])), 3))
     return models
+
+
+def confidence_rows(takes: Iterable[Take], start_models: Mapping[str, StartModel],
+                    models: Mapping[str, refine.BoundaryModel]) -> tuple[np.ndarray, np.ndarray]:
+    """The confidence inputs (:func:`usdface.speech.confidence.features`) of every matched start of the takes, and whether it is off.
+
+    Every engine's starts count, stops included: the confidence is of the
+    start as the pipeline gives it (start correction, then refinement with
+    ``models``), against each engine's own times.
+    """
+    inputs, off = [], []
+    for take in takes:
+        before = corrected_segments(take.phones, start_models)
+        moved = refine.refined_starts(take.features, before, models)
+        after = list(before)
+        for index, start in moved.items():
+            after[index] = replace(after[index], start=start)
+            after[index - 1] = replace(after[index - 1], end=start)
+        measures = refine.boundary_measures(take.features, before, after)
+        for index, true_start in matched_starts([p.phoneme for p in take.phones], take.truth):
+            if index in measures:
+                inputs.append(confidence.features(after[index - 1].phoneme, after[index].phoneme, measures[index]))
+                off.append(abs(after[index].start - true_start) >= HIT_S)
+    return np.array(inputs, dtype=np.float64).reshape(-1, len(confidence.feature_names())), np.array(off, dtype=bool)
+
+
+def logistic_regression(inputs: np.ndarray, labels: np.ndarray, l2: float = CONFIDENCE_L2) -> tuple[float, np.ndarray]:
+    """Intercept and weights of the L2-penalised logistic regression of ``labels`` (0/1) on ``inputs`` (rows), by Newton's method.
+
+    The penalty is on the inputs standardised to unit variance (constant
+    inputs get no weight); the weights returned are for the inputs as given.
+
+    >>> intercept, weights = logistic_regression(np.array([[0.0], [1.0], [2.0], [3.0]]), np.array([0, 0, 1, 1]), l2=0.0001)
+    >>> bool(weights[0] > 5)
+    True
+    """
+    mean, scale = inputs.mean(axis=0), inputs.std(axis=0)
+    used = scale > 1e-12
+    design = np.c_[np.ones(len(inputs)), (inputs[:, used] - mean[used]) / scale[used]]
+    penalty = l2 * np.eye(design.shape[1])
+    penalty[0, 0] = 0.0
+    weights = np.zeros(design.shape[1])
+    for _ in range(100):
+        p = 1.0 / (1.0 + np.exp(-np.clip(design @ weights, -50, 50)))
+        gradient = design.T @ (p - labels) + penalty @ weights
+        hessian = (design * (p * (1 - p))[:, None]).T @ design + penalty
+        step = np.linalg.solve(hessian, gradient)
+        weights -= step
+        if np.abs(step).max() < 1e-9:
+            break
+    raw = np.zeros(inputs.shape[1])
+    raw[used] = weights[1:] / scale[used]
+    return float(weights[0] - raw[used] @ mean[used]), raw
+
+
+def fit_confidence(takes: Iterable[Take], start_models: Mapping[str, StartModel],
+                   models: Mapping[str, refine.BoundaryModel], share: float = FLAG_SHARE) -> confidence.ConfidenceModel:
+    """The boundary confidence: P(start within 20 ms) by logistic regression, flagged below the ``share`` quantile of the takes' scores."""
+    inputs, off = confidence_rows(takes, start_models, models)
+    names = confidence.feature_names()
+    rare = [i for i, n in enumerate(names) if n.startswith("pair_") and inputs[:, i].sum() < CONFIDENCE_MIN_PAIR]
+    inputs[:, rare] = 0.0  # a constant input gets no weight
+    intercept, weights = logistic_regression(inputs, (~off).astype(np.float64))
+    scores = 1.0 / (1.0 + np.exp(-np.clip(intercept + inputs @ weights, -50, 50)))
+    return confidence.ConfidenceModel(round(intercept, 5), {n: round(float(w), 6) for n, w in zip(names, weights) if w},
+                                      round(float(np.quantile(scores, share)), 4))
 
 
 def phone_error_rate(truth: PhonemeTrack, recognised: Sequence[Phone]) -> tuple[float, float]:

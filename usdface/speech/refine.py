@@ -17,9 +17,9 @@ times are the truth). A boundary never moves more than
 boundary, so the order of the phones is kept and each phone keeps at least
 :data:`MIN_PHONE_S` unless it was shorter to begin with.
 
-:func:`boundary_confidence` says, for each boundary, how sharply the audio
-marks it where it now lies (0..1): a low value is where a person should
-look.
+Each boundary is then scored (:mod:`usdface.speech.confidence`) from what
+refinement saw there (:func:`boundary_measures`): a low confidence is where
+a person should look.
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from .. import phonemes
 from ..track import PhonemeSegment
+from .confidence import ConfidenceModel, confidence_model
 
 DATA_FILE = Path(__file__).resolve().parent / "data" / "refine.toml"
 
@@ -53,6 +54,15 @@ PENALTY_STEP_S = 0.01  # a model's movement penalty is per this much movement
 HIGH_HZ = 3500.0
 LOW_HZ = 400.0
 _TOTAL = 16  # 16 log bands; in _band_masks the total, high and low band follow them
+# boundary_measures: the spectrum's context, the span read around a boundary
+# (within MARGIN_S less the longest context), the reach of "nearby", the
+# length of the levels either side, and the durations' floor and scale.
+SPECTRUM_CONTEXT_S = 0.01
+LOCAL_S = 0.2
+NEARBY_S = 0.03
+LEVEL_S = 0.02
+MIN_DURATION_S = 0.005
+TYPICAL_DURATION_S = 0.08
 DETECTORS = ("none", "spectrum", "energy_rise", "energy_drop", "high_rise", "high_drop", "low_rise", "low_drop")
 
 
@@ -301,8 +311,9 @@ def _block_features(samples: np.ndarray, sample_rate: int, segments: Sequence[Ph
 
 
 def refine_segments(samples: np.ndarray, sample_rate: int, segments: Sequence[PhonemeSegment],
-                    models: Mapping[str, BoundaryModel] | None = None) -> list[PhonemeSegment]:
-    """``segments`` with each boundary between two contiguous phones moved to where the audio marks it.
+                    models: Mapping[str, BoundaryModel] | None = None,
+                    confidence: ConfidenceModel | None = None) -> list[PhonemeSegment]:
+    """``segments`` with each boundary between two contiguous phones moved to where the audio marks it, and scored.
 
     ``samples`` is the whole clip the segments' times refer to (mono float,
     any rate). Each boundary moves by at most :data:`MAX_SHIFT_S` and stays
@@ -319,43 +330,64 @@ def refine_segments(samples: np.ndarray, sample_rate: int, segments: Sequence[Ph
     [0.0, 0.5]
     """
     models = boundary_models() if models is None else models
+    scorer = confidence_model() if confidence is None else confidence
     segments = list(segments)
-    if not models or len(segments) < 2:
+    if len(segments) < 2:
         return segments
     moved: dict[int, float] = {}
-    for block in _blocks(segments):
-        moved.update(refined_starts(_block_features(samples, sample_rate, segments, block), segments, models, block))
+    blocks = [(block, _block_features(samples, sample_rate, segments, block)) for block in _blocks(segments)]
+    for block, feats in blocks:
+        moved.update(refined_starts(feats, segments, models, block))
     result = list(segments)
     for index, start in moved.items():
         result[index] = replace(result[index], start=start)
         result[index - 1] = replace(result[index - 1], end=start)
+    for block, feats in blocks:
+        for index, measures in boundary_measures(feats, segments, result, block).items():
+            score = scorer.score(result[index - 1].phoneme, result[index].phoneme, measures)
+            result[index] = replace(result[index], confidence=round(score, 4))
     return result
 
 
-def boundary_confidence(samples: np.ndarray, sample_rate: int, segments: Sequence[PhonemeSegment],
-                        models: Mapping[str, BoundaryModel] | None = None, context_s: float = 0.01,
-                        scale_db: float = 6.0) -> list[float]:
-    """For each segment, how far its start can be trusted (0..1; 1.0 where the start is not a boundary).
+def boundary_measures(feats: Features, before: Sequence[PhonemeSegment], after: Sequence[PhonemeSegment],
+                      indices: Sequence[int] | None = None) -> dict[int, tuple[float, ...]]:
+    """The :data:`usdface.speech.confidence.MEASURES` of each boundary (or of ``indices``), by index.
 
-    The reliability of the boundary's model (the share of training starts of
-    that kind placed within 20 ms) times a sharpness factor from 0.5 to 1:
-    the spectral change (dB) at the boundary over the median change of the
-    audio around it (its run of boundaries, as refinement reads it), through
-    a logistic of width ``scale_db``. A boundary of an unreliable
-    kind, or one the audio hardly marks, scores low.
+    ``before`` are the segments as the aligner gave them, ``after`` as
+    refinement left them. Only the features within :data:`LOCAL_S` (plus the
+    spectrum's context) of a boundary count, so a block's features and the
+    whole clip's give the same measures.
     """
-    models = boundary_models() if models is None else models
-    result = [1.0] * len(segments)
-    for block in _blocks(segments):
-        feats = _block_features(samples, sample_rate, segments, block)
-        curve = detector_curve(feats, "spectrum", context_s)
-        typical = float(np.median(curve)) if curve.size else 0.0
-        for index in block:
-            hop = min(max(int(round(segments[index].start / HOP_S)) - feats.first_hop, 0), max(feats.hops - 1, 0))
-            lo, hi = max(hop - 2, 0), min(hop + 3, feats.hops)
-            value = float(curve[lo:hi].max()) if hi > lo else typical
-            sharpness = 1.0 / (1.0 + math.exp(-(value - typical - scale_db) / (scale_db / 2)))
-            model = _model_for(segments[index - 1], segments[index], models)
-            reliability = model.reliability if model is not None else 1.0
-            result[index] = round(reliability * (0.5 + 0.5 * sharpness), 4)
+    curve = detector_curve(feats, "spectrum", SPECTRUM_CONTEXT_S)
+    local, near, level = (int(round(s / HOP_S)) for s in (LOCAL_S, NEARBY_S, LEVEL_S))
+    last = feats.hops - 1
+    result: dict[int, tuple[float, ...]] = {}
+    if last < 0:
+        return result
+    for index in boundaries(before) if indices is None else indices:
+        start, aligned = after[index].start, before[index].start
+        hop = min(max(int(round(start / HOP_S)) - feats.first_hop, 0), last)
+        hop0 = min(max(int(round(aligned / HOP_S)) - feats.first_hop, 0), last)
+        window = slice(max(hop - local, 0), hop + local + 1)
+        typical = float(np.median(curve[window]))
+        loudest = float(feats.energy[window].max())
+        rise = feats.energy[hop: hop + level]
+        fall = feats.energy[max(hop - level, 0): hop]
+        low, high = boundary_limits(before, index)
+        result[index] = (
+            abs(start - aligned) * 1000,
+            float(curve[max(hop - 2, 0): hop + 3].max()) - typical,
+            float(curve[max(hop0 - 2, 0): hop0 + 3].max()) - typical,
+            float(curve[max(hop - near, 0): hop + near + 1].max()) - typical,
+            float(feats.energy[hop]) - loudest,
+            (float(rise.mean()) if rise.size else float(feats.energy[hop]))
+            - (float(fall.mean()) if fall.size else float(feats.energy[hop])),
+            max(min(start - low, high - start), 0.0) * 1000,
+            _log_duration(after[index - 1]),
+            _log_duration(after[index]),
+        )
     return result
+
+
+def _log_duration(segment: PhonemeSegment) -> float:
+    return math.log(max(segment.duration, MIN_DURATION_S) / TYPICAL_DURATION_S)
