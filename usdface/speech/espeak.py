@@ -337,6 +337,8 @@ def mnemonics(pronunciation: Pronunciation, voice: str) -> tuple[str, ...]:
         result = []
         for phone in pronunciation:
             base, digit = phone.rstrip("012"), phone[len(phone.rstrip("012")):]
+            if base not in spoken:
+                raise PhonemeError(f"{phone!r} is not an ARPAbet phoneme espeak-ng can be given; it takes {' '.join(spoken)}")
             *onset, nucleus = (unstressed[base] if digit == "0" and base in unstressed else spoken[base]).split("|")
             result.append("|".join([*onset, {"1": "'", "2": ","}.get(digit, "") + nucleus]))
         return tuple(result)
