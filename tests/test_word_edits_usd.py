@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from pxr import Sdf
 
-from usdface.errors import EditError
+from usdface.errors import EditConflictError, EditError
 from usdface.pipeline import speak
 from usdface.track import SILENCE, PhonemeSegment, PhonemeTrack
 from usdface.usd.edits import MIN_DURATION_S, ShotEditor
@@ -264,3 +264,38 @@ def test_orphans_are_reported_as_before_and_a_word_edit_is_none(shot):
     Sdf.CreatePrimInLayer(editor.layer, TRACK_PRIM.AppendChild("w099_p00")).SetInfo("active", False)
     orphans = editor.track().orphans
     assert [o.name for o in orphans] == ["w099_p00"]
+
+
+@pytest.mark.parametrize(("name", "shift"), [("w003_p01", 0.02), ("w004_p04", -0.05), ("w001_p01", 0.05)])
+def test_moving_one_marker_with_trim_writes_what_retime_with_trim_writes(shot, tmp_path, name, shift):
+    other = tmp_path / "other"
+    shutil.copytree(shot.parent, other)
+    moving, retiming = ShotEditor(shot), ShotEditor(other / "shot.usda")
+    moving.move_markers([name], shift, trim=True)
+    retiming.retime(name, start=_markers(retiming)[name].start + shift, trim=True)
+    assert moving.layer.ExportToString() == retiming.layer.ExportToString()
+
+
+def test_an_insert_fitted_without_trimming_ends_where_the_next_marker_starts(shot, tmp_path):
+    editor = ShotEditor(shot)
+    gap_start = _markers(editor)["w003_p02"].end
+    editor.delete("w003_p03")  # a dropped marker takes no room; deleting the next one leaves a gap to fill
+    editor.retime("w004_p00", start=gap_start + 0.05, duration=0.03)
+    name = editor.insert_viseme("AA", gap_start, 0.15, fit=True)
+    assert _markers(editor)[name].duration == pytest.approx(0.05)
+    editor.save()
+    inside = _markers(editor)["w001_p01"]
+    with pytest.raises(EditError, match="no room for a marker") as refused:
+        ShotEditor(shot).insert_viseme("AA", inside.start + 0.01, 0.15, fit=True)
+    assert "--" not in str(refused.value) and str(tmp_path) not in str(refused.value)
+
+
+def test_a_conflict_is_told_without_the_shots_path(shot, tmp_path):
+    editor = ShotEditor(shot)
+    editor.delete("w001_p00")
+    other = ShotEditor(shot)
+    other.delete("w002_p00")
+    other.save()
+    with pytest.raises(EditConflictError, match="changed since it was read") as refused:
+        editor.save()
+    assert str(tmp_path) not in str(refused.value)

@@ -140,7 +140,10 @@ class ShotEditor:
     # -- queries -----------------------------------------------------------
     def track(self) -> ComposedTrack:
         """The composed track as it stands with the unsaved edits."""
-        return read_track(self.stage, generated_layer=str(self.paths.track.resolve()))
+        composed = read_track(self.stage, generated_layer=str(self.paths.track.resolve()))
+        if self._duration is None:
+            self._duration = composed.info.duration
+        return composed
 
     @property
     def duration(self) -> float:
@@ -215,14 +218,16 @@ class ShotEditor:
     def _trim_neighbours(self, name: str) -> None:
         self._trim_around({name})
 
-    def _trim_around(self, names: Collection[str]) -> None:
+    def _trim_around(self, names: Collection[str], markers: Sequence[VisemeMarker] | None = None) -> None:
         """Shorten the shown markers outside ``names`` that overlap the shown markers of ``names``.
 
         A neighbour that starts first ends where a moved marker starts; one
         that starts under a moved marker starts where it ends; one a moved
-        marker would cover entirely is refused.
+        marker would cover entirely is refused. ``markers``: the active
+        markers as they stand now, when the caller has them.
         """
-        baked = [m for m in self.track().active_markers() if m.reduction != "dropped" and m.duration > 0]
+        current = self.track().active_markers() if markers is None else markers
+        baked = [m for m in current if m.reduction != "dropped" and m.duration > 0]
         moved = [m for m in baked if m.name in names]
         if not moved:  # markers that take no room overlap nothing
             return
@@ -289,12 +294,14 @@ class ShotEditor:
         """
         if (shift is None) == (start is None):
             raise EditError("move a word either by a shift or to a start time, not both or neither")
-        names = [m.name for m in self._word_markers(index)]
+        track = self.track()
+        markers = self._word_markers(index, track)
         if start is not None:
-            shift = self._check_time("the word's new start", start) - self.word_span(index)[0]
+            shift = self._check_time("the word's new start", start) - _span_of(markers, index)[0]
         assert shift is not None
-        self.move_markers(names, shift, trim=trim)
-        return tuple(names)
+        names = tuple(m.name for m in markers)
+        self._move(names, shift, trim, track)
+        return names
 
     def move_markers(self, names: Iterable[str], shift: float, trim: bool = False) -> None:
         """Move the markers ``names`` (and only them) by ``shift`` seconds, keeping their durations.
@@ -304,6 +311,10 @@ class ShotEditor:
         refused); without it an overlap is refused by :meth:`save`. Nothing
         moves when one of them would leave the line.
         """
+        self._move(tuple(names), shift, trim, self.track())
+
+    def _move(self, names: Sequence[str], shift: float, trim: bool, track: ComposedTrack) -> None:
+        """:meth:`move_markers` on ``track``, the composed track as it stands."""
         shift = float(shift)
         if not math.isfinite(shift):
             raise EditError(f"a shift must be a finite number of seconds; got {shift:g}")
@@ -311,17 +322,19 @@ class ShotEditor:
         if not unique:
             raise EditError("choose at least one marker to move")
         prims = [self._marker_prim(name) for name in unique]
-        moved = {c.marker.name: c.marker for c in self.track().markers if c.marker.name in unique}
-        limit = self.duration
+        moved = {c.marker.name: c.marker for c in track.markers if c.marker.name in unique}
+        limit = track.info.duration
         for name in unique:
             marker = moved[name]
             if marker.start + shift < -EDGE_TOLERANCE_S or marker.end + shift > limit + EDGE_TOLERANCE_S:
                 raise EditError(f"moving by {shift:+.3f} s would take {name} outside the line (0..{limit:.3f} s); "
                                 "move it less far")
         for name, prim in zip(unique, prims):
-            prim.GetAttribute("start").Set(min(max(moved[name].start + shift, 0.0), limit))
+            moved[name] = replace(moved[name], start=min(max(moved[name].start + shift, 0.0), limit))
+            prim.GetAttribute("start").Set(moved[name].start)
         if trim:
-            self._trim_around(set(unique))
+            after = sorted((moved.get(m.name, m) for m in track.active_markers()), key=lambda m: m.start)
+            self._trim_around(set(unique), after)
 
     def shift_range(self, t0: float, t1: float, shift: float, trim: bool = False) -> tuple[str, ...]:
         """Move every active marker starting within ``t0``..``t1`` (``t1`` excluded) by ``shift`` seconds.
@@ -333,10 +346,11 @@ class ShotEditor:
         t0, t1 = self._check_time("the span's start", t0), self._check_time("the span's end", t1)
         if t1 <= t0:
             raise EditError(f"the span must end after it starts; got {t0:g}..{t1:g} s")
-        names = tuple(c.marker.name for c in self.track().markers if c.active and t0 <= c.marker.start < t1)
+        track = self.track()
+        names = tuple(c.marker.name for c in track.markers if c.active and t0 <= c.marker.start < t1)
         if not names:
             raise EditError(f"no marker starts within {t0:.3f}..{t1:.3f} s; widen the span")
-        self.move_markers(names, shift, trim=trim)
+        self._move(names, shift, trim, track)
         return names
 
     def replace_word(self, index: int, text: str, segments: Sequence[PhonemeSegment],
@@ -348,7 +362,8 @@ class ShotEditor:
         ``word_index`` only groups phones into words: the first word keeps
         ``index``; each further word (one word retyped as several) gets a
         fresh index, the next above every word index the shot has used, in
-        the order the words are said. In the edits layer this writes a
+        the order the words are said (an edit that replaces an earlier one
+        gives its further words that one's further indices first). In the edits layer this writes a
         ``UsdFaceWordEdit`` record (``e{n}_edit``, numbered after every
         earlier edit), deactivates the stretch's old markers (the word's, and
         the silences and inserted markers in it), defines the new markers
@@ -372,7 +387,7 @@ class ShotEditor:
                         _filled(phones, start, end), " ".join(spoken.split()))
         markers = self._edit_markers(edit, track)  # checked before anything is changed
         removed = [name for earlier in superseded for name in self._remove_word_edit(earlier)]
-        removed += self._deactivate_stretch(index, start, end)
+        removed += self._deactivate_stretch(index, start, end, track, gone=set(removed))
         write_word_edit(self.layer, edit)
         for marker in markers:
             write_marker(self.layer, marker)
@@ -385,9 +400,10 @@ class ShotEditor:
         The generated layer is read again from disk; each edit (in the order
         they were made) gets markers of the track's viseme set and reduction
         level from its recorded phones, and the generated markers in its
-        stretch are deactivated again. A deactivation left over for a
-        generated marker of the edited word that no longer exists is removed.
-        Returns the names of the markers made.
+        stretch are deactivated again; a neighbour that now reaches into the
+        stretch is trimmed to it. A deactivation left over for a generated
+        marker of the edited word that no longer exists is removed. Returns
+        the names of the markers made.
         """
         for layer in self.stage.GetLayerStack(includeSessionLayers=False):
             if layer.realPath and os.path.exists(layer.realPath) and os.path.samefile(layer.realPath, self.paths.track):
@@ -396,12 +412,14 @@ class ShotEditor:
         made: list[str] = []
         for edit in read_word_edits(self.stage):
             self._remove_word_edit(edit, keep_record=True)
-            track = self.track()
-            self._deactivate_stretch(edit.word_index, edit.start, edit.end)
+            track = self.track()  # read again: the edit's markers are gone, an earlier edit's deactivations are in
+            self._deactivate_stretch(edit.word_index, edit.start, edit.end, track)
             self._drop_stale_deactivations(edit.word_index)
-            for marker in self._edit_markers(edit, track):
+            markers = self._edit_markers(edit, track)
+            for marker in markers:
                 write_marker(self.layer, marker)
-                made.append(marker.name)
+            made += [m.name for m in markers]
+            self._trim_around({m.name for m in markers})  # a neighbour the new level lengthened into the stretch
         return tuple(made)
 
     def _free_edit_number(self, edits: Sequence[WordEdit]) -> int:
@@ -427,13 +445,19 @@ class ShotEditor:
             del track.nameChildren[edit.name]
         return names
 
-    def _deactivate_stretch(self, index: int, start: float, end: float) -> list[str]:
-        """Deactivate the active markers of word ``index`` and the unworded ones whose middle is in the stretch."""
+    def _deactivate_stretch(self, index: int, start: float, end: float, track: ComposedTrack,
+                            gone: Collection[str] = ()) -> list[str]:
+        """Deactivate the active markers of word ``index`` and the unworded ones whose middle is in the stretch.
+
+        ``track`` is the composed track as it stood before; ``gone``, markers taken out since.
+        """
         removed = []
-        for composed in self.track().markers:
+        for composed in track.markers:
             marker = composed.marker
             middle = (marker.start + marker.end) / 2
             inside = start - EDGE_TOLERANCE_S <= middle < end + EDGE_TOLERANCE_S
+            if marker.name in gone:
+                continue
             if composed.active and (marker.word_index == index or (marker.word_index < 0 and inside)):
                 self._marker_prim(marker.name).SetActive(False)
                 removed.append(marker.name)
