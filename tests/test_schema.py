@@ -45,6 +45,20 @@ def test_fallbacks_resolve_on_a_stage_opened_from_disk(tmp_path):
     assert marker.GetAttribute("wordIndex").Get() == -1
     allowed = track.GetAttribute("reductionLevel").GetMetadata("allowedTokens")
     assert list(allowed) == ["first", "second", "third", "fourth"]
+    assert marker.GetAttribute("confidence").Get() == pytest.approx(1.0)  # a shot made before markers had one
+    assert track.GetAttribute("lexicon").Get() == ""
+    assert list(track.GetAttribute("phones").Get()) == [] and list(track.GetAttribute("phoneStarts").Get()) == []
+
+
+def test_a_word_edit_has_its_record_and_the_track_s_phone_arrays():
+    definition = Usd.SchemaRegistry().FindConcretePrimDefinition(schema.WORD_EDIT)
+    track = Usd.SchemaRegistry().FindConcretePrimDefinition(schema.VISEME_TRACK)
+    phones = {name for name in track.GetPropertyNames() if name.startswith("phone")}
+    assert phones == {"phones", "phoneStarts", "phoneEnds", "phoneWords", "phoneWordIndices", "phoneStresses", "phoneConfidences"}
+    assert set(definition.GetPropertyNames()) == phones | {"wordIndex", "oldText", "newText", "pronunciation", "start", "end"}
+    for name in phones:
+        assert definition.GetSchemaAttributeSpec(name).typeName == track.GetSchemaAttributeSpec(name).typeName
+    assert definition.GetAttributeFallbackValue("wordIndex") == -1
 
 
 def test_stage_using_the_types_validates_with_zero_errors(tmp_path):
