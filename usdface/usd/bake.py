@@ -10,10 +10,10 @@ written as time samples of ``/Shot/Face/Anim.blendShapeWeights`` in
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 import os
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -165,18 +165,40 @@ def file_loudness(path: Path, fps: float) -> np.ndarray:
     """The loudness envelope of an audio file (read-only), read again only when the file changed.
 
     An edit re-bakes without touching the audio, so a process making many
-    edits of one shot (the studio) reads and resamples it once.
+    edits of one shot (the studio) reads and resamples it once. The file is
+    known by its device, inode, modification time and size, whatever path
+    names it.
+
+    >>> import tempfile, soundfile
+    >>> wav = Path(tempfile.mkdtemp()) / "line.wav"
+    >>> soundfile.write(wav, np.full(16000, 0.5, dtype=np.float32), 16000)
+    >>> first = file_loudness(wav, 24)
+    >>> file_loudness(wav, 24) is first, float(first.max())
+    (True, 1.0)
+    >>> soundfile.write(wav, np.zeros(8000, dtype=np.float32), 16000)
+    >>> float(file_loudness(wav, 24).max())
+    0.0
     """
     try:
         status = path.stat()
     except OSError:
-        status = None  # load_audio reports the missing file
-    identity = (status.st_dev, status.st_ino, status.st_mtime_ns, status.st_size) if status else None
-    return _file_loudness(str(path), identity, float(fps))
+        return _read_loudness(path, fps)  # load_audio reports the missing file
+    key = (status.st_dev, status.st_ino, status.st_mtime_ns, status.st_size, float(fps))
+    level = _LOUDNESS.get(key)
+    if level is None:
+        level = _read_loudness(path, fps)
+        with _LOUDNESS_LOCK:
+            _LOUDNESS[key] = level
+            while len(_LOUDNESS) > LOUDNESS_CACHE_FILES:
+                del _LOUDNESS[next(iter(_LOUDNESS))]
+    return level
 
 
-@functools.lru_cache(maxsize=LOUDNESS_CACHE_FILES)
-def _file_loudness(path: str, identity: tuple[int, int, int, int] | None, fps: float) -> np.ndarray:
+_LOUDNESS: dict[tuple[int, int, int, int, float], np.ndarray] = {}
+_LOUDNESS_LOCK = threading.Lock()
+
+
+def _read_loudness(path: Path, fps: float) -> np.ndarray:
     from ..speech.audio import load_audio, loudness_envelope
 
     level = loudness_envelope(load_audio(path), fps)
