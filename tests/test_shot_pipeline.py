@@ -16,12 +16,13 @@ import pytest
 from pxr import Sdf, Usd
 
 from usdface.errors import EditError, OutputError, VisemeSetError
-from usdface.pipeline import ShotOptions, speak
+from usdface.pipeline import ShotOptions, speak, sync
+from usdface.speech import synthesize
 from usdface.testing import assert_stage_valid
 from usdface.usd.bake import bake
 from usdface.usd.edits import ShotEditor
 from usdface.usd.shot import ANIM_PRIM, ShotPaths, open_shot
-from usdface.usd.track_prims import read_track
+from usdface.usd.track_prims import read_phones, read_track
 
 LINE = "Bob's father moved five boxes."
 OPTIONS = ShotOptions(reduction=1, fps=24, seed=3)
@@ -328,3 +329,29 @@ def test_inserting_a_marker_defines_it_in_edits_and_bakes_it(shot, run_cli):
     channels, weights = _weights(shot)
     frame = int(round((replaced.start + replaced.duration / 2) * 24))
     assert weights[frame, channels.index("AA")] > 0.3
+
+
+def test_the_track_stores_its_phones_and_no_lexicon(shot):
+    stage = open_shot(shot.shot)
+    phones = read_phones(stage)
+    markers = [c.marker for c in _markers(shot).markers]
+    assert phones[0].start == 0.0 and phones[-1].end == pytest.approx(_markers(shot).info.duration)
+    assert [p.phoneme for p in phones if p.word_index == 0] == ["B", "AA", "B", "Z"]
+    assert {m.word_index for m in markers} == {p.word_index for p in phones}
+    assert _markers(shot).info.lexicon == ""
+
+
+def test_a_lexicon_is_used_and_the_entries_the_line_used_are_recorded(tmp_path):
+    lexicon = tmp_path / "names.dict"
+    lexicon.write_text(";;; the cast\nZYXTHOR  Z IH1 K S TH AO0 R\nQUILLAN  K W IH1 L AH0 N\n", encoding="utf-8")
+    options = dataclasses.replace(OPTIONS, lexicon=lexicon)
+    spoken = ShotPaths(tmp_path / "spoken")
+    speak("Zyxthor moved.", spoken.folder, options=options)
+    assert _markers(spoken).info.lexicon == "ZYXTHOR  Z IH1 K S TH AO0 R\n"
+    recording = tmp_path / "take.wav"
+    synthesize("Zicks thor moved.", out_wav=recording)
+    synced = ShotPaths(tmp_path / "synced")
+    sync(recording, synced.folder, transcript="Zyxthor moved.", options=options)
+    assert _markers(synced).info.lexicon == "ZYXTHOR  Z IH1 K S TH AO0 R\n"
+    said = [p.phoneme for p in read_phones(open_shot(synced.shot)) if p.word_index == 0]
+    assert said == ["Z", "IH", "K", "S", "TH", "AO", "R"]

@@ -62,3 +62,18 @@ def test_errors_are_one_line_messages(run_cli, tmp_path):
 def test_list_voices(run_cli):
     assert "en-us" in run_cli("phonemes", "--list-voices").stdout.split()
     assert "slt" in run_cli("phonemes", "--list-voices", "--engine", "flite").stdout.split()
+
+
+def test_a_project_lexicon_is_added_to_and_taken_by_sync(run_cli, tmp_path):
+    run_cli("lexicon", "add", "Zyxthor", "Z", "IH1", "K", "S", "TH", "AO0", "R", cwd=tmp_path)
+    assert (tmp_path / "lexicon.dict").read_text(encoding="utf-8").splitlines()[-1] == "ZYXTHOR  Z IH1 K S TH AO0 R"
+    wav = tmp_path / "take.wav"
+    run_cli("phonemes", "--text", "Zicks thor moved.", "-o", str(wav))
+    run_cli("sync", str(wav), "--transcript", "Zyxthor moved.", "--lexicon", "lexicon.dict", "-o", "shot", "--reduction", "1",
+            cwd=tmp_path)
+    records = json.loads(run_cli("track", str(tmp_path / "shot")).stdout)
+    assert [r["phoneme"] for r in records if r["word_index"] == 0] == ["Z", "IH", "K", "S", "TH", "AO", "R"]
+    bad = tmp_path / "bad.dict"
+    bad.write_text("ZYXTHOR  Z IH1 QQ\n", encoding="utf-8")
+    refused = run_cli("speak", "Zyxthor.", "--lexicon", str(bad), "-o", str(tmp_path / "none"), check=False)
+    assert refused.returncode == 65 and "QQ" in refused.stderr and not (tmp_path / "none").exists()

@@ -31,6 +31,7 @@ from .textfile import existing_file
 
 if TYPE_CHECKING:
     from .speech.audio import Audio
+    from .speech.lexicon import Lexicon
     from .track import PhonemeTrack
     from .usd.shot import ShotPaths
 
@@ -48,7 +49,10 @@ class ShotOptions:
     ``language`` is an espeak-ng language code or voice identifier (``fr``,
     ``pt-br``, ``roa/it``; any case), kept as the language's own code. None
     is English, except for ``speak`` with a voice, which speaks the voice's
-    language (``--voice fr`` alone speaks French).
+    language (``--voice fr`` alone speaks French). ``lexicon`` is a
+    pronunciation lexicon file (:mod:`usdface.speech.lexicon`) read in the
+    line's language; its entries win over the dictionary and the G2P, and
+    the shot records those the line used.
     """
 
     face: str | os.PathLike[str] = BUILTIN
@@ -61,6 +65,7 @@ class ShotOptions:
     expressions: bool = True
     level_articulation: bool = True
     language: str | None = None
+    lexicon: str | os.PathLike[str] | None = None
 
     def __post_init__(self) -> None:
         from .interpolation import interpolators
@@ -176,10 +181,13 @@ def face_asset(paths: ShotPaths, face: str | os.PathLike[str]) -> Path:
     return parsed
 
 
-def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audio: Path, loaded: Audio | None = None) -> Path:
+def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audio: Path, loaded: Audio | None = None,
+               lexicon: Lexicon | None = None) -> Path:
     """Author the shot in ``paths`` (see :func:`~usdface.usd.shot.prepare_folder`) from a phoneme track and its audio.
 
-    ``loaded``: ``audio`` as already read, so the bake does not decode it again.
+    ``loaded``: ``audio`` as already read, so the bake does not decode it
+    again. The track prim stores the line's phones and the entries of
+    ``lexicon`` its words used.
     """
     from .expressions import generate_blinks, generate_brow_raises
     from .usd.bake import bake
@@ -206,14 +214,61 @@ def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audi
         interpolation=options.interpolation,
         modifier=options.modifier,
         level_articulation=options.level_articulation,
+        lexicon=used_entries(lexicon, track),
     )
     with stage(f"writing {len(markers):,} markers and baking {track.duration:,.1f} s of weights"):
-        write_track_layer(paths.track, info, markers, expressions)
-        write_shot_layers(paths, face, audio, track.duration, options.fps)
+        write_track_layer(paths.track, info, markers, expressions, phones=track.segments)
+        write_shot_layers(paths, face, edited_audio(paths, track.duration) or audio, track.duration, options.fps)
         for warning in track.warnings:
             log.warning("%s", warning)
         bake(paths.shot, written=markers, audio=loaded)
     return paths.shot
+
+
+def edited_audio(paths: ShotPaths, duration: float) -> Path | None:
+    """The audio a person's word edits play in place of the generated audio (the track audio ``edits.usda`` names), if any.
+
+    A line spoken again keeps playing it, as it keeps every other edit; one
+    of another length is warned about.
+    """
+    if not paths.edits.is_file():
+        return None
+    from pxr import Sdf, Tf
+
+    from .usd.shot import TRACK_PRIM
+
+    try:
+        layer = Sdf.Layer.OpenAsAnonymous(str(paths.edits))
+    except Tf.ErrorException:
+        return None  # opening the shot reports it
+    spec = layer.GetAttributeAtPath(TRACK_PRIM.AppendProperty("audio")) if layer else None
+    value = spec.default if spec is not None else None
+    if not isinstance(value, Sdf.AssetPath) or not value.path or not (paths.folder / value.path).is_file():
+        return None
+    path = paths.folder / value.path
+    import soundfile
+
+    length = soundfile.info(str(path)).duration
+    if abs(length - duration) > 1e-3:
+        log.warning("edits.usda plays %s (%.3f s), made by word edits of an earlier take of this line (%.3f s); "
+                    "retype the words again or remove the edits to hear the new take", path.name, length, duration)
+    return path
+
+
+def read_options_lexicon(options: ShotOptions, language: str) -> Lexicon | None:
+    """The lexicon ``options`` name, read in ``language`` (None when they name none)."""
+    if options.lexicon is None:
+        return None
+    from .speech.lexicon import read_lexicon
+
+    return read_lexicon(options.lexicon, language=language)
+
+
+def used_entries(lexicon: Lexicon | None, track: PhonemeTrack) -> str:
+    """The CMU-dictionary text of the entries of ``lexicon`` that the words of ``track`` used ("" when none)."""
+    if lexicon is None:
+        return ""
+    return lexicon.text(words=track.words())
 
 
 def speak(
@@ -232,10 +287,11 @@ def speak(
 
     options = options or ShotOptions()
     code, voice = speech_language(options.language, engine, voice)
+    lexicon = read_options_lexicon(options, code)
     paths = prepare_folder(out_dir)
     with stage(f"speaking {len(text):,} characters with {engine}"):
-        track = synthesize(text, out_wav=paths.dialogue, engine=engine, voice=voice)
-    return build_shot(with_language(track, code), paths, options, paths.dialogue)
+        track = synthesize(text, out_wav=paths.dialogue, engine=engine, voice=voice, lexicon=lexicon)
+    return build_shot(with_language(track, code), paths, options, paths.dialogue, lexicon=lexicon)
 
 
 def sync(
@@ -253,8 +309,9 @@ def sync(
     options = options or ShotOptions()
     code = options.language or DEFAULT_LANGUAGE
     audio = Path(audio)
+    lexicon = read_options_lexicon(options, code)
     paths = prepare_folder(out_dir)
     with stage(f"timing {audio.name}" + (" against its transcript" if transcript else " by phone recognition")):
         loaded = load_audio(audio)
-        track = phonemes_for_audio(loaded, transcript=transcript, language=code)
-    return build_shot(with_language(track, code), paths, options, audio, loaded)
+        track = phonemes_for_audio(loaded, transcript=transcript, language=code, lexicon=lexicon)
+    return build_shot(with_language(track, code), paths, options, audio, loaded, lexicon=lexicon)

@@ -30,6 +30,7 @@ from . import env as _env
 from . import face as _face
 from . import interchange as _interchange
 from . import languages as _languages
+from . import lexicon as _lexicon
 from . import phonemes as _phonemes
 from . import render as _render
 from . import shot as _shot
@@ -58,6 +59,7 @@ app.add_typer(_shot.edit_app, name="edit")
 app.command("export")(_interchange.export)
 app.command("import")(_interchange.import_)
 app.command("batch")(_batch.batch)
+app.add_typer(_lexicon.lexicon_app, name="lexicon")
 app.command("studio")(_studio.studio)
 
 

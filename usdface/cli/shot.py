@@ -8,7 +8,7 @@ import json
 from collections.abc import Callable
 from enum import Enum
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import typer
 
@@ -17,6 +17,8 @@ from . import params
 
 if TYPE_CHECKING:
     from ..usd.edits import ShotEditor
+
+T = TypeVar("T")
 
 edit_app = typer.Typer(help="Edit a shot's viseme track non-destructively (writes edits.usda only, then re-bakes).", no_args_is_help=True)
 
@@ -27,11 +29,11 @@ class OutputFormat(str, Enum):
 
 
 def _options(face: str, fps: int, visemes: str | None, reduction: int, interp: str, modifier: float, seed: int, expressions: bool,
-             language: str | None = None):
+             language: str | None = None, lexicon: Path | None = None):
     from ..pipeline import ShotOptions
 
     return ShotOptions(face=face, fps=fps, visemes=visemes, reduction=reduction, interpolation=interp, modifier=modifier, seed=seed,
-                       expressions=expressions, language=language)
+                       expressions=expressions, language=language, lexicon=lexicon)
 
 
 FACE = typer.Option("builtin", "--face", callback=params.face_value, help="'builtin', 'builtin:N' (a specific built-in head, N = 0, 1, 2) or a face asset .usd file.")
@@ -46,6 +48,7 @@ OUT = typer.Option(..., "-o", "--out", callback=params.output_folder, help="The 
 ENGINE = typer.Option("espeak-ng", "--engine", callback=params.engine_value, help="Speech synthesiser: espeak-ng or flite (English only).")
 SPOKEN_LANGUAGE = typer.Option(None, "--language", help="The language of the line: an espeak-ng language code (fr, de, es, ru, hi, cmn, ...; see 'usdface languages'). Default: the language of --voice, else English.")
 RECORDED_LANGUAGE = typer.Option(None, "--language", help="The language spoken: an espeak-ng language code (fr, de, es, ru, hi, cmn, ...; see 'usdface languages'). Default: English.")
+LEXICON = typer.Option(None, "--lexicon", help="A pronunciation lexicon: CMU dictionary lines (WORD  PH ON EMES; IPA phones for another --language). Its entries win over the dictionary and the G2P.")
 
 
 def speak(
@@ -56,11 +59,12 @@ def speak(
     language: str | None = SPOKEN_LANGUAGE,
     face: str = FACE, fps: int = FPS, visemes: str | None = VISEMES, reduction: int = REDUCTION,
     interp: str = INTERP, modifier: float = MODIFIER, seed: int = SEED, expressions: bool = EXPRESSIONS,
+    lexicon: Path | None = LEXICON,
 ) -> None:
     """Synthesise TEXT and author its lip-sync shot in OUT (edits.usda is kept)."""
     from ..pipeline import speak as run
 
-    options = _options(face, fps, visemes, reduction, interp, modifier, seed, expressions, language)
+    options = _options(face, fps, visemes, reduction, interp, modifier, seed, expressions, language, lexicon)
     shot = run(text, out, engine=engine, voice=voice, options=options)
     typer.echo(str(shot))
 
@@ -72,11 +76,12 @@ def sync(
     language: str | None = RECORDED_LANGUAGE,
     face: str = FACE, fps: int = FPS, visemes: str | None = VISEMES, reduction: int = REDUCTION,
     interp: str = INTERP, modifier: float = MODIFIER, seed: int = SEED, expressions: bool = EXPRESSIONS,
+    lexicon: Path | None = LEXICON,
 ) -> None:
     """Time recorded AUDIO and author its lip-sync shot in OUT (edits.usda is kept)."""
     from ..pipeline import sync as run
 
-    options = _options(face, fps, visemes, reduction, interp, modifier, seed, expressions, language)
+    options = _options(face, fps, visemes, reduction, interp, modifier, seed, expressions, language, lexicon)
     if transcript is not None:
         transcript = params.transcript_text(transcript)
     shot = run(audio, out, transcript=transcript, options=options)
@@ -131,8 +136,8 @@ def bake(shot: Path = typer.Argument(..., help="The shot.usda (or its folder).")
 EDIT_ATTEMPTS = 5
 
 
-def _apply_edit(shot: Path, change: Callable[[ShotEditor], object]) -> object:
-    """Open ``shot``, make ``change``, save; redo it on top of an edit that landed meanwhile."""
+def _apply_edit(shot: Path, change: Callable[[ShotEditor], T], saved: Callable[[ShotEditor], object] | None = None) -> T:
+    """Open ``shot``, make ``change``, save (then ``saved``); redo it on top of an edit that landed meanwhile."""
     from ..errors import EditConflictError
     from ..usd.edits import ShotEditor
 
@@ -141,6 +146,8 @@ def _apply_edit(shot: Path, change: Callable[[ShotEditor], object]) -> object:
         result = change(editor)
         try:
             editor.save()
+            if saved is not None:
+                saved(editor)
             return result
         except EditConflictError:
             if attempt == EDIT_ATTEMPTS:
@@ -158,7 +165,7 @@ def edit_retime(
     """Move MARKER and/or change its duration."""
     if start is None and duration is None:
         raise EditError("give --start and/or --duration")
-    _apply_edit(shot, lambda editor: editor.retime(marker, start=start, duration=duration, trim=trim))
+    _trimmable_edit(shot, lambda editor: editor.retime(marker, start=start, duration=duration, trim=trim), trim)
 
 
 @edit_app.command("delete")
@@ -205,3 +212,96 @@ def edit_expression(
 ) -> None:
     """Add an EXPRESSION key (e.g. smileClosed, browRaise, blink)."""
     typer.echo(_apply_edit(shot, lambda editor: editor.add_expression_key(expression, start, duration, weight=weight, ramp=ramp, name=name)))
+
+
+# What the command line adds to an editor's refusal of an overlap: the flag that trims instead.
+TRIM_HINT = "; or pass --trim to shorten the neighbours"
+
+
+def _trimmable_edit(shot: Path, change: Callable[[ShotEditor], T], trim: bool) -> T:
+    """:func:`_apply_edit` of an edit that moves markers: an overlap refused without ``--trim`` names the flag."""
+    from ..errors import EditConflictError
+
+    try:
+        return _apply_edit(shot, change)
+    except EditConflictError:
+        raise
+    except EditError as exc:
+        if not trim and "overlap" in str(exc):
+            raise EditError(f"{exc}{TRIM_HINT}") from exc
+        raise
+
+
+@edit_app.command("word")
+def edit_word(
+    shot: Path,
+    index: int = typer.Argument(..., help="The word's index (the word_index that usdface track prints)."),
+    text: str | None = typer.Option(None, "--text", help="New text of the word (one word or several): only its stretch is aligned or spoken again."),
+    phonemes: str | None = typer.Option(None, "--phonemes", help="The word's pronunciation (ARPAbet, 'T S AA K'; IPA phones in another language)."),
+    lexicon: Path | None = typer.Option(None, "--lexicon", help="A pronunciation lexicon for the new words; with --phonemes the pronunciation is also stored in it."),
+    shift: float | None = typer.Option(None, "--shift", help="Move the word with its phonemes by this many seconds."),
+    start: float | None = typer.Option(None, "--start", help="Move the word with its phonemes to start here (seconds)."),
+    trim: bool = typer.Option(False, "--trim", help="Shorten the neighbours it would overlap instead of refusing."),
+) -> None:
+    """Retype word INDEX (--text, --phonemes) or move it with its phonemes (--shift, --start)."""
+    retyping = text is not None or phonemes is not None
+    moving = shift is not None or start is not None
+    if retyping == moving or (shift is not None and start is not None):
+        raise EditError("give --text and/or --phonemes to retype the word, or one of --shift and --start to move it")
+    if moving:
+        if lexicon is not None:
+            raise EditError("--lexicon goes with --text or --phonemes, not with a move")
+        _trimmable_edit(shot, lambda editor: editor.move_word(index, shift=shift, start=start, trim=trim), trim)
+        return
+    from .. import rework
+    from ..speech.lexicon import add_entry, read_lexicon
+    from ..usd.shot import ShotPaths, open_shot
+    from ..usd.track_prims import read_track
+
+    loaded, word = None, text
+    if lexicon is not None:
+        paths = ShotPaths.of(shot)
+        composed = read_track(open_shot(paths.shot), generated_layer=str(paths.track.resolve()))
+        word = rework.word_text(composed, index) if text is None else text
+        if phonemes is None or lexicon.exists():  # --phonemes creates the lexicon it stores the pronunciation in
+            loaded = read_lexicon(lexicon, language=composed.info.language)
+    replaced = _apply_edit(shot, lambda editor: rework.retype_word(editor, index, text=text, phonemes=phonemes, lexicon=loaded),
+                           saved=rework.play_track_audio)
+    if phonemes is not None and lexicon is not None and word is not None:
+        add_entry(lexicon, word, phonemes, language=composed.info.language)
+        typer.echo(f"{lexicon}: {word} {phonemes}", err=True)
+    typer.echo(" ".join(replaced.added))
+
+
+@edit_app.command("range")
+def edit_range(
+    shot: Path,
+    start: float = typer.Option(..., "--from", help="Start of the span in seconds: markers starting here or later move."),
+    end: float = typer.Option(..., "--to", help="End of the span in seconds: markers starting before it move."),
+    shift: float = typer.Option(..., "--shift", help="Seconds to move them by (negative: earlier)."),
+    trim: bool = typer.Option(False, "--trim", help="Shorten the neighbours they would overlap instead of refusing."),
+) -> None:
+    """Move every marker that starts within --from..--to by --shift seconds."""
+    _trimmable_edit(shot, lambda editor: editor.shift_range(start, end, shift, trim=trim), trim)
+
+
+@edit_app.command("options")
+def edit_options(
+    shot: Path,
+    reduction: int | None = typer.Option(None, "--reduction", min=1, max=4, help="Reduction level 1-4."),
+    interp: str | None = typer.Option(None, "--interp", callback=params.interpolator_value, help="Interpolator: linear or cohen_massaro."),
+    modifier: float | None = typer.Option(None, "--modifier", min=0.0, max=1.0, help="Global articulation modifier M, 0..1."),
+    visemes: str | None = VISEMES,
+) -> None:
+    """Derive and bake the track again with other options, keeping the edits (orphaned ones are listed on stderr)."""
+    from ..rework import rederive
+
+    if reduction is None and interp is None and modifier is None and visemes is None:
+        raise EditError("give at least one of --reduction, --interp, --modifier and --visemes")
+    result = rederive(shot, reduction=reduction, interpolation=interp, modifier=modifier, visemes=visemes)
+    info = result.info
+    typer.echo(f"{info.viseme_set}, reduction {info.reduction}, {info.interpolation}, modifier {info.modifier:g}")
+    for warning in result.warnings:
+        typer.echo(f"usdface: warning: {warning}", err=True)
+    for orphan in result.orphans:
+        typer.echo(f"orphaned edit: {orphan.path} in {', '.join(orphan.layers)} (it no longer applies; kept)", err=True)
