@@ -8,6 +8,7 @@ import pytest
 from typer.testing import CliRunner
 
 from usdface import ipa
+from usdface.cli import run
 from usdface.cli.lexicon import lexicon_app
 from usdface.errors import InputFileError, OptionError, PhonemeError
 from usdface.phonemes import is_vowel
@@ -195,6 +196,10 @@ def test_lexicon_cli_errors_exit_with_their_codes(tmp_path, monkeypatch):
     assert isinstance(language.exception, OptionError) and language.exception.exit_code == 64
     assert runner.invoke(lexicon_app, ["add", "Zyxthor"]).exit_code == 2  # no phonemes: a usage error
     assert not (tmp_path / "lexicon.dict").exists()
+    assert run(["lexicon", "add", "Zyxthor", "Z", "Q"]) == 65  # through usdface's own error boundary
+    assert run(["lexicon", "show", "--lexicon", "absent.dict"]) == 66
+    assert run(["lexicon", "add", "Zyxthor", "Z", "IH1", "K", "S", "TH", "AO0", "R"]) == 0
+    assert read_lexicon(tmp_path / "lexicon.dict").lookup("zyxthor") == (ZYXTHOR,)
 
 
 # -- the mnemonic tables speak their phones ------------------------------------------------------
