@@ -4,10 +4,11 @@
 touches nothing outside the word's stretch (from the previous word's end to
 the next word's start, :meth:`~usdface.usd.edits.ShotEditor.word_stretch`):
 
-- recorded dialogue: the audio of the stretch, with :data:`CONTEXT_S` of
-  context either side, is aligned again with only the new words (a
-  pronunciation given is a one-word lexicon, so the aligner uses it), and
-  the phones found are clipped to the stretch;
+- recorded dialogue: the audio of the stretch and of the words either side
+  of it (with :data:`CONTEXT_S` more) is aligned again with the new words
+  between those two (a pronunciation given is a one-word lexicon, so the
+  aligner uses it), and only the new words' phones are kept, cut to the
+  stretch;
 - a line espeak-ng spoke: the new words are spoken again in the same voice,
   fitted to the stretch's length (espeak-ng's rate, then padded or trimmed
   to the sample), and spliced into the line's audio, written as a new file
@@ -97,7 +98,7 @@ def retype_word(editor: ShotEditor, index: int, text: str | None = None, phoneme
     if info.source == "tts":
         segments = _spoken_again(editor, info, new_text, start, end, lexicon)
     else:
-        segments = _aligned_again(editor, info, new_text, start, end, lexicon)
+        segments = _aligned_again(composed, editor.paths, index, new_text, start, end, lexicon)
     return editor.replace_word(index, new_text, segments, pronunciation=pronunciation)
 
 
@@ -140,23 +141,50 @@ def _with_entry(lexicon: Lexicon | None, word: str, pronunciation: tuple[str, ..
 
 
 # -- recorded dialogue ---------------------------------------------------------
-def _aligned_again(editor: ShotEditor, info: TrackInfo, text: str, start: float, end: float,
+def _aligned_again(composed: ComposedTrack, paths: ShotPaths, index: int, text: str, start: float, end: float,
                    lexicon: Lexicon | None) -> tuple[PhonemeSegment, ...]:
-    """The stretch's phones, aligned again with only ``text`` on its audio plus context."""
-    from .speech import phonemes_for_audio
+    """The stretch's phones, aligned again with ``text`` between the words either side of it.
 
-    path = track_audio(info, editor.paths)
-    first, last = max(0.0, start - CONTEXT_S), min(info.duration, end + CONTEXT_S)
-    clip = read_clip(path, first, last)
-    track = phonemes_for_audio(clip, transcript=text, language=info.language, lexicon=lexicon)
-    said = [s for s in track.segments if not s.is_silence]
-    if track.source != "alignment" or not said or any(s.word_index < 0 for s in said):
+    The audio from the previous word's start to the next word's end (with
+    :data:`CONTEXT_S` more, within the line) is aligned with those two words
+    around ``text``, so the search and its transcript match test hear
+    whole words; only the new words' phones are kept, cut to the stretch.
+    """
+    from .speech import phonemes_for_audio
+    from .speech import text as text_module
+
+    info = composed.info
+    before, after = neighbours(composed, index, start, end)
+    first = max(0.0, (before[0] if before else start) - CONTEXT_S)
+    last = min(info.duration, (after[1] if after else end) + CONTEXT_S)
+    clip = read_clip(track_audio(info, paths), first, last)
+    said = " ".join(part for part in (before[2] if before else "", text, after[2] if after else "") if part)
+    track = phonemes_for_audio(clip, transcript=said, language=info.language, lexicon=lexicon)
+    offset = len(text_module.words(before[2], language=info.language)) if before else 0
+    count = len(text_module.words(text, language=info.language))
+    spoken = [s for s in track.segments if not s.is_silence]
+    new = [replace(s, word_index=s.word_index - offset) for s in spoken if offset <= s.word_index < offset + count]
+    if track.source != "alignment" or not new or any(s.word_index < 0 for s in spoken):
         why = "; ".join(track.warnings) or "the aligner found none of its words there"
         raise EditError(f"{text!r} could not be aligned between {start:.3f} s and {end:.3f} s ({why}): check the text "
                         "is what is said there, or give its pronunciation")
     for warning in track.warnings:
         log.warning("%s", warning)
-    return clipped(track.segments, first, start, end)
+    return clipped(new, first, start, end)
+
+
+def neighbours(composed: ComposedTrack, index: int, start: float,
+               end: float) -> tuple[tuple[float, float, str] | None, tuple[float, float, str] | None]:
+    """(start, end, text) of the words just before and just after the stretch ``start``..``end`` of word ``index``, or None."""
+    spans: dict[int, tuple[float, float, str]] = {}
+    for entry in composed.markers:
+        marker = entry.marker
+        if entry.active and marker.word_index >= 0 and marker.word_index != index and marker.word:
+            first, last, word = spans.get(marker.word_index, (marker.start, marker.end, marker.word))
+            spans[marker.word_index] = (min(first, marker.start), max(last, marker.end), word)
+    before = [span for span in spans.values() if span[1] <= start + 1e-6]
+    after = [span for span in spans.values() if span[0] >= end - 1e-6]
+    return max(before, key=lambda s: s[1], default=None), min(after, key=lambda s: s[0], default=None)
 
 
 def track_audio(info: TrackInfo, paths: ShotPaths) -> Path:
