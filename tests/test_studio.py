@@ -25,9 +25,20 @@ LINE = "Bob and Pam met by the palm bay."
 
 
 @pytest.fixture(scope="module")
-def shot(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("studio") / "shot"
+def pristine(tmp_path_factory):
+    """The line as spoken, never edited: tests copy it."""
+    folder = tmp_path_factory.mktemp("studio") / "spoken"
     subprocess.run([*usdface_command(), "speak", LINE, "-o", str(folder)], check=True, capture_output=True, timeout=300)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def shot(pristine):
+    """The module's shot, edited by its tests in turn."""
+    import shutil
+
+    folder = pristine.parent / "shot"
+    shutil.copytree(pristine, folder)
     return folder
 
 
@@ -275,10 +286,17 @@ def test_the_command_prints_a_working_url(shot):
             process.wait(timeout=30)
 
 
-def test_another_host_than_loopback_is_warned_about(shot, caplog):
+def test_another_host_than_loopback_is_warned_about_and_a_wildcard_prints_a_usable_url(shot, caplog):
     exposed = Studio(shot, host="0.0.0.0")  # not started: tests only listen on loopback
     assert "anyone who can reach this machine" in caplog.text
-    assert exposed.url.startswith("http://0.0.0.0:")
+    assert exposed.url.startswith("http://127.0.0.1:")
+    first, second = exposed.ready_lines()
+    assert first == f"usdface studio: {exposed.url}"
+    assert "listening on 0.0.0.0" in second and f"http://{socket.gethostname().lower()}:" in second
+    assert Studio(shot, host="::").url.startswith("http://[::1]:")
+    assert Studio(shot, host="192.168.1.5").url.startswith("http://192.168.1.5:")
+    local = Studio(shot)
+    assert local.ready_lines() == [f"usdface studio: {local.url}"] and local.url.startswith("http://localhost:")
 
 
 def test_only_loopback_is_private():
@@ -330,3 +348,248 @@ def test_the_address_a_connection_came_in_on_is_an_allowed_host():
     assert guard.refusal(scope("192.168.1.6:8800", ("192.168.1.5", 8800))) == "unknown Host header"
     assert guard.refusal(scope("attacker.example:8800", ("192.168.1.5", 8800))) == "unknown Host header"
     assert guard.refusal(scope("192.168.1.5:8800", ("192.168.1.5", 8800), origin="http://attacker.example")) == "cross-origin request"
+
+
+# -- the page's word, selection, options and export actions -------------------------------------------------
+
+
+def post(client, state: dict, action: dict, **fields):
+    return client.post("api/edit", json={"version": state["version"], "action": action, **fields})
+
+
+def spoken_markers(state: dict) -> list[dict]:
+    """Spoken markers that take room on the track, in start order."""
+    return sorted((m for m in state["markers"] if m["active"] and m["reduction"] != "dropped" and m["duration"] > 0 and m["wordIndex"] >= 0),
+                  key=lambda m: m["start"])
+
+
+@pytest.fixture
+def own(pristine, tmp_path):
+    """An unedited copy of the line with a studio of its own: for the actions that make the track again."""
+    import shutil
+
+    folder = tmp_path / "own-shot"
+    shutil.copytree(pristine, folder)
+    with Studio(folder) as running, httpx.Client(base_url=running.url, timeout=120) as http:
+        yield folder, http
+
+
+def test_the_new_actions_are_strictly_typed_and_refused_with_4xx_writing_nothing(shot, client):
+    state = client.get("api/state").json()
+    names = [m["name"] for m in spoken_markers(state)[:2]]
+    files = {name: (shot / name).read_bytes() for name in ("edits.usda", "track.usda")}
+    cases = [
+        ({"type": "retypeWord", "word": "2", "text": "palm"}, "word index"),
+        ({"type": "retypeWord", "word": True, "text": "palm"}, "word index"),
+        ({"type": "retypeWord", "word": -1, "text": "palm"}, "word index"),
+        ({"type": "retypeWord", "word": 2}, "'text'"),
+        ({"type": "retypeWord", "word": 2, "text": "x" * 500}, "at most 200"),
+        ({"type": "retypeWord", "word": 2, "phonemes": 12}, "non-empty string"),
+        ({"type": "moveWord", "word": 2}, "either a 'shift' or a 'start'"),
+        ({"type": "moveWord", "word": 2, "shift": 0.01, "start": 0.5}, "either a 'shift' or a 'start'"),
+        ({"type": "moveWord", "word": 2, "shift": "0.01"}, "finite number"),
+        ({"type": "moveWord", "word": 2, "shift": 0.01, "trim": "yes"}, "true or false"),
+        ({"type": "moveMarkers", "markers": names[0], "shift": 0.01}, "list of 1 to"),
+        ({"type": "moveMarkers", "markers": [], "shift": 0.01}, "list of 1 to"),
+        ({"type": "moveMarkers", "markers": [names[0], names[0]], "shift": 0.01}, "twice"),
+        ({"type": "moveMarkers", "markers": [names[0], 3], "shift": 0.01}, "list of 1 to"),
+        ({"type": "moveMarkers", "markers": names, "shift": float("nan")}, "finite number"),  # NaN: Python's JSON reads it
+        ({"type": "shiftRange", "from": 1.0, "to": 0.5, "shift": 0.01}, "'to' after 'from'"),
+        ({"type": "paste", "start": 0.5, "markers": {"viseme": "AA"}}, "list of 1 to"),
+        ({"type": "paste", "start": 0.5, "markers": [{"offset": 0, "duration": 0.05}]}, "'viseme'"),
+        ({"type": "paste", "start": 0.5, "markers": [{"viseme": "AA", "offset": "0", "duration": 0.05}]}, "'offset'"),
+        ({"type": "paste", "start": 0.5, "markers": [{"viseme": "AA", "offset": 0, "duration": 0.05}], "trim": 0}, "true or false"),
+        ({"type": "insert", "viseme": "AA", "start": 0.3, "duration": 0.1, "fit": "yes"}, "true or false"),
+        ({"type": "options"}, "at least one of"),
+        ({"type": "options", "reduction": 5}, "level 1 to 4"),
+        ({"type": "options", "reduction": "2"}, "level 1 to 4"),
+        ({"type": "options", "reduction": True}, "level 1 to 4"),
+        ({"type": "options", "interpolation": "spline"}, "'interpolation' as one of"),
+        ({"type": "options", "visemes": "../fd10"}, "'visemes' as one of"),
+        ({"type": "options", "modifier": 1.5}, "within 0..1"),
+    ]
+    for action, message in cases:
+        body = json.dumps({"version": state["version"], "action": action}, allow_nan=True)
+        reply = client.post("api/edit", content=body, headers={"Content-Type": "application/json"})
+        assert reply.status_code == 400, (action, reply.text)
+        assert message in reply.json()["error"], (action, reply.json()["error"])
+        assert {name: (shot / name).read_bytes() for name in files} == files, action
+    for track in ("1", "-1", "x", "99999999"):
+        assert client.get("api/state", params={"track": track}).status_code == 400
+    for track in (1, "0", True, 0.5, -1):
+        reply = post(client, state, {"type": "delete", "marker": names[0]}, track=track)
+        assert reply.status_code == 400 and "track" in reply.json()["error"], (track, reply.text)
+    assert {name: (shot / name).read_bytes() for name in files} == files
+
+
+def test_several_markers_move_together_and_a_range_shifts(shot, client):
+    state = client.get("api/state").json()
+    first, second = spoken_markers(state)[2:4]
+    reply = post(client, state, {"type": "moveMarkers", "markers": [first["name"], second["name"]], "shift": 0.012, "trim": True})
+    assert reply.status_code == 200, reply.text
+    listed = track_json(shot)
+    assert listed[first["name"]]["start"] == pytest.approx(first["start"] + 0.012)
+    assert listed[second["name"]]["start"] == pytest.approx(second["start"] + 0.012)
+    assert reply.json()["history"]["undo"] >= 1
+    state = reply.json()
+    later = [m for m in spoken_markers(state) if m["start"] >= 1.0 and m["start"] < 1.4]
+    reply = post(client, state, {"type": "shiftRange", "from": 1.0, "to": 1.4, "shift": -0.01, "trim": True})
+    assert reply.status_code == 200, reply.text
+    listed = track_json(shot)
+    for marker in later:
+        assert listed[marker["name"]]["start"] == pytest.approx(marker["start"] - 0.01)
+
+
+def test_a_word_moves_with_its_markers(shot, client):
+    state = client.get("api/state").json()
+    word = state["words"][3]
+    own = [m for m in state["markers"] if m["wordIndex"] == word["index"] and m["active"]]
+    reply = post(client, state, {"type": "moveWord", "word": word["index"], "shift": 0.015, "trim": True})
+    assert reply.status_code == 200, reply.text
+    listed = track_json(shot)
+    for marker in own:
+        assert listed[marker["name"]]["start"] == pytest.approx(marker["start"] + 0.015)
+
+
+def test_pasted_markers_keep_their_visemes_durations_intensities_and_offsets(shot, client):
+    state = client.get("api/state").json()
+    source = spoken_markers(state)[1:3]
+    copied = [{"viseme": m["viseme"], "offset": m["start"] - source[0]["start"], "duration": m["duration"], "intensity": 0.7} for m in source]
+    at = round(state["duration"] * 0.6, 3)
+    before = {m["name"] for m in state["markers"]}
+    reply = post(client, state, {"type": "paste", "start": at, "markers": copied, "trim": True})
+    assert reply.status_code == 200, reply.text
+    listed = track_json(shot)
+    pasted = sorted((m for name, m in listed.items() if name not in before), key=lambda m: m["start"])
+    assert [m["viseme"] for m in pasted] == [c["viseme"] for c in copied]
+    assert [m["start"] - at for m in pasted] == pytest.approx([c["offset"] for c in copied], abs=1e-6)
+    assert [m["duration"] for m in pasted] == pytest.approx([c["duration"] for c in copied], abs=1e-6)
+    assert all(m["intensity"] == pytest.approx(0.7) and m["reduction"] == "inserted" for m in pasted)
+
+
+def test_an_insert_fits_the_room_at_the_playhead(shot, client):
+    state = client.get("api/state").json()
+    host, neighbour = spoken_markers(state)[5:7]
+    at = round(host["start"] + host["duration"] / 2, 3)
+    asked = round(host["start"] + host["duration"] + neighbour["duration"] - at + 0.05, 3)  # would cover all of the neighbour
+    covered = post(client, state, {"type": "insert", "viseme": "AA", "start": at, "duration": asked, "trim": True})
+    assert covered.status_code == 400 and "cover all of" in covered.json()["error"]
+    reply = post(client, state, {"type": "insert", "viseme": "AA", "start": at, "duration": asked, "trim": True, "fit": True})
+    assert reply.status_code == 200, reply.text
+    listed = track_json(shot)
+    inserted = max((m for m in listed.values() if m["reduction"] == "inserted" and m["start"] == pytest.approx(at)), key=lambda m: m["name"])
+    assert inserted["duration"] < asked
+    assert listed[neighbour["name"]]["duration"] >= 0.01 - 1e-9
+    inside = post(client, reply.json(), {"type": "insert", "viseme": "AA", "start": round(at + 0.002, 3), "duration": 0.1, "fit": True})
+    assert inside.status_code == 400 and "no room" in inside.json()["error"]
+
+
+def test_retyping_a_word_speaks_its_stretch_again(shot, client):
+    state = client.get("api/state").json()
+    word = next(w for w in state["words"] if w["word"].lower() == "palm")
+    reply = post(client, state, {"type": "retypeWord", "word": word["index"], "text": "calm"})
+    assert reply.status_code == 200, reply.text
+    words = {w["index"]: w["word"] for w in reply.json()["words"]}
+    assert "calm" in {w.lower() for w in words.values()} and "palm" not in {w.lower() for w in words.values()}
+    assert "calm" in (shot / "edits.usda").read_text().lower()
+
+
+def test_the_options_are_derived_again_and_undo_puts_back_both_files(own):
+    folder, http = own
+    state = http.get("api/state").json()
+    assert state["options"]["reduction"] == 3 and 2 in state["choices"]["reduction"]
+    before = {name: (folder / name).read_bytes() for name in ("edits.usda", "track.usda")}
+    reply = post(http, state, {"type": "options", "reduction": 1, "modifier": 0.8})
+    assert reply.status_code == 200, reply.text
+    after = {name: (folder / name).read_bytes() for name in ("edits.usda", "track.usda")}
+    assert after["track.usda"] != before["track.usda"]
+    assert reply.json()["options"]["reduction"] == 1 and reply.json()["options"]["modifier"] == pytest.approx(0.8)
+    assert reply.json()["visemeSet"] == "fd16"
+    undone = http.post("api/undo", json={"version": reply.json()["version"]})
+    assert undone.status_code == 200, undone.text
+    assert {name: (folder / name).read_bytes() for name in before} == before
+    assert undone.json()["options"]["reduction"] == 3
+    redone = http.post("api/redo", json={"version": undone.json()["version"]})
+    assert redone.status_code == 200, redone.text
+    assert {name: (folder / name).read_bytes() for name in after} == after
+    assert_stage_valid(folder / "shot.usda")
+
+
+def test_reloading_drops_the_history_on_both_sides(own):
+    folder, http = own
+    state = http.get("api/state").json()
+    marker = movable(state)
+    edited = post(http, state, {"type": "intensity", "marker": marker["name"], "value": 0.6})
+    assert edited.json()["history"]["undo"] == 1
+    reloaded = http.post("api/reload", json={"version": "stale"})
+    assert reloaded.status_code == 200 and reloaded.json()["history"] == {"undo": 0, "redo": 0}
+    undo = http.post("api/undo", json={"version": reloaded.json()["version"]})
+    assert undo.status_code == 400 and "nothing to undo" in undo.json()["error"]
+
+
+def test_messages_name_the_shot_not_its_folder_on_the_server(own):
+    folder, http = own
+    state = http.get("api/state").json()
+    stale = http.post("api/edit", json={"version": "0" * 64, "action": {"type": "delete", "marker": movable(state)["name"]}})
+    assert stale.status_code == 409
+    message = stale.json()["error"]
+    assert str(folder.parent) not in message and "/" not in message.replace("edits.usda", "")
+    assert http.get("api/state", params={"track": "7"}).json()["error"] == "the studio has track 0; the request named track 7"
+
+
+def test_every_export_format_downloads_and_nothing_is_written(own):
+    from usdface.interchange import adapter
+
+    shot, client = own
+    state = client.get("api/state").json()
+    listing = {p.name: p.stat().st_mtime_ns for p in shot.iterdir()}
+    names = [f["name"] for f in state["exportFormats"]]
+    assert {"rhubarb-tsv", "papagayo", "moho", "textgrid", "srt"} <= set(names)
+    for name in names:
+        reply = client.get("api/export", params={"format": name})
+        assert reply.status_code == 200, (name, reply.text)
+        assert reply.content == adapter(name).export_bytes(shot), name
+        assert f'filename="{shot.name}{adapter(name).suffixes[0]}"' in reply.headers["content-disposition"]
+    for bad in ("../track.usda", "/etc/passwd", "nope", "azure", ""):
+        reply = client.get("api/export", params={"format": bad})
+        assert reply.status_code == 400, (bad, reply.text)
+    assert client.get("api/export").status_code == 400
+    assert {p.name: p.stat().st_mtime_ns for p in shot.iterdir()} == listing
+
+
+def test_several_shots_are_tracks_with_their_own_edits_and_history(shot, tmp_path):
+    import shutil
+
+    from usdface.errors import OptionError
+
+    voices = [tmp_path / "alice", tmp_path / "bob"]
+    for folder in voices:
+        shutil.copytree(shot, folder)
+    with pytest.raises(OptionError, match="twice"):
+        Studio([voices[0], voices[0] / "shot.usda"])
+    with Studio(voices) as running, httpx.Client(base_url=running.url, timeout=60) as http:
+        first = http.get("api/state").json()
+        second = http.get("api/state", params={"track": 1}).json()
+        assert first["tracks"] == ["alice", "bob"] and (first["track"], second["track"]) == (0, 1)
+        assert second["shot"] == "bob"
+        assert http.get("api/audio", params={"track": 1}).status_code == 200
+        untouched = (voices[0] / "edits.usda").read_bytes()
+        marker = movable(second)
+        reply = post(http, second, {"type": "delete", "marker": marker["name"]}, track=1)
+        assert reply.status_code == 200 and reply.json()["track"] == 1
+        assert not track_json(voices[1])[marker["name"]]["active"] and track_json(voices[0])[marker["name"]]["active"]
+        assert (voices[0] / "edits.usda").read_bytes() == untouched
+        assert http.post("api/undo", json={"version": first["version"], "track": 0}).json()["error"] == "nothing to undo"
+        wrong = post(http, first, {"type": "restore", "marker": marker["name"]}, track=1)  # track 0's version sent for track 1
+        assert wrong.status_code == 409
+        assert post(http, first, {"type": "delete", "marker": marker["name"]}, track=2).status_code == 400
+        undone = http.post("api/undo", json={"version": reply.json()["version"], "track": 1})
+        assert undone.status_code == 200 and track_json(voices[1])[marker["name"]]["active"]
+
+
+def test_markers_carry_their_confidence_and_the_flag(shot, client):
+    from usdface.speech.confidence import needs_review
+
+    state = client.get("api/state").json()
+    assert all(isinstance(m["confidence"], float) and m["flagged"] == (m["active"] and m["wordIndex"] >= 0 and needs_review(m["confidence"]))
+               for m in state["markers"])

@@ -1,4 +1,8 @@
-"""Running the studio: a uvicorn server on a local port, in a thread or in the foreground."""
+"""Running the studio: a uvicorn server on a local port, in a thread or in the foreground.
+
+One studio serves one shot, or several (one per voice of a scene) as tracks
+0, 1, ... on one timeline; each keeps its own edits.usda, version and undo.
+"""
 
 from __future__ import annotations
 
@@ -9,17 +13,18 @@ import secrets
 import socket
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import uvicorn
 
-from ..errors import OutputError
+from ..errors import OptionError, OutputError
 from .app import create_app
 from .guard import Guard
 from .session import ShotSession
 
 log = logging.getLogger(__name__)
 LOOPBACK = "127.0.0.1"
+WILDCARDS = ("0.0.0.0", "::", "")
 
 
 def is_loopback(host: str) -> bool:
@@ -36,28 +41,65 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-class Studio:
-    """One shot served to the browser: ``Studio(shot).start()`` returns its URL (token included)."""
+Shots = str | os.PathLike[str] | Sequence[str | os.PathLike[str]]
 
-    def __init__(self, shot: str | os.PathLike[str], host: str = LOOPBACK, port: int = 0) -> None:
-        self.session = ShotSession(shot)
+
+def _sessions(shots: Shots) -> list[ShotSession]:
+    listed = [shots] if isinstance(shots, (str, os.PathLike)) else list(shots)
+    if not listed:
+        raise OptionError("the studio needs at least one shot")
+    sessions = [ShotSession(shot) for shot in listed]
+    folders = [s.paths.folder for s in sessions]
+    twice = sorted({f.name for f in folders if folders.count(f) > 1})
+    if twice:
+        raise OptionError(f"the shot {', '.join(twice)} is given twice; give each voice's shot once")
+    return sessions
+
+
+class Studio:
+    """Shots served to the browser: ``Studio(shot).start()`` (or ``Studio([shot_a, shot_b])``) returns the URL (token included)."""
+
+    def __init__(self, shots: Shots, host: str = LOOPBACK, port: int = 0) -> None:
+        self.sessions = _sessions(shots)
         self.host = host
         self.port = port
         if not is_loopback(host):
             log.warning("the studio will listen on %s: anyone who can reach this machine and has the URL can edit the shot", host)
         self.token = secrets.token_urlsafe(18)
         self._hosts: frozenset[str] = frozenset()
-        self.app: Guard = create_app(self.session, self.token, lambda: self._hosts)
+        self.app: Guard = create_app(self.sessions, self.token, lambda: self._hosts)
         self._server: uvicorn.Server | None = None
         self._thread: threading.Thread | None = None
         self._socket: socket.socket | None = None
 
     @property
+    def session(self) -> ShotSession:
+        """The first track's session (the only one for a single shot)."""
+        return self.sessions[0]
+
+    @property
     def url(self) -> str:
-        """The page's address, token included."""
-        shown = "localhost" if self.host in (LOOPBACK, "localhost") else self.host
-        name = f"[{shown}]" if ":" in shown else shown
-        return f"http://{name}:{self.port}/{self.token}/"
+        """The page's address, token included; for a wildcard bind (0.0.0.0, ::) this machine's loopback one."""
+        if self.host in (LOOPBACK, "localhost"):
+            shown = "localhost"
+        elif self.host in WILDCARDS:
+            shown = "::1" if ":" in self.host else LOOPBACK
+        else:
+            shown = self.host
+        return self._url(shown)
+
+    def _url(self, name: str) -> str:
+        return f"http://{f'[{name}]' if ':' in name else name}:{self.port}/{self.token}/"
+
+    def ready_lines(self) -> list[str]:
+        """What ``usdface studio`` prints once it listens: the URL, then where else it answers."""
+        lines = [f"usdface studio: {self.url}"]
+        if self.host in WILDCARDS:
+            lines.append(f"listening on {self.host or '0.0.0.0'} port {self.port} (every address of this machine); "
+                         f"from another machine: {self._url(socket.gethostname().lower())}")
+        elif not is_loopback(self.host):
+            lines.append(f"listening on {self.host} port {self.port}")
+        return lines
 
     def bind(self) -> str:
         """Open the listening socket (a free port when ``port`` is 0); returns the URL."""
@@ -85,8 +127,8 @@ class Studio:
 
     def _host_names(self) -> set[str]:
         names = {"localhost", LOOPBACK, "[::1]"} if is_loopback(self.host) else {self.host.lower(), f"[{self.host}]", "localhost", LOOPBACK}
-        if self.host in ("0.0.0.0", "::"):
-            names |= {socket.gethostname().lower(), socket.getfqdn().lower()}
+        if self.host in WILDCARDS:
+            names |= {"[::1]", socket.gethostname().lower(), socket.getfqdn().lower()}
             try:
                 names |= {str(info[4][0]) for info in socket.getaddrinfo(socket.gethostname(), None)}  # str: the stubs allow an int
             except OSError:
@@ -109,11 +151,11 @@ class Studio:
             time.sleep(0.02)
         return url
 
-    def run(self, on_ready: Callable[[str], None] | None = None) -> None:
-        """Serve in this thread until interrupted (Ctrl+C)."""
+    def run(self, on_ready: Callable[[Studio], None] | None = None) -> None:
+        """Serve in this thread until interrupted (Ctrl+C); ``on_ready`` is called once the socket listens."""
         server, sock = self._bind()
         if on_ready is not None:
-            on_ready(self.url)
+            on_ready(self)
         server.run(sockets=[sock])
 
     def stop(self) -> None:
@@ -133,15 +175,15 @@ class Studio:
         self.stop()
 
 
-def serve(shot: str | os.PathLike[str], host: str = LOOPBACK, port: int = 0, open_browser: bool = True,
-          on_ready: Callable[[str], None] | None = None) -> None:
-    """Open ``shot`` in the studio and serve it until interrupted."""
+def serve(shots: Shots, host: str = LOOPBACK, port: int = 0, open_browser: bool = True,
+          on_ready: Callable[[Studio], None] | None = None) -> None:
+    """Open ``shots`` (one shot, or one per voice) in the studio and serve them until interrupted."""
     import webbrowser
 
-    def ready(url: str) -> None:
+    def ready(studio: Studio) -> None:
         if on_ready is not None:
-            on_ready(url)
+            on_ready(studio)
         if open_browser:
-            threading.Timer(0.3, webbrowser.open, args=(url,)).start()
+            threading.Timer(0.3, webbrowser.open, args=(studio.url,)).start()
 
-    Studio(shot, host=host, port=port).run(ready)
+    Studio(shots, host=host, port=port).run(ready)

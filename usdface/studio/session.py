@@ -5,8 +5,12 @@ Every change goes through :class:`~usdface.usd.edits.ShotEditor` (or
 version of ``edits.usda`` the browser last saw, so a change made underneath
 (a CLI edit, another tab) is refused with
 :class:`~usdface.errors.EditConflictError` instead of being overwritten.
-The history lives as long as the session: each saved edit records the bytes
-of ``edits.usda`` before and after it.
+The history lives as long as the session (or until the page reloads the
+shot): each saved edit records the bytes of ``edits.usda`` before and after
+it, and a change of the derivation options (which regenerates
+``track.usda``) the bytes of both files, so undo and redo put back exactly
+what was there. Messages name the shot by its folder's name, never by its
+absolute path.
 """
 
 from __future__ import annotations
@@ -25,32 +29,44 @@ import numpy as np
 from pxr import Sdf, UsdMedia
 
 from ..errors import EditConflictError, EditError, OptionError
+from ..fileio import atomic_write_bytes
+from ..interchange import adapters
+from ..interpolation import interpolators
 from ..phonemes import phoneme_class
+from ..speech.confidence import needs_review
 from ..usd.bake import BakeResult, face_channels
 from ..usd.baked_weights import read_baked_weights
-from ..usd.edits import ShotEditor, edits_version, revert_edits
+from ..usd.edits import ShotEditor, edit_lock, edits_version, revert_edits
 from ..usd.shot import AUDIO_PRIM, ShotPaths, open_shot
 from ..usd.track_prims import ComposedTrack, read_track
-from ..visemes import viseme_set
-from .actions import apply_action
+from ..visemes import viseme_set, viseme_sets
+from .actions import SHOT_ACTIONS, apply_action
 
 WAVEFORM_RATE = 200  # peak values per second of audio
+# What the options panel offers (reduction levels as ``usdface speak --reduction`` takes them).
+CHOICES = {"reduction": [1, 2, 3, 4], "interpolation": list(interpolators()), "visemes": list(viseme_sets())}
+# Command-line wording some messages from below still carry, and what the page calls the same thing.
+PAGE_WORDS = {"retime with --trim": "turn on \u201ctrim neighbours\u201d", "--trim": "\u201ctrim neighbours\u201d"}
+# The export menu: every interchange format that can be written, with the extension its download gets.
+EXPORT_FORMATS = [{"name": a.name, "title": a.title, "suffix": a.suffixes[0]} for a in adapters() if a.can_export]
 
 
 @dataclass(frozen=True)
 class _Step:
-    """One saved change: the bytes of edits.usda before and after it."""
+    """One saved change: the bytes of edits.usda before and after it (and of track.usda, when it changed too)."""
 
     label: str
     before: bytes
     after: bytes
+    track_before: bytes | None = None
+    track_after: bytes | None = None
 
 
 class ShotSession:
     """The studio's view of one shot; every method is safe to call from several threads."""
 
     def __init__(self, shot: str | os.PathLike[str]) -> None:
-        self.paths = ShotPaths.of(shot)
+        self.paths = ShotPaths(ShotPaths.of(shot).folder.resolve())
         # Held open so the face asset stays in USD's layer cache for every edit and bake.
         self.stage = open_shot(self.paths.shot)
         self._lock = threading.RLock()
@@ -105,6 +121,7 @@ class ShotSession:
         composed = read_track(self.stage, generated_layer=str(self.paths.track.resolve()))
         fps = float(self.stage.GetTimeCodesPerSecond())
         visemes = viseme_set(composed.info.viseme_set)
+        info = composed.info
         return {
             "version": self.version(),
             "shot": self.paths.folder.name,
@@ -123,6 +140,10 @@ class ShotSession:
             "weights": base64.b64encode(np.ascontiguousarray(weights, dtype="<f4").tobytes()).decode("ascii"),
             "history": {"undo": len(self._undo), "redo": len(self._redo)},
             "animationLayers": self._animation_layers(),
+            "options": {"reduction": info.reduction, "interpolation": info.interpolation, "modifier": info.modifier,
+                        "visemes": info.viseme_set},
+            "choices": CHOICES,
+            "exportFormats": EXPORT_FORMATS,
         }
 
     def waveform(self, duration: float) -> dict[str, Any]:
@@ -143,8 +164,10 @@ class ShotSession:
         return self._waveform
 
     # -- changing ----------------------------------------------------------
-    def edit(self, action: Mapping[str, Any], version: str) -> dict[str, Any]:
+    def edit(self, action: Any, version: str) -> dict[str, Any]:
         """Apply one action (see :mod:`usdface.studio.actions`) made against ``version``; save; re-bake."""
+        if isinstance(action, Mapping) and action.get("type") in SHOT_ACTIONS:
+            return self._shot_action(action, version)
         with self._lock:
             self._refresh()
             before = self.paths.edits.read_bytes()
@@ -158,6 +181,63 @@ class ShotSession:
             self._undo.append(_Step(label, before, self.paths.edits.read_bytes()))
             self._redo.clear()
             return self._after(result)
+
+    def _shot_action(self, action: Mapping[str, Any], version: str) -> dict[str, Any]:
+        """An action on track.usda and edits.usda together (the derivation options): both files' bytes go in the history."""
+        with self._lock:
+            self._refresh()
+            if version != self.version():
+                raise EditConflictError("edits.usda changed outside this page (a command, another tab); reload the shot first")
+            before, track_before = self.paths.edits.read_bytes(), self.paths.track.read_bytes()
+            try:
+                label, orphans = SHOT_ACTIONS[action["type"]](self.paths.shot, action, version)
+            except Exception:
+                self._put_back(before, track_before)
+                raise
+            self._refresh()
+            self._undo.append(_Step(label, before, self.paths.edits.read_bytes(), track_before, self.paths.track.read_bytes()))
+            self._redo.clear()
+            reply = self._describe(*self._baked())
+            if orphans:
+                reply["notice"] = f"{len(orphans)} edit(s) no longer apply and are kept, not shown: {', '.join(orphans)}"
+            return reply
+
+    def _put_back(self, edits: bytes, track: bytes) -> None:
+        """After a refused shot action: the two files as they were, if it wrote either."""
+        for path, content in ((self.paths.track, track), (self.paths.edits, edits)):
+            if path.read_bytes() != content:
+                atomic_write_bytes(path, content)
+        self._discard_unsaved()
+        self._refresh()
+
+    def reload(self) -> dict[str, Any]:
+        """The shot as it is on disk now, with the undo and redo history dropped (it was made against older files)."""
+        with self._lock:
+            self._undo.clear()
+            self._redo.clear()
+            self._discard_unsaved()
+            self._refresh()
+            return self._describe(*self._baked())
+
+    def export(self, name: str) -> tuple[bytes, str]:
+        """The shot in the interchange format called ``name`` and a file name for it; nothing is written."""
+        from ..interchange import adapter
+
+        chosen = adapter(name)
+        if not chosen.can_export:
+            raise EditError(f"{chosen.title} can be imported but not exported")
+        with self._lock:
+            self._refresh()
+            return chosen.export_bytes(self.paths.folder), f"{self.paths.folder.name}{chosen.suffixes[0]}"
+
+    def public(self, message: str) -> str:
+        """``message`` for the page: the shot folder's absolute path replaced by the shot's name, flags by the page's words."""
+        folder = str(self.paths.folder)
+        message = message.replace(folder, self.paths.folder.name)
+        message = message.replace(str(self.paths.folder.parent) + os.sep, "")
+        for flag, words in PAGE_WORDS.items():
+            message = message.replace(flag, words)
+        return message
 
     def undo(self, version: str) -> dict[str, Any]:
         """Put edits.usda back as it was before the last studio edit."""
@@ -184,6 +264,9 @@ class ShotSession:
                         f"edits.usda changed outside the studio; the {word} history before that change was dropped"
                     )
                 raise EditConflictError("this page is behind edits.usda; reload it first")
+            track = step.track_before if backwards else step.track_after
+            if track is not None:
+                return self._travel_files(source, target, step, track, version, backwards)
             try:
                 result = revert_edits(self.paths.shot, step.before if backwards else step.after, expected_version=version)
             except Exception:
@@ -191,6 +274,29 @@ class ShotSession:
                 raise
             target.append(source.pop())
             return self._after(result)
+
+    def _travel_files(self, source: list[_Step], target: list[_Step], step: _Step, track: bytes, version: str,
+                      backwards: bool) -> dict[str, Any]:
+        """Undo or redo a step that changed track.usda too: its bytes first, then edits.usda's (checked and re-baked)."""
+        expected_track = step.track_after if backwards else step.track_before
+        current = self.paths.track.read_bytes()
+        if current != expected_track:
+            source.clear()
+            target.clear()
+            raise EditConflictError("track.usda was made again outside the studio; the undo and redo history was dropped")
+        with edit_lock(self.paths):
+            atomic_write_bytes(self.paths.track, track)
+        self._refresh()
+        try:
+            result = revert_edits(self.paths.shot, step.before if backwards else step.after, expected_version=version)
+        except Exception:
+            with edit_lock(self.paths):
+                atomic_write_bytes(self.paths.track, current)
+            self._discard_unsaved()
+            self._refresh()
+            raise
+        target.append(source.pop())
+        return self._after(result)
 
     def _after(self, result: BakeResult | None) -> dict[str, Any]:
         self._refresh()
@@ -256,20 +362,23 @@ def _markers(composed: ComposedTrack) -> list[dict[str, Any]]:
             "phonemes": list(c.marker.phonemes), "word": c.marker.word, "wordIndex": c.marker.word_index,
             "intensity": c.marker.intensity, "reduction": c.marker.reduction, "reason": c.marker.reason,
             "active": c.active, "edited": bool(c.edited_in),
+            "confidence": c.marker.confidence, "flagged": c.active and c.marker.word_index >= 0 and needs_review(c.marker.confidence),
         }
         for c in composed.markers
     ]
 
 
 def _words(composed: ComposedTrack) -> list[dict[str, Any]]:
-    """One span per spoken word, from the first to the last of its active markers."""
+    """One span per spoken word, from the first to the last of its active markers, with the phonemes they show."""
     spans: dict[int, dict[str, Any]] = {}
     for marker in composed.active_markers():
         if marker.word_index < 0 or not marker.word:
             continue
-        span = spans.setdefault(marker.word_index, {"index": marker.word_index, "word": marker.word, "start": marker.start, "end": marker.start})
+        span = spans.setdefault(marker.word_index, {"index": marker.word_index, "word": marker.word, "start": marker.start,
+                                                    "end": marker.start, "phonemes": []})
         span["start"] = min(span["start"], marker.start)
         span["end"] = max(span["end"], marker.start + marker.duration)
+        span["phonemes"].extend(marker.phonemes)
     return sorted(spans.values(), key=lambda s: s["start"])
 
 

@@ -1,4 +1,4 @@
-// The real-time face: the shot's face asset as glTF morph targets, driven by the baked weights.
+// The real-time face: the selected track's face asset as glTF morph targets, driven by its baked weights.
 import * as THREE from "./vendor/three-bundle.min.js";
 
 export class Preview {
@@ -18,6 +18,7 @@ export class Preview {
     this.controls.enableDamping = false;
     this.controls.addEventListener("change", () => { this.dirty = true; });
     this.meshes = [];
+    this.faces = new Map();  // url -> { root, meshes, centre, size }: each track's face, loaded once
     this.dirty = true;
     this.shown = -1;
     this.frames = 0;
@@ -25,17 +26,28 @@ export class Preview {
     new ResizeObserver(() => this.resize()).observe(canvas);
   }
 
+  // Show the face at url (loaded the first time), hiding the one shown before.
   async load(url) {
-    const gltf = await new THREE.GLTFLoader().loadAsync(url);
-    this.root = gltf.scene;
-    this.scene.add(this.root);
-    this.root.traverse((object) => {
-      if (object.isMesh && object.morphTargetInfluences) this.meshes.push({ mesh: object, map: [] });
-    });
-    const box = new THREE.Box3().setFromObject(this.root);
-    this.centre = box.getCenter(new THREE.Vector3());
-    this.size = box.getSize(new THREE.Vector3());
-    this.camera("front");
+    let face = this.faces.get(url);
+    if (!face) {
+      const gltf = await new THREE.GLTFLoader().loadAsync(url);
+      const meshes = [];
+      gltf.scene.traverse((object) => {
+        if (object.isMesh && object.morphTargetInfluences) meshes.push({ mesh: object, map: [] });
+      });
+      const box = new THREE.Box3().setFromObject(gltf.scene);
+      face = { root: gltf.scene, meshes, centre: box.getCenter(new THREE.Vector3()), size: box.getSize(new THREE.Vector3()) };
+      this.faces.set(url, face);
+      this.scene.add(face.root);
+    }
+    for (const other of this.faces.values()) other.root.visible = other === face;
+    const first = !this.root;
+    this.root = face.root;
+    this.meshes = face.meshes;
+    this.centre = face.centre;
+    this.size = face.size;
+    if (first) this.camera("front");
+    this.dirty = true;
   }
 
   summary() {
