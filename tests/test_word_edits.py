@@ -246,3 +246,21 @@ def test_options_on_a_shot_made_before_phones_were_stored(recorded):
     composed = _composed(recorded)
     assert composed.info.viseme_set == "fd10" and not composed.orphans
     assert [p for c in composed.markers if c.marker.word_index == 1 for p in c.marker.phonemes] == ["F", "AA", "DH", "ER"]
+
+
+def test_text_the_audio_does_not_say_is_refused(recorded):
+    before = recorded.edits.read_bytes()
+    editor = ShotEditor(recorded.shot)
+    with pytest.raises(EditError, match="could not be aligned.*check the text"):
+        retype_word(editor, WRONG, text="thunderstorm")
+    editor.discard()
+    assert recorded.edits.read_bytes() == before
+
+
+def test_a_word_of_another_language_is_spoken_again_in_its_voice(tmp_path):
+    paths = ShotPaths(tmp_path / "fr")
+    speak("Le chat mange une pomme rouge.", paths.folder, options=ShotOptions(language="fr", reduction=1))
+    assert run(["edit", "word", str(paths.folder), "5", "--text", "verte"]) == 0
+    composed = _composed(paths)
+    assert composed.info.transcript.endswith("pomme verte.") and _played(paths).startswith("./edits-")
+    assert [p for c in composed.markers if c.active and c.marker.word == "verte" for p in c.marker.phonemes] == ["v", "ɛ", "ʁ", "t"]
