@@ -36,6 +36,9 @@ PHONEMES_IPA = 0x0002
 INITIALIZE_DONT_EXIT = 0x8000
 CHARS_UTF8 = 1
 SSML = 0x10
+# espeakPHONEMES: text inside [[ ]] is read as espeak-ng phoneme mnemonics. Always on: text
+# normalisation strips brackets, so the only [[ ]] espeak-ng sees are a lexicon word's phonemes.
+PHONEME_INPUT = 0x100
 POS_CHARACTER = 1
 EVENT_LIST_TERMINATED = 0
 EVENT_WORD = 1
@@ -194,7 +197,7 @@ class Library:
         """(16-bit PCM bytes, events) of ``text`` with the current voice and parameters."""
         data = text.encode("utf-8")
         self.collector = _Collector()
-        flags = CHARS_UTF8 | (SSML if ssml else 0)
+        flags = CHARS_UTF8 | PHONEME_INPUT | (SSML if ssml else 0)
         status = self.lib.espeak_Synth(data, len(data) + 1, 0, POS_CHARACTER, 0, flags, None, None)
         if status != 0:
             raise NativeError(f"espeak_Synth failed with status {status}")
