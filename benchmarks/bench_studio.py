@@ -1,7 +1,8 @@
-"""Studio: an edit request to the new weights shown in the page (10 s and 65 s lines), and preview frame rate in headless chromium on the built-in and ICT-FaceKit heads."""
+"""Studio: an edit request to the new weights shown in the page (10 s and 65 s lines), a word aligned again within a 60 s line, and preview frame rate in headless chromium on the built-in and ICT-FaceKit heads."""
 
 from __future__ import annotations
 
+import shutil
 import statistics
 import tempfile
 import time
@@ -25,8 +26,12 @@ SENTENCE = "Bob and Pam met by the palm bay, and maybe papa will bring the map b
 # espeak-ng (en-us, its default rate) says the sentence in about 5.44 s: twelve of them last 65.3 s.
 SENTENCE_S = 5.44
 PLAY_S = 3.0
-# Issue 25's goals: edit -> new weights in the page, per line length (s -> ms).
+# Issue 25's goals: edit -> new weights in the page, per line length (s -> ms), and a word aligned again in a 60 s line.
 EDIT_GOAL_MS = {10: 100.0, 65: 200.0}
+RETYPE_LINE_S = 60
+RETYPE_GOAL_S = 1.0
+# The word the retype row corrects: the transcript has it wrong once, near the middle of the line.
+SAID, MISHEARD = "bay", "day"
 
 
 def _line(seconds: float) -> str:
@@ -106,6 +111,43 @@ def _fps(page) -> float:
     )
 
 
+def _retype_seconds(folder: Path, repeat: int) -> tuple[list[float], float, int]:
+    """Seconds to align one word again (open, ``retype_word``, save and re-bake) in a synced 60 s line.
+
+    The line is espeak-ng speech synced as recorded dialogue against a
+    transcript with one word wrong near its middle; each repeat corrects
+    that word on a fresh copy of the shot. Also returns the line's length
+    and the number of words.
+    """
+    from usdface.rework import retype_word
+    from usdface.usd.edits import ShotEditor
+    from usdface.usd.shot import open_shot
+
+    sentences = max(1, round(RETYPE_LINE_S / SENTENCE_S))
+    spoken = usdface.speak(SENTENCE * sentences, folder / "spoken")
+    wrong = [SENTENCE] * sentences
+    wrong[sentences // 2] = SENTENCE.replace(f" {SAID},", f" {MISHEARD},")
+    synced = usdface.sync(spoken.parent / "dialogue.wav", folder / "synced", transcript="".join(wrong))
+    track = ShotEditor(synced).track()
+    misheard = sorted({c.marker.word_index for c in track.markers if c.marker.word.lower() == MISHEARD})
+    if len(misheard) != 1:
+        raise RuntimeError(f"the synced line should hold {MISHEARD!r} once; it holds word indices {misheard}")
+    times = []
+    for number in range(repeat):
+        copy = folder / f"retype{number}"
+        shutil.copytree(synced.parent, copy)
+        held = open_shot(copy / synced.name)  # the face asset in USD's layer cache, as the studio holds it
+        started = time.perf_counter()
+        editor = ShotEditor(copy / synced.name)
+        retype_word(editor, misheard[0], text=SAID)
+        editor.save()
+        times.append(time.perf_counter() - started)
+        del held
+        shutil.rmtree(copy)
+    words = len({c.marker.word_index for c in track.markers if c.marker.word_index >= 0})
+    return times, track.info.duration, words
+
+
 def run(quick: bool) -> list[Row]:
     from playwright.sync_api import sync_playwright
 
@@ -131,6 +173,12 @@ def run(quick: bool) -> list[Row]:
                                 metrics=metrics, ratios={"page/goal": page_ms / goal, "http/goal": server_ms / goal},
                                 note=f"median of {repeat} intensity edits each way (the page; HTTP alone; ShotSession.edit in process); "
                                      f"goal <= {goal:.0f} ms; fps while playing, SwiftShader WebGL"))
+            retype, duration, words = _retype_seconds(Path(tmp) / "retype", repeat)
+            retype_s = statistics.median(retype)
+            rows.append(Row("studio", f"a word aligned again within a {duration:.1f} s synced line ({words} words): open, retype_word, save",
+                            metrics={"retype_s": retype_s, "fastest_s": min(retype)}, ratios={"retype/goal": retype_s / RETYPE_GOAL_S},
+                            note=f"median of {repeat} corrections of a misheard word ({MISHEARD!r} -> {SAID!r}) on fresh copies of an "
+                                 f"espeak-ng line synced as recorded dialogue; the re-bake included; goal <= {RETYPE_GOAL_S:g} s"))
             if (ICT_DIR / "generic_neutral_mesh.obj").is_file():
                 from usdface.face import import_ict, write_face_asset
 
