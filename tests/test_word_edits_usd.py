@@ -299,3 +299,12 @@ def test_a_conflict_is_told_without_the_shots_path(shot, tmp_path):
     with pytest.raises(EditConflictError, match="changed since it was read") as refused:
         editor.save()
     assert str(tmp_path) not in str(refused.value)
+
+
+def test_phones_without_their_words_text_take_the_new_text_s(shot):
+    editor = ShotEditor(shot)
+    segments = [replace(p, word="", word_index=4 if p.phoneme in ("B", "OW") else 8) for p in _retimed(editor, 3, {"K": "B"}, "")]
+    done = editor.replace_word(3, "bo ld", segments)
+    assert done.word_indices == (3, 6)
+    words = {c.marker.word_index: c.marker.word for c in editor.track().markers if c.active and c.marker.word_index in (3, 6)}
+    assert words == {3: "bo", 6: "ld"}

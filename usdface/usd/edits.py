@@ -381,7 +381,7 @@ class ShotEditor:
         superseded = [e for e in edits if e.start >= start - EDGE_TOLERANCE_S and e.end <= end + EDGE_TOLERANCE_S]
         reusable = [i for e in superseded for i in dict.fromkeys(p.word_index for p in e.phones) if i >= 0 and i != index]
         used = _used_word_indices(track, read_phones(self.stage), edits)
-        phones, indices = _renumbered(_within(segments, start, end), index, reusable, used)
+        phones, indices = _renumbered(_within(segments, start, end), index, reusable, used, text.split())
         spoken = pronunciation if isinstance(pronunciation, str) else " ".join(pronunciation or ())
         edit = WordEdit(self._free_edit_number(edits), index, old_text, " ".join(text.split()), start, end,
                         _filled(phones, start, end), " ".join(spoken.split()))
@@ -725,9 +725,12 @@ def _used_word_indices(track: ComposedTrack, phones: Sequence[PhonemeSegment], e
     return used
 
 
-def _renumbered(phones: Sequence[PhonemeSegment], index: int, reusable: Sequence[int],
-                used: Collection[int]) -> tuple[list[PhonemeSegment], tuple[int, ...]]:
-    """The phones with their words numbered: the first ``index``, the others ``reusable`` then fresh ones; the indices."""
+def _renumbered(phones: Sequence[PhonemeSegment], index: int, reusable: Sequence[int], used: Collection[int],
+                words: Sequence[str] = ()) -> tuple[list[PhonemeSegment], tuple[int, ...]]:
+    """The phones with their words numbered: the first ``index``, the others ``reusable`` then fresh ones; the indices.
+
+    A phone without its word's text takes the text's word in the same place (``words``), when there is one.
+    """
     fresh = iter([*reusable, *range(max([index, *used]) + 1, max([index, *used]) + 1 + len(phones))])
     numbers: dict[int, int] = {}
     result = []
@@ -737,7 +740,9 @@ def _renumbered(phones: Sequence[PhonemeSegment], index: int, reusable: Sequence
             continue
         if phone.word_index not in numbers:
             numbers[phone.word_index] = next(fresh) if numbers else index
-        result.append(replace(phone, word_index=numbers[phone.word_index]))
+        place = list(numbers).index(phone.word_index)
+        word = phone.word or (words[place] if place < len(words) else "")
+        result.append(replace(phone, word=word, word_index=numbers[phone.word_index]))
     return result, tuple(numbers.values())
 
 
