@@ -348,6 +348,7 @@ def test_a_lexicon_is_used_and_the_entries_the_line_used_are_recorded(tmp_path):
     spoken = ShotPaths(tmp_path / "spoken")
     speak("Zyxthor moved.", spoken.folder, options=options)
     assert _markers(spoken).info.lexicon == "ZYXTHOR  Z IH1 K S TH AO0 R\n"
+    assert [p.phoneme for p in read_phones(open_shot(spoken.shot)) if p.word_index == 0] == ["Z", "IH", "K", "S", "TH", "AO", "R"]
     recording = tmp_path / "take.wav"
     synthesize("Zicks thor moved.", out_wav=recording)
     synced = ShotPaths(tmp_path / "synced")

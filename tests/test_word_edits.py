@@ -155,6 +155,14 @@ def test_tts_word_is_spoken_again_into_a_new_audio_file(spoken):
     assert [p for m in word for p in m.phonemes] == ["F", "AY", "V"]
 
 
+def test_a_tts_word_is_spoken_as_its_pronunciation(spoken):
+    editor = ShotEditor(spoken.shot)
+    retype_word(editor, WRONG, text="Fyve", phonemes="F AY1 V")
+    editor.save()
+    word = [c.marker for c in _composed(spoken).markers if c.active and c.marker.word_index == WRONG]
+    assert [p for m in word for p in m.phonemes] == ["F", "AY", "V"]
+
+
 def test_speaking_the_line_again_keeps_the_word_edit(spoken):
     assert run(["edit", "word", str(spoken.folder), str(WRONG), "--text", "five"]) == 0
     played = _played(spoken)

@@ -227,7 +227,7 @@ def _trimmable_edit(shot: Path, change: Callable[[ShotEditor], T], trim: bool) -
     except EditConflictError:
         raise
     except EditError as exc:
-        if not trim and "overlap" in str(exc):
+        if not trim and "overlap" in str(exc) and "--trim" not in str(exc):
             raise EditError(f"{exc}{TRIM_HINT}") from exc
         raise
 
