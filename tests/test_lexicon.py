@@ -202,6 +202,14 @@ def test_lexicon_cli_errors_exit_with_their_codes(tmp_path, monkeypatch):
     assert read_lexicon(tmp_path / "lexicon.dict").lookup("zyxthor") == (ZYXTHOR,)
 
 
+def test_phonemes_command_takes_a_lexicon(tmp_path, capsys):
+    lexicon = tmp_path / "names.dict"
+    add_entry(lexicon, "Zyxthor", "Z IH1 K S TH AO0 R")
+    assert run(["phonemes", "--text", "Zyxthor waits.", "--lexicon", str(lexicon), "--format", "tsv"]) == 0
+    rows = [line.split("\t") for line in capsys.readouterr().out.splitlines()[1:]]
+    assert [row[0] for row in rows if row[3] == "zyxthor"] == ["Z", "IH", "K", "S", "TH", "AO", "R"]
+
+
 # -- the mnemonic tables speak their phones ------------------------------------------------------
 def _names(count: int) -> list[str]:
     """``count`` invented words, one per phone under test (zyxa, zyxb, ... zyxba, ...)."""

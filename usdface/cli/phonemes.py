@@ -27,6 +27,7 @@ def phonemes(
     volume: float | None = typer.Option(None, "--volume", help="Volume 0-200 (100 normal)."),
     output: Path | None = typer.Option(None, "--output", "-o", callback=params.output_file, help="Where --text writes its WAV (default: a temporary file)."),
     output_format: OutputFormat = typer.Option(OutputFormat.json, "--format", "-f", help="json or tsv."),
+    lexicon: Path | None = typer.Option(None, "--lexicon", help="A pronunciation lexicon: CMU dictionary lines (WORD  PH ON EMES; IPA phones for another --language). Its entries win over the dictionary and the G2P."),
     list_voices: bool = typer.Option(False, "--list-voices", help="List the voices of --engine and exit."),
 ) -> None:
     """Print a PhonemeTrack (phonemes with start/end seconds, words, stress, confidence; ARPAbet in English, IPA otherwise).
@@ -37,6 +38,7 @@ def phonemes(
     """
     from .. import speech
     from ..pipeline import speech_language, with_language
+    from ..speech.lexicon import read_lexicon
 
     if list_voices:
         for name in speech.get_engine(engine).voices():
@@ -46,12 +48,15 @@ def phonemes(
         if transcript is not None:
             raise typer.BadParameter("--transcript goes with an AUDIO file, not with --text")
         code, voice = speech_language(language, engine, voice)
-        track = speech.synthesize(text, output, engine=engine, voice=voice, rate=rate, pitch=pitch, volume=volume)
+        words = None if lexicon is None else read_lexicon(lexicon, language=code)
+        track = speech.synthesize(text, output, engine=engine, voice=voice, rate=rate, pitch=pitch, volume=volume, lexicon=words)
     elif audio is not None and text is None:
         if output is not None:
             raise typer.BadParameter("-o/--output goes with --text; a recording is read, not written")
         code = params.language_code(language)
-        track = speech.phonemes_for_audio(audio, params.transcript_text(transcript) if transcript is not None else None, language=code)
+        words = None if lexicon is None else read_lexicon(lexicon, language=code)
+        track = speech.phonemes_for_audio(audio, params.transcript_text(transcript) if transcript is not None else None, language=code,
+                                          lexicon=words)
     else:
         raise typer.BadParameter("give either --text or an AUDIO file (not both)")
     track = with_language(track, code)
