@@ -101,7 +101,7 @@ TIMES = st.floats(min_value=0.0, max_value=1e7, allow_nan=False, allow_infinity=
 MARKERS = st.lists(
     st.builds(VisemeMarker, NAMES, TEXT, st.floats(allow_nan=False, allow_infinity=False), TIMES,
               st.lists(TEXT, max_size=3).map(tuple), TEXT, st.integers(-2**31, 2**31 - 1), TIMES,
-              st.sampled_from(REDUCTION_STATES), TEXT),
+              st.sampled_from(REDUCTION_STATES), TEXT, st.floats(min_value=0.0, max_value=1.0)),
     max_size=6, unique_by=lambda marker: marker.name,
 )
 
