@@ -106,7 +106,8 @@ def _outside(composed, start: float, end: float):
 
 def test_retyped_word_changes_only_its_stretch(recorded):
     _with_other_edits(recorded)
-    before, specs = _composed(recorded), _spec_texts(recorded)
+    before, specs, generated = _composed(recorded), _spec_texts(recorded), recorded.track.read_bytes()
+    phones_before = read_phones(open_shot(recorded.shot))
     editor = ShotEditor(recorded.shot)
     start, end = editor.word_stretch(WRONG)
     replaced = retype_word(editor, WRONG, text="five")
@@ -123,6 +124,8 @@ def test_retyped_word_changes_only_its_stretch(recorded):
     assert all(now[path] == text for path, text in specs.items() if path.rsplit("/", 1)[-1] not in changed)
     phones = read_phones(open_shot(recorded.shot))
     assert [p.phoneme for p in phones if start <= p.start < end and not p.is_silence] == ["F", "AY", "V"]
+    assert [p for p in phones if p.end <= start or p.start >= end] == [p for p in phones_before if p.end <= start or p.start >= end]
+    assert recorded.track.read_bytes() == generated
 
 
 def test_pronunciation_is_used_and_stored_in_the_lexicon(recorded, tmp_path, capsys):
