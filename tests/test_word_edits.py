@@ -25,6 +25,7 @@ from usdface.usd.edits import ShotEditor
 from usdface.usd.shot import AUDIO_PRIM, TRACK_PRIM, ShotPaths, open_shot
 from usdface.usd.track_prims import read_phones, read_track, write_track_layer
 from usdface.visemes import viseme_set
+from usdface.visemes.sets import convert
 
 SAID = "Bob's father moved five boxes."
 TYPED = "Bob's father moved nine boxes."
@@ -275,3 +276,13 @@ def test_a_word_of_another_language_is_spoken_again_in_its_voice(tmp_path):
     composed = _composed(paths)
     assert composed.info.transcript.endswith("pomme verte.") and _played(paths).startswith("./edits-")
     assert [p for c in composed.markers if c.active and c.marker.word == "verte" for p in c.marker.phonemes] == ["v", "ɛ", "ʁ", "t"]
+
+
+def test_a_viseme_chosen_by_hand_becomes_the_new_sets_nearest(recorded):
+    editor = ShotEditor(recorded.shot)
+    editor.replace_viseme("w000_p00", "AA")  # the first B of "Bob's", shown open
+    editor.save()
+    result = rederive(recorded.shot, visemes="madsen4")
+    assert any("w000_p00 AA -> " in warning for warning in result.warnings)
+    shown = {c.marker.name: c.marker.viseme for c in _composed(recorded).markers}
+    assert shown["w000_p00"] == convert("AA", "fd16", "madsen4") != "AA"

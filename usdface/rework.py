@@ -473,6 +473,7 @@ class GeneratedTrack:
 
     @property
     def warnings(self) -> tuple[str, ...]:
+        """What a person should know about these phones (that they were rebuilt)."""
         if not self.rebuilt:
             return ()
         return ("the shot was made before usdface stored a line's phones: they were rebuilt from its markers (merged "
