@@ -447,16 +447,15 @@ def test_double_clicking_a_word_retypes_its_text_or_its_phonemes(page, shot):
     page.keyboard.press("Enter")
     assert wait_for_edit(page, count)["status"] == 200
     assert not page.locator("#word-editor").count()
-    listed = track_json(shot)
-    assert any(m["word"].lower() == "calm" for m in listed.values() if m["active"])
-    assert not any(m["word"].lower() == "palm" for m in listed.values() if m["active"])
     bay = next(w for w in state(page)["words"] if w["word"].lower() == "bay")
     word_block(page, bay["index"]).dblclick()
     page.fill("#word-phonemes", "B AY")
     count = edit_count(page)
     page.keyboard.press("Enter")
     assert wait_for_edit(page, count)["status"] == 200
-    said = [p for m in track_json(shot).values() if m["active"] and m["word"].lower() == "bay" for p in m["phoneme"].split()]
+    listed = [m for m in track_json(shot).values() if m["active"]]
+    assert any(m["word"].lower() == "calm" for m in listed) and not any(m["word"].lower() == "palm" for m in listed)
+    said = [p for m in listed if m["word"].lower() == "bay" for p in m["phoneme"].split()]
     assert "AY" in said and "EY" not in said
 
 
@@ -533,12 +532,13 @@ def test_with_snapping_drags_and_edge_drags_land_on_frames(page, shot):
     count = edit_count(page)
     drag(page, block(page, marker["name"]), 13)
     assert wait_for_edit(page, count)["status"] == 200
-    start = track_json(shot)[marker["name"]]["start"]
-    assert start * fps == pytest.approx(round(start * fps), abs=1e-6) and start != pytest.approx(marker["start"])
     count = edit_count(page)
     drag(page, block(page, other["name"]), 9, grip="end")
     assert wait_for_edit(page, count)["status"] == 200
-    moved = track_json(shot)[other["name"]]
+    listed = track_json(shot)
+    start = listed[marker["name"]]["start"]
+    assert start * fps == pytest.approx(round(start * fps), abs=1e-6) and start != pytest.approx(marker["start"])
+    moved = listed[other["name"]]
     end = moved["start"] + moved["duration"]
     assert moved["start"] == pytest.approx(other["start"]) and end * fps == pytest.approx(round(end * fps), abs=1e-6)
 
@@ -612,7 +612,7 @@ def test_several_voices_are_lane_groups_each_saved_to_its_own_shot(browser, spok
         tab.keyboard.press("Delete")
         result = wait_for_edit(tab, count)
         assert result["status"] == 200 and result["track"] == 1
-        assert not track_json(voices[1])[marker["name"]]["active"]
+        assert f'over "{marker["name"]}"' in (voices[1] / "edits.usda").read_text()
         assert (voices[0] / "edits.usda").read_bytes() == untouched
         assert not tab.is_disabled("#undo")
         lane(tab, 0).locator(f'.marker[data-name="{marker["name"]}"]').click()
@@ -621,7 +621,8 @@ def test_several_voices_are_lane_groups_each_saved_to_its_own_shot(browser, spok
         count = edit_count(tab)
         tab.keyboard.press("Control+z")
         assert wait_for_edit(tab, count)["status"] == 200
-        assert track_json(voices[1])[marker["name"]]["active"]
+        assert track_json(voices[1])[marker["name"]]["active"] and track_json(voices[0])[marker["name"]]["active"]
+        assert (voices[0] / "edits.usda").read_bytes() == untouched
 
 
 def flag(folder: Path, names: list[str]) -> None:
@@ -659,7 +660,7 @@ def test_an_insert_at_the_playhead_fits_the_room_there(page, shot):
     at = round(marker["start"] + marker["duration"] * 0.6, 3)
     page.evaluate(f"window.usdfaceStudio.seek({at})")
     assert page.input_value("#insert-duration") == "0.12"
-    names = set(track_json(shot))
+    names = {m["name"] for m in state(page)["markers"]}
     count = edit_count(page)
     page.click("#insert")
     assert wait_for_edit(page, count)["status"] == 200

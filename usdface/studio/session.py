@@ -116,9 +116,10 @@ class ShotSession:
             described["waveform"] = self.waveform(described["duration"])
             return described
 
-    def _describe(self, channels: tuple[str, ...], weights: np.ndarray) -> dict[str, Any]:
-        """The state after a change: everything but the waveform, which never changes."""
-        composed = read_track(self.stage, generated_layer=str(self.paths.track.resolve()))
+    def _describe(self, channels: tuple[str, ...], weights: np.ndarray, composed: ComposedTrack | None = None) -> dict[str, Any]:
+        """The state after a change (``composed``: the track just baked, else read): everything but the waveform."""
+        if composed is None:
+            composed = read_track(self.stage, generated_layer=str(self.paths.track.resolve()))
         fps = float(self.stage.GetTimeCodesPerSecond())
         visemes = viseme_set(composed.info.viseme_set)
         info = composed.info
@@ -302,7 +303,7 @@ class ShotSession:
         self._refresh()
         if result is None or self._animation_layers():  # a capture layer above the bake wins, as in any other USD reader
             return self._describe(*self._baked())
-        return self._describe(tuple(result.channels), np.asarray(result.weights, dtype=np.float32))
+        return self._describe(tuple(result.channels), np.asarray(result.weights, dtype=np.float32), result.composed)
 
     def _animation_layers(self) -> list[str]:
         """Layers edits.usda puts above anim.usdc (a Live Link Face capture): they override the baked weights."""
