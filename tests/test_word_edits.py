@@ -19,7 +19,7 @@ from pxr import Sdf, UsdMedia
 from usdface.cli import run
 from usdface.errors import EditError
 from usdface.pipeline import ShotOptions, speak, sync
-from usdface.rework import play_track_audio, rederive, retype_word
+from usdface.rework import rederive, retype_word
 from usdface.speech import synthesize
 from usdface.usd.edits import ShotEditor
 from usdface.usd.shot import AUDIO_PRIM, TRACK_PRIM, ShotPaths, open_shot
@@ -145,8 +145,7 @@ def test_tts_word_is_spoken_again_into_a_new_audio_file(spoken):
     editor = ShotEditor(spoken.shot)
     start, end = editor.word_stretch(WRONG)
     retype_word(editor, WRONG, text="five")
-    editor.save()
-    assert play_track_audio(editor)
+    editor.save()  # /Shot/Audio now plays the edited audio
     edited = spoken.folder / _played(spoken)
     assert spoken.dialogue.read_bytes() == original and edited.name.startswith("edits-") and edited.is_file()
     new, rate = soundfile.read(edited, dtype="int16")

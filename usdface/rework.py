@@ -16,7 +16,7 @@ the next word's start, :meth:`~usdface.usd.edits.ShotEditor.word_stretch`):
   undone edit's audio is still there) that the edits layer makes the
   track's audio; the generated ``dialogue.wav`` is left as it is, so
   speaking the line again keeps the edit. Once the edit is saved,
-  :func:`play_track_audio` points ``/Shot/Audio`` at it.
+  :meth:`ShotEditor.save <usdface.usd.edits.ShotEditor.save>` points ``/Shot/Audio`` at it.
 
 Either way the stretch's phones go to
 :meth:`~usdface.usd.edits.ShotEditor.replace_word` (unsaved until the
@@ -348,41 +348,12 @@ def write_edited_audio(paths: ShotPaths, pcm: np.ndarray, rate: int) -> Path:
 
 
 def point_audio_at(editor: ShotEditor, audio: Path) -> None:
-    """Make the track's audio ``audio`` (a file of the shot folder) in the edits layer; :func:`play_track_audio` plays it."""
+    """Make the track's audio ``audio`` (a file of the shot folder) in the edits layer; saving the edits makes ``/Shot/Audio`` play it."""
     from pxr import Sdf
 
     from .usd.shot import TRACK_PRIM
 
     editor.stage.GetPrimAtPath(TRACK_PRIM).GetAttribute("audio").Set(Sdf.AssetPath(os.path.relpath(audio, editor.paths.folder)))
-
-
-def play_track_audio(editor: ShotEditor) -> bool:
-    """Point ``shot.usda``'s ``/Shot/Audio`` at the track's composed audio, once the editor's edits are saved.
-
-    The audio prim is authored in ``shot.usda``, the root layer, which is
-    stronger than ``edits.usda``: after a TTS word edit is saved (or undone)
-    the prim is pointed at the audio the track now names. Returns whether
-    ``shot.usda`` changed.
-    """
-    from pxr import Sdf, UsdMedia
-
-    from .usd.layers import save_layer
-    from .usd.shot import AUDIO_PRIM, TRACK_PRIM
-
-    track = editor.stage.GetPrimAtPath(TRACK_PRIM).GetAttribute("audio").Get()
-    root = editor.stage.GetRootLayer()
-    spec = root.GetAttributeAtPath(AUDIO_PRIM.AppendProperty(UsdMedia.Tokens.filePath))
-    if not isinstance(track, Sdf.AssetPath) or not track.path or spec is None:
-        return False
-    folder = editor.paths.folder
-    wanted = os.path.normpath(folder / track.path)
-    played = spec.default.path if isinstance(spec.default, Sdf.AssetPath) else ""
-    if played and os.path.normpath(folder / played) == wanted:
-        return False
-    relative = os.path.relpath(wanted, folder)
-    spec.default = Sdf.AssetPath(relative if relative.startswith("..") else f"./{relative}")
-    save_layer(root, editor.paths.shot)
-    return True
 
 
 @dataclass(frozen=True)

@@ -136,8 +136,8 @@ def bake(shot: Path = typer.Argument(..., help="The shot.usda (or its folder).")
 EDIT_ATTEMPTS = 5
 
 
-def _apply_edit(shot: Path, change: Callable[[ShotEditor], T], saved: Callable[[ShotEditor], object] | None = None) -> T:
-    """Open ``shot``, make ``change``, save (then ``saved``); redo it on top of an edit that landed meanwhile."""
+def _apply_edit(shot: Path, change: Callable[[ShotEditor], T]) -> T:
+    """Open ``shot``, make ``change``, save; redo it on top of an edit that landed meanwhile."""
     from ..errors import EditConflictError
     from ..usd.edits import ShotEditor
 
@@ -146,8 +146,6 @@ def _apply_edit(shot: Path, change: Callable[[ShotEditor], T], saved: Callable[[
         result = change(editor)
         try:
             editor.save()
-            if saved is not None:
-                saved(editor)
             return result
         except EditConflictError:
             if attempt == EDIT_ATTEMPTS:
@@ -265,8 +263,7 @@ def edit_word(
         word = rework.word_text(composed, index) if text is None else text
         if phonemes is None or lexicon.exists():  # --phonemes creates the lexicon it stores the pronunciation in
             loaded = read_lexicon(lexicon, language=composed.info.language)
-    replaced = _apply_edit(shot, lambda editor: rework.retype_word(editor, index, text=text, phonemes=phonemes, lexicon=loaded),
-                           saved=rework.play_track_audio)
+    replaced = _apply_edit(shot, lambda editor: rework.retype_word(editor, index, text=text, phonemes=phonemes, lexicon=loaded))
     if phonemes is not None and lexicon is not None and word is not None:
         add_entry(lexicon, word, phonemes, language=composed.info.language)
         typer.echo(f"{lexicon}: {word} {phonemes}", err=True)

@@ -51,7 +51,7 @@ from ..visemes.markers import VisemeMarker, markers_from_phonemes
 from ..visemes.recipes import expression_recipes
 from .bake import BakeResult, bake_stage, check_markers, expression_drive, face_channels, write_bake
 from .layers import save_layer, usd_error_summary
-from .shot import SHOT_PRIM, TRACK_PRIM, ShotPaths, open_shot
+from .shot import SHOT_PRIM, TRACK_PRIM, ShotPaths, follow_track_audio, open_shot
 from .track_prims import (
     ComposedTrack,
     WordEdit,
@@ -641,6 +641,9 @@ class ShotEditor:
     def save(self, rebake: bool = True) -> BakeResult | None:
         """Check the whole result, write ``edits.usda`` atomically, re-bake ``anim.usdc``.
 
+        ``/Shot/Audio`` follows the audio the track names (a word spoken
+        again plays its own file; see :func:`~usdface.usd.shot.follow_track_audio`).
+
         Raises (and writes nothing, leaving the editor's layer as on disk)
         for an invalid result (overlap, unknown viseme, a time outside the
         line, weights that cannot be baked), and :class:`EditConflictError`
@@ -665,6 +668,7 @@ class ShotEditor:
                     save_layer(self.layer, self.paths.edits)
                 self._content = None
                 self.version = edits_version(self.paths)
+                follow_track_audio(self.stage, self.paths)
                 if result is not None:
                     write_bake(result)
                 return result

@@ -8,6 +8,7 @@ A shot is a folder::
     track.usda   the generated viseme markers and expression keys (regenerated freely)
     face.usdc    the built-in face asset, when the shot uses it
     dialogue.wav synthesised speech, for ``usdface speak``
+    edits-<hash>.wav  a spoken line's audio with words a person's edits spoke again (named by its content)
 
 ``shot.usda`` sublayers ``[edits.usda, anim.usdc, track.usda]`` (strongest
 first) and is rewritten only when its content would change (new audio
@@ -276,3 +277,27 @@ def open_shot(path: str | os.PathLike[str]) -> Usd.Stage:
     if not stage.GetPrimAtPath(TRACK_PRIM):
         raise StageError(f"{paths.shot} has no viseme track at {TRACK_PRIM}")
     return stage
+
+
+def follow_track_audio(stage: Usd.Stage, paths: ShotPaths) -> bool:
+    """Point ``/Shot/Audio`` in ``shot.usda`` at the audio the composed track names; returns whether it changed.
+
+    A word spoken again by an edit plays a new audio file that ``edits.usda``
+    names on the track prim. The audio prim is authored in ``shot.usda``,
+    the root layer, which no sublayer can override, so every save of the
+    edits (undo and redo included) makes it follow the track.
+    """
+    track = stage.GetPrimAtPath(TRACK_PRIM)
+    named = track.GetAttribute("audio").Get() if track else None
+    root = stage.GetRootLayer()
+    spec = root.GetAttributeAtPath(AUDIO_PRIM.AppendProperty(UsdMedia.Tokens.filePath))
+    if not isinstance(named, Sdf.AssetPath) or not named.path or spec is None:
+        return False
+    wanted = os.path.normpath(paths.folder / named.path)
+    played = spec.default.path if isinstance(spec.default, Sdf.AssetPath) else ""
+    if played and os.path.normpath(paths.folder / played) == wanted:
+        return False
+    relative = os.path.relpath(wanted, paths.folder)
+    spec.default = Sdf.AssetPath(relative if relative.startswith("..") else f"./{relative}")
+    save_layer(root, paths.shot)
+    return True
