@@ -86,7 +86,7 @@ def check_markers(composed: ComposedTrack) -> list[VisemeMarker]:
 
     def described(marker: VisemeMarker) -> str:
         layers = edited.get(marker.name)
-        return f"{marker.name} (edited in {', '.join(layers)})" if layers else marker.name
+        return f"{marker.name} (edited in {', '.join(Path(layer).name for layer in layers)})" if layers else marker.name
 
     baked = []
     for marker in composed.active_markers():
@@ -105,7 +105,7 @@ def check_markers(composed: ComposedTrack) -> list[VisemeMarker]:
             raise EditError(
                 f"markers {described(earlier)} and {described(later)} overlap: {earlier.name} runs to "
                 f"{earlier.start + earlier.duration:.3f} s, {later.name} starts at {later.start:.3f} s; "
-                "retime or delete one of them (or retime with --trim)"
+                "retime or delete one of them, or trim the neighbours"
             )
     for key in composed.expressions:
         _check_span(f"expression key {key.name}", key.start, key.duration, length)
@@ -249,10 +249,10 @@ def bake_stage(stage: Usd.Stage, paths: ShotPaths, composed: ComposedTrack | Non
     frames = frame_count(composed.info.duration, fps)
     channels = face_channels(stage)
     if not channels:
-        raise VisemeSetError(f"the face in {paths.shot} has no blend shapes to drive")
+        raise VisemeSetError(f"the face of shot {paths.folder.name!r} has no blend shapes to drive")
     weights = compute_weights(composed, channels, fps, frames, articulation_curve(composed, paths.folder, fps, frames, audio))
     if not np.isfinite(weights).all():
-        raise EditError(f"the composed track of {paths.shot} bakes to weights that are not finite")
+        raise EditError(f"the composed track of shot {paths.folder.name!r} bakes to weights that are not finite")
     return BakeResult(paths.anim, tuple(channels), frames, fps, weights, composed)
 
 
