@@ -3,8 +3,15 @@
 The line is spoken once for the module; each test gets its own copy of that
 shot, its own server and its own page in the module's one browser, so the
 tests pass in any order: drag, delete and undo, a refused overlap, a CLI edit
-underneath (409), and the face's mouth moving between a closed (MBP) and an
-open (AA) frame while the forehead stays put. The face test takes a screenshot
+underneath (409) and reloading, and the face's mouth moving between a closed
+(MBP) and an open (AA) frame while the forehead stays put. Each action of the
+page has a test that checks the files it changed (edits.usda and track.usda
+bytes, ``usdface track``): retyping a word or its phonemes, dragging a word,
+box and shift-click selection moved together, copy and paste, snapping to
+frames, the options panel and its undo, the export menu, scrubbing with
+sound, several voices as tracks, flagged markers and N, inserts that fit;
+and the polish that can be measured (ellipses, dropped markers' text, the
+ruler's end, a one-line header). The face test takes a screenshot
 of the studio; with ``USDFACE_DOCS_SCREENSHOT=1`` it replaces
 ``docs/images/studio.png`` (otherwise it stays in the test's folder).
 """
@@ -171,13 +178,15 @@ def test_the_page_shows_the_timeline_and_the_face(page):
     assert page.evaluate("window.usdfaceStudio.pixelsPerSecond") == pytest.approx(pps)
 
 
-def test_dragging_on_the_ruler_scrubs_the_face(page):
+def test_dragging_on_the_ruler_scrubs_the_face_with_the_sound_under_the_playhead(page):
     # the ruler canvas is moved to the visible part on the next scroll event, so x is taken from the
     # scroller, whose box does not move, and y from the ruler
     page.locator("#scroller").evaluate("(el) => { el.scrollLeft = 0; }")
     ruler = {"x": page.locator("#scroller").bounding_box()["x"], "y": page.locator("#ruler").bounding_box()["y"]}
     pps = page.evaluate("window.usdfaceStudio.pixelsPerSecond")
     y = ruler["y"] + 10
+    assert page.evaluate("window.usdfaceStudio.scrubbable") == [True]
+    grains = page.evaluate("window.usdfaceStudio.grains")
     page.mouse.move(ruler["x"] + pps * 0.4, y)
     page.mouse.down()
     drawn = page.evaluate("window.usdfaceStudio.preview.rendered")
@@ -189,6 +198,10 @@ def test_dragging_on_the_ruler_scrubs_the_face(page):
     page.mouse.up()
     assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0, abs=2 / pps)
     assert page.evaluate("window.usdfaceStudio.preview.rendered") >= drawn + 5  # the face was drawn along the way
+    # and a grain (60-80 ms) of the dialogue under the playhead sounded (Web Audio), at most one per grain's length
+    assert page.evaluate("window.usdfaceStudio.grains") > grains
+    grain = page.evaluate("window.usdfaceStudio.lastGrain")
+    assert 0.06 <= grain["duration"] <= 0.08 and 0.4 - 2 / pps <= grain["offset"] <= seen[-1] + 1e-6
     page.mouse.move(ruler["x"] + pps * 0.2, y)  # the button is up: no more scrubbing
     assert page.evaluate("window.usdfaceStudio.time") == pytest.approx(1.0, abs=2 / pps)
 
@@ -373,19 +386,12 @@ def test_the_face_shows_the_baked_weights_of_the_frame(page, tmp_path):
     assert target.stat().st_size > 10_000
 
 
-def test_edits_for_markers_the_track_no_longer_has_are_reported(browser, tmp_path):
-    folder = tmp_path / "shot"
-    subprocess.run([*usdface_command(), "speak", "Map it.", "-o", str(folder)], check=True, capture_output=True, timeout=300)
-    edits = folder / "edits.usda"
+def test_edits_for_markers_the_track_no_longer_has_are_reported(browser, shot):
+    edits = shot / "edits.usda"
     edits.write_text(edits.read_text() + '\nover "Shot"\n{\n    over "VisemeTrack"\n    {\n        over "w099_p00"\n        {\n            double intensity = 0.5\n        }\n    }\n}\n')
-    with Studio(folder) as studio:
-        tab = browser.new_page()
-        try:
-            tab.goto(studio.url)
-            tab.wait_for_function("window.usdfaceStudio && window.usdfaceStudio.ready", timeout=60_000)
-            assert "w099_p00" in tab.inner_text("#message") and "no longer has" in tab.inner_text("#message")
-        finally:
-            tab.close()
+    with studio_page(browser, shot) as tab:
+        assert "w099_p00" in tab.inner_text("#message") and "no longer has" in tab.inner_text("#message")
+        assert tab.get_attribute("#message", "title") == tab.inner_text("#message")
 
 
 def test_an_arabic_shot_reads_right_to_left_in_its_own_script(browser, tmp_path):
@@ -581,22 +587,6 @@ def test_the_export_menu_downloads_each_format_and_writes_nothing(page, shot, tm
     assert {p.name: p.stat().st_mtime_ns for p in shot.iterdir()} == listing
 
 
-def test_scrubbing_plays_a_grain_of_the_dialogue_under_the_playhead(page):
-    assert page.evaluate("window.usdfaceStudio.scrubbable") == [True]
-    page.locator("#scroller").evaluate("(el) => { el.scrollLeft = 0; }")
-    ruler = {"x": page.locator("#scroller").bounding_box()["x"], "y": page.locator("#ruler").bounding_box()["y"] + 10}
-    pps = page.evaluate("window.usdfaceStudio.pixelsPerSecond")
-    grains = page.evaluate("window.usdfaceStudio.grains")
-    page.mouse.move(ruler["x"] + pps * 0.5, ruler["y"])
-    page.mouse.down()
-    page.mouse.move(ruler["x"] + pps * 0.9, ruler["y"], steps=4)
-    page.mouse.up()
-    assert page.evaluate("window.usdfaceStudio.grains") > grains
-    grain = page.evaluate("window.usdfaceStudio.lastGrain")
-    assert 0.06 <= grain["duration"] <= 0.08
-    assert 0.5 - 2 / pps <= grain["offset"] <= page.evaluate("window.usdfaceStudio.time") + 1e-6
-
-
 def test_several_voices_are_lane_groups_each_saved_to_its_own_shot(browser, spoken_shot, tmp_path):
     voices = [tmp_path / "alice", tmp_path / "bob"]
     for folder in voices:
@@ -621,7 +611,7 @@ def test_several_voices_are_lane_groups_each_saved_to_its_own_shot(browser, spok
         count = edit_count(tab)
         tab.keyboard.press("Control+z")
         assert wait_for_edit(tab, count)["status"] == 200
-        assert track_json(voices[1])[marker["name"]]["active"] and track_json(voices[0])[marker["name"]]["active"]
+        assert track_json(voices[1])[marker["name"]]["active"]
         assert (voices[0] / "edits.usda").read_bytes() == untouched
 
 

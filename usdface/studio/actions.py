@@ -280,14 +280,19 @@ def _one_of(action: Mapping[str, Any], field: str, known: Sequence[str]) -> str 
 
 
 def rederive_shot(shot: Path, action: Mapping[str, Any], version: str) -> tuple[str, tuple[str, ...]]:
-    """Derive and bake the track again with an ``options`` action's options; returns a label and the orphaned edits."""
+    """Derive and bake the track again with an ``options`` action's options; returns a label and notes for the person.
+
+    The notes are the derivation's warnings and the edits that no longer apply (kept in edits.usda, not shown).
+    """
     from ..rework import rederive
 
     chosen = parse_options(action)
     result = rederive(shot, reduction=chosen.reduction, interpolation=chosen.interpolation, modifier=chosen.modifier,
                       visemes=chosen.visemes, expected_version=version)
     changed = ", ".join(f"{k} {v}" for k, v in vars(chosen).items() if v is not None)
-    return f"options: {changed}", tuple(o.name for o in result.orphans)
+    orphans = [o.name for o in result.orphans]
+    kept = [f"{len(orphans)} edit(s) no longer apply and are kept, not shown: {', '.join(orphans)}"] if orphans else []
+    return f"options: {changed}", (*result.warnings, *kept)
 
 
 # Actions on the shot's files (track.usda and edits.usda together) rather than on an editor.

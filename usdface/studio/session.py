@@ -191,7 +191,7 @@ class ShotSession:
                 raise EditConflictError("edits.usda changed outside this page (a command, another tab); reload the shot first")
             before, track_before = self.paths.edits.read_bytes(), self.paths.track.read_bytes()
             try:
-                label, orphans = SHOT_ACTIONS[action["type"]](self.paths.shot, action, version)
+                label, notes = SHOT_ACTIONS[action["type"]](self.paths.shot, action, version)
             except Exception:
                 self._put_back(before, track_before)
                 raise
@@ -199,8 +199,8 @@ class ShotSession:
             self._undo.append(_Step(label, before, self.paths.edits.read_bytes(), track_before, self.paths.track.read_bytes()))
             self._redo.clear()
             reply = self._describe(*self._baked())
-            if orphans:
-                reply["notice"] = f"{len(orphans)} edit(s) no longer apply and are kept, not shown: {', '.join(orphans)}"
+            if notes:
+                reply["notice"] = self.public("; ".join(notes))
             return reply
 
     def _put_back(self, edits: bytes, track: bytes) -> None:
