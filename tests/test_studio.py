@@ -443,7 +443,7 @@ def test_several_markers_move_together_and_a_range_shifts(shot, client):
 def test_a_word_moves_with_its_markers(shot, client):
     state = client.get("api/state").json()
     word = state["words"][3]
-    own = [m for m in state["markers"] if m["wordIndex"] == word["index"] and m["active"]]
+    own = [m for m in state["markers"] if m["wordIndex"] == word["index"] and m["active"] and m["reduction"] != "dropped"]
     reply = post(client, state, {"type": "moveWord", "word": word["index"], "shift": 0.015, "trim": True})
     assert reply.status_code == 200, reply.text
     listed = track_json(shot)
@@ -585,6 +585,11 @@ def test_several_shots_are_tracks_with_their_own_edits_and_history(shot, tmp_pat
         assert post(http, first, {"type": "delete", "marker": marker["name"]}, track=2).status_code == 400
         undone = http.post("api/undo", json={"version": reply.json()["version"], "track": 1})
         assert undone.status_code == 200 and track_json(voices[1])[marker["name"]]["active"]
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    same = [shutil.copytree(shot, tmp_path / side / "line") for side in ("a", "b")]
+    with Studio(same) as running, httpx.Client(base_url=running.url, timeout=60) as http:
+        assert http.get("api/state").json()["tracks"] == ["a/line", "b/line"]
 
 
 def test_markers_carry_their_confidence_and_the_flag(shot, client):

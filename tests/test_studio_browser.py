@@ -467,7 +467,7 @@ def test_double_clicking_a_word_retypes_its_text_or_its_phonemes(page, shot):
 
 def test_dragging_a_word_moves_it_with_its_markers(page, shot):
     word = state(page)["words"][4]
-    own = [m for m in state(page)["markers"] if m["wordIndex"] == word["index"] and m["active"]]
+    own = [m for m in state(page)["markers"] if m["wordIndex"] == word["index"] and m["active"] and m["reduction"] != "dropped"]
     pps = page.evaluate("window.usdfaceStudio.pixelsPerSecond")
     count = edit_count(page)
     drag(page, word_block(page, word["index"]), 10)

@@ -93,9 +93,15 @@ async def _body(request: Request) -> dict[str, Any]:
     return body
 
 
+def track_names(sessions: Sequence[ShotSession]) -> list[str]:
+    """What the page calls each track: its shot folder's name, with the folder above when two share one."""
+    names = [s.paths.folder.name for s in sessions]
+    return [f"{s.paths.folder.parent.name}/{name}" if names.count(name) > 1 else name for s, name in zip(sessions, names)]
+
+
 def create_app(sessions: Sequence[ShotSession], token: str, allowed_hosts: Callable[[], Collection[str]]) -> Guard:
     """The guarded ASGI app serving ``sessions`` (track 0, 1, ...) under ``/<token>/`` to ``allowed_hosts``."""
-    names = [s.paths.folder.name for s in sessions]
+    names = track_names(sessions)
 
     def of(request: Request) -> tuple[int, ShotSession]:
         index = _track(request.query_params.get("track"), len(sessions), query=True)

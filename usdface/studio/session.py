@@ -40,6 +40,7 @@ from ..usd.edits import ShotEditor, edit_lock, edits_version, revert_edits
 from ..usd.shot import AUDIO_PRIM, ShotPaths, open_shot
 from ..usd.track_prims import ComposedTrack, read_track
 from ..visemes import viseme_set, viseme_sets
+from ..visemes.markers import VisemeMarker
 from .actions import SHOT_ACTIONS, apply_action
 
 WAVEFORM_RATE = 200  # peak values per second of audio
@@ -370,17 +371,22 @@ def _markers(composed: ComposedTrack) -> list[dict[str, Any]]:
 
 
 def _words(composed: ComposedTrack) -> list[dict[str, Any]]:
-    """One span per spoken word, from the first to the last of its active markers, with the phonemes they show."""
-    spans: dict[int, dict[str, Any]] = {}
+    """One span per spoken word with the phonemes its active markers show.
+
+    The span runs from the first to the last of its shown markers (active, not
+    dropped), as ``ShotEditor.word_span`` has it and a word drag moves them;
+    a word whose markers are all dropped spans those.
+    """
+    by_word: dict[int, list[VisemeMarker]] = {}
     for marker in composed.active_markers():
-        if marker.word_index < 0 or not marker.word:
-            continue
-        span = spans.setdefault(marker.word_index, {"index": marker.word_index, "word": marker.word, "start": marker.start,
-                                                    "end": marker.start, "phonemes": []})
-        span["start"] = min(span["start"], marker.start)
-        span["end"] = max(span["end"], marker.start + marker.duration)
-        span["phonemes"].extend(marker.phonemes)
-    return sorted(spans.values(), key=lambda s: s["start"])
+        if marker.word_index >= 0 and marker.word:
+            by_word.setdefault(marker.word_index, []).append(marker)
+    words = []
+    for index, markers in by_word.items():
+        spanned = [m for m in markers if m.reduction != "dropped"] or markers
+        words.append({"index": index, "word": markers[0].word, "phonemes": [p for m in markers for p in m.phonemes],
+                      "start": min(m.start for m in spanned), "end": max(m.start + m.duration for m in spanned)})
+    return sorted(words, key=lambda w: w["start"])
 
 
 def _expression(key: Any) -> dict[str, Any]:
