@@ -31,8 +31,12 @@ async function api(path, body) {
   return { status: response.status, data };
 }
 
+// The weights come as base64 of little-endian float32: a plain loop over the decoded string is several times
+// quicker than Uint8Array.from with a function per byte (a 65 s line has over half a megabyte of them).
 function decodeWeights(state) {
-  const bytes = Uint8Array.from(atob(state.weights), (c) => c.charCodeAt(0));
+  const text = atob(state.weights);
+  const bytes = new Uint8Array(text.length);
+  for (let i = 0; i < text.length; i++) bytes[i] = text.charCodeAt(i);
   return new Float32Array(bytes.buffer);
 }
 
