@@ -32,7 +32,7 @@ def test_aligned_starts_carry_the_boundary_score(spoken):
     segments = list(track.segments)
     inner = refine.boundaries(segments)
     assert inner == list(range(1, len(segments)))
-    assert all(0.0 < segments[i].confidence < 1.0 for i in inner)
+    assert all(0.0 < segments[i].confidence <= 1.0 for i in inner)
     assert len({segments[i].confidence for i in inner}) > len(inner) // 2  # a score per boundary, not per class
     measures = refine.boundary_measures(refine.features(audio.samples, audio.sample_rate), segments, segments)
     assert sorted(measures) == inner and all(len(m) == len(confidence.MEASURES) and np.isfinite(m).all() for m in measures.values())

@@ -64,7 +64,7 @@ NEAR_WEIGHT = 0.3
 # inputs; the threshold flags this share of the fitting starts (held-out
 # voices, flagged more where they differ from the fitting ones, stay under
 # 15 %).
-CONFIDENCE_L2 = 1.0
+CONFIDENCE_L2 = 10.0
 FLAG_SHARE = 0.12
 CONFIDENCE_MIN_PAIR = 150  # fitting starts a class pair needs for its own weight
 # The power of recognition's score per frame that the match test divides the

@@ -4,7 +4,8 @@ Each boundary between two aligned phones is described by a few measures
 (:data:`MEASURES`, taken by :func:`usdface.speech.refine.boundary_measures`:
 how far the acoustic refinement moved it, how sharply the spectrum changes
 there and nearby, the level and its jump, the room left in its cell, the two
-phones' durations) and by the classes of the phones either side. A logistic
+phones' durations) and by the classes of the phones either side (each class
+of the phone that starts there weighing the measures its own way). A logistic
 regression of these (:class:`ConfidenceModel`, fitted by
 :func:`usdface.speech.calibration_fit.fit_confidence` on TTS voices whose own
 phone times are the truth, stored in ``data/confidence.toml`` by
@@ -47,8 +48,15 @@ PAIRS = tuple(f"{a}>{b}" for a in CLASSES for b in CLASSES)
 
 @cache
 def feature_names() -> tuple[str, ...]:
-    """The names of the model's inputs: the measures, then indicators of the previous phone's class, this one's and the pair."""
-    return (*MEASURES, *(f"previous_{c}" for c in CLASSES), *(f"class_{c}" for c in CLASSES), *(f"pair_{p}" for p in PAIRS))
+    """The names of the model's inputs.
+
+    The measures; indicators of the previous phone's class, this one's and
+    the pair; and each measure again for each class of this phone
+    (``"<measure>*<class>"``: the measure where this phone is of the class,
+    else 0), so each class can weigh a measure its own way.
+    """
+    return (*MEASURES, *(f"previous_{c}" for c in CLASSES), *(f"class_{c}" for c in CLASSES), *(f"pair_{p}" for p in PAIRS),
+            *(f"{m}*{c}" for c in CLASSES for m in MEASURES))
 
 
 def features(previous: str, phoneme: str, measures: Sequence[float]) -> list[float]:
@@ -60,8 +68,9 @@ def features(previous: str, phoneme: str, measures: Sequence[float]) -> list[flo
     before = phonemes.phoneme_class(previous).value
     after = phonemes.phoneme_class(phoneme).value
     pair = f"{before}>{after}"
-    return [*(float(m) for m in measures), *(float(c == before) for c in CLASSES), *(float(c == after) for c in CLASSES),
-            *(float(p == pair) for p in PAIRS)]
+    values = [float(m) for m in measures]
+    return [*values, *(float(c == before) for c in CLASSES), *(float(c == after) for c in CLASSES),
+            *(float(p == pair) for p in PAIRS), *(v if c == after else 0.0 for c in CLASSES for v in values)]
 
 
 @dataclass(frozen=True)
