@@ -136,14 +136,21 @@ class ShotEditor:
         self.stage.SetEditTarget(Usd.EditTarget(self.layer))
         self._content: bytes | None = None
         self._duration: float | None = None  # read once: no edit changes the line's length
+        # The composed track, read again only after the stage changed (an edit, a reload).
+        self._composed: ComposedTrack | None = None
+        self._listener = Tf.Notice.Register(Usd.Notice.ObjectsChanged, self._stage_changed, self.stage)
 
     # -- queries -----------------------------------------------------------
     def track(self) -> ComposedTrack:
-        """The composed track as it stands with the unsaved edits."""
-        composed = read_track(self.stage, generated_layer=str(self.paths.track.resolve()))
+        """The composed track as it stands with the unsaved edits (read once per change of the stage)."""
+        if self._composed is None:
+            self._composed = read_track(self.stage, generated_layer=str(self.paths.track.resolve()))
         if self._duration is None:
-            self._duration = composed.info.duration
-        return composed
+            self._duration = self._composed.info.duration
+        return self._composed
+
+    def _stage_changed(self, notice: Usd.Notice.ObjectsChanged, stage: Usd.Stage) -> None:
+        self._composed = None
 
     @property
     def duration(self) -> float:
