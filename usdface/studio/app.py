@@ -21,6 +21,7 @@ import re
 from collections.abc import Callable, Collection, Sequence
 from importlib import resources
 from typing import Any
+from urllib.parse import quote
 
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
@@ -93,6 +94,16 @@ async def _body(request: Request) -> dict[str, Any]:
     return body
 
 
+def attachment(filename: str) -> str:
+    """A Content-Disposition for a download called ``filename``: an ASCII name, and the exact one as RFC 6266 allows.
+
+    >>> print(attachment('café "1".pgo'))
+    attachment; filename="caf_1_.pgo"; filename*=UTF-8''caf%C3%A9%20%221%22.pgo
+    """
+    plain = re.sub(r"_+", "_", re.sub(r"[^A-Za-z0-9._-]", "_", filename))
+    return f'attachment; filename="{plain}"; filename*=UTF-8\'\'{quote(filename, safe="")}'
+
+
 def track_names(sessions: Sequence[ShotSession]) -> list[str]:
     """What the page calls each track: its shot folder's name, with the folder above when two share one."""
     names = [s.paths.folder.name for s in sessions]
@@ -153,7 +164,7 @@ def create_app(sessions: Sequence[ShotSession], token: str, allowed_hosts: Calla
             data, filename = await run_in_threadpool(session.export, name)
         except UsdFaceError as exc:
             return _error(exc, session)
-        headers = {**NO_STORE, "Content-Disposition": f'attachment; filename="{filename}"'}
+        headers = {**NO_STORE, "Content-Disposition": attachment(filename)}
         return Response(data, media_type="application/octet-stream", headers=headers)
 
     def change(call: Callable[[ShotSession, dict[str, Any]], dict[str, Any]]) -> Callable[[Request], Any]:

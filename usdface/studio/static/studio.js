@@ -801,10 +801,11 @@ function deleteSelected() {
 async function download(format) {
   const response = await fetch(`api/export?format=${encodeURIComponent(format)}&track=${S.track}`);
   if (!response.ok) { say((await response.json()).error, true); return; }
-  const named = /filename="([^"]+)"/.exec(response.headers.get("Content-Disposition") || "");
+  const disposition = response.headers.get("Content-Disposition") || "";
+  const exact = /filename\*=UTF-8''([^;]+)/.exec(disposition), plain = /filename="([^"]+)"/.exec(disposition);
   const link = document.createElement("a");
   link.href = URL.createObjectURL(await response.blob());
-  link.download = named ? named[1] : format;
+  link.download = exact ? decodeURIComponent(exact[1]) : plain ? plain[1] : format;
   document.body.appendChild(link);
   link.click();
   link.remove();
