@@ -17,6 +17,7 @@ read; one that is not a JSON object (or nests too deeply to parse) 400.
 from __future__ import annotations
 
 import json
+import logging
 import re
 from collections.abc import Callable, Collection, Sequence
 from importlib import resources
@@ -34,6 +35,7 @@ from ..errors import EditConflictError, EditError, InputLimitError, UsdFaceError
 from .guard import Guard
 from .session import ShotSession
 
+log = logging.getLogger(__name__)
 STATIC = resources.files("usdface.studio") / "static"
 NO_STORE = {"Cache-Control": "no-store"}
 # The largest request body read: an edit is a few hundred bytes.
@@ -156,14 +158,18 @@ def create_app(sessions: Sequence[ShotSession], token: str, allowed_hosts: Calla
 
     async def export(request: Request) -> Response:
         session = None
+        name = request.query_params.get("format", "")
         try:
             _, session = of(request)
-            name = request.query_params.get("format", "")
             if not _FORMAT_NAME.fullmatch(name):
                 raise EditError("export needs ?format= with the name of a format (see the export menu), not a path")
             data, filename = await run_in_threadpool(session.export, name)
         except UsdFaceError as exc:
             return _error(exc, session)
+        except Exception as exc:  # a converter's own failure: said as JSON the page can show, still a 500
+            log.exception("the %s export failed", name)
+            shown = session.public(str(exc)) if session is not None else str(exc)
+            return JSONResponse({"error": f"the {name} export failed: {shown}"}, status_code=500, headers=NO_STORE)
         headers = {**NO_STORE, "Content-Disposition": attachment(filename)}
         return Response(data, media_type="application/octet-stream", headers=headers)
 

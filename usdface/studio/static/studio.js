@@ -800,7 +800,13 @@ function deleteSelected() {
 
 async function download(format) {
   const response = await fetch(`api/export?format=${encodeURIComponent(format)}&track=${S.track}`);
-  if (!response.ok) { say((await response.json()).error, true); return; }
+  if (!response.ok) {
+    const text = await response.text();
+    let error = text;
+    try { error = JSON.parse(text).error; } catch (_) { /* not JSON: the text itself */ }
+    say(error || `the export was refused (${response.status})`, true);
+    return;
+  }
   const disposition = response.headers.get("Content-Disposition") || "";
   const exact = /filename\*=UTF-8''([^;]+)/.exec(disposition), plain = /filename="([^"]+)"/.exec(disposition);
   const link = document.createElement("a");
