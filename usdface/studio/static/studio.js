@@ -99,6 +99,7 @@ async function send(path, body, label, track = S.track) {
   if (S.busy) return 0;
   S.busy = true;
   const began = performance.now();
+  const slow = setTimeout(() => say(`${label}\u2026`), 300);  // a retype or a new derivation takes a moment
   try {
     const version = S.tracks[track].state.version;
     const { status, data } = await api(path, { version, track, ...body });
@@ -121,6 +122,7 @@ async function send(path, body, label, track = S.track) {
     say(`the studio server did not answer: ${error}`, true);
     return 0;
   } finally {
+    clearTimeout(slow);
     S.busy = false;
   }
 }
