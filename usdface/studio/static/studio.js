@@ -70,18 +70,19 @@ function showTrack() {
 // The words are in the shot's language (right to left for Arabic, Hebrew, Persian, Urdu ...), the phones in
 // ARPAbet (English) or IPA; time still runs left to right, so only the text inside each block changes direction.
 function showLanguage(language) {
-  const lang = language || { code: "en-us", name: "English", rtl: false, phonesLang: "en-us" };
+  const fallback = { code: "en-us", name: "English", rtl: false, phonesLang: "en-us" };
   for (const track of S.tracks) {
     if (!track.state || !track.rows) continue;
-    const own = track.state.language || lang;
-    track.rows.words.lang = own.code;
-    track.rows.words.dir = own.rtl ? "rtl" : "ltr";
-    track.rows.phonemes.lang = own.phonesLang;
+    const lang = track.state.language || fallback;
+    const words = track.rows.words;
+    words.lang = lang.code;
+    words.dir = lang.rtl ? "rtl" : "ltr";
+    track.rows.phonemes.lang = lang.phonesLang;
     const label = track.labels.words;
-    label.textContent = own.code === "en-us" ? "words" : `words \u00b7 ${own.code}`;
-    label.title = `words in ${own.name}${own.rtl ? " (right to left)" : ""}`;
+    label.textContent = lang.code === "en-us" ? "words" : `words \u00b7 ${lang.code}`;
+    label.title = `words in ${lang.name}${lang.rtl ? " (right to left)" : ""}`;
   }
-  $("marker-info").lang = lang.code;
+  $("marker-info").lang = (language || fallback).code;
 }
 
 // One line in the header: the full text is the tooltip, and a click on it shows it all.
