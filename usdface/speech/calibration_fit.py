@@ -305,11 +305,7 @@ def confidence_rows(takes: Iterable[Take], start_models: Mapping[str, StartModel
     inputs, off = [], []
     for take in takes:
         before = corrected_segments(take.phones, start_models)
-        moved = refine.refined_starts(take.features, before, models)
-        after = list(before)
-        for index, start in moved.items():
-            after[index] = replace(after[index], start=start)
-            after[index - 1] = replace(after[index - 1], end=start)
+        after = refine.moved_segments(before, refine.refined_starts(take.features, before, models))
         measures = refine.boundary_measures(take.features, before, after)
         for index, true_start in matched_starts([p.phoneme for p in take.phones], take.truth):
             if index in measures:

@@ -338,14 +338,20 @@ def refine_segments(samples: np.ndarray, sample_rate: int, segments: Sequence[Ph
     blocks = [(block, _block_features(samples, sample_rate, segments, block)) for block in _blocks(segments)]
     for block, feats in blocks:
         moved.update(refined_starts(feats, segments, models, block))
-    result = list(segments)
-    for index, start in moved.items():
-        result[index] = replace(result[index], start=start)
-        result[index - 1] = replace(result[index - 1], end=start)
+    result = moved_segments(segments, moved)
     for block, feats in blocks:
         for index, measures in boundary_measures(feats, segments, result, block).items():
             score = scorer.score(result[index - 1].phoneme, result[index].phoneme, measures)
             result[index] = replace(result[index], confidence=round(score, 4))
+    return result
+
+
+def moved_segments(segments: Sequence[PhonemeSegment], starts: Mapping[int, float]) -> list[PhonemeSegment]:
+    """``segments`` with the start of each segment of ``starts`` (by index) moved, and the previous one's end with it."""
+    result = list(segments)
+    for index, start in starts.items():
+        result[index] = replace(result[index], start=start)
+        result[index - 1] = replace(result[index - 1], end=start)
     return result
 
 
