@@ -492,6 +492,14 @@ def test_retyping_a_word_speaks_its_stretch_again(shot, client):
     words = {w["index"]: w["word"] for w in reply.json()["words"]}
     assert "calm" in {w.lower() for w in words.values()} and "palm" not in {w.lower() for w in words.values()}
     assert "calm" in (shot / "edits.usda").read_text().lower()
+    # spoken again into another dialogue file, which the page is sent (its waveform with the next full state)
+    assert reply.json()["audio"] != state["audio"]
+    assert client.get("api/state").json()["waveform"]["peaks"] != state["waveform"]["peaks"]
+    undone = client.post("api/undo", json={"version": reply.json()["version"]})
+    assert undone.status_code == 200 and undone.json()["audio"] == state["audio"]
+    assert client.get("api/state").json()["waveform"]["peaks"] == state["waveform"]["peaks"]
+    redone = client.post("api/redo", json={"version": undone.json()["version"]})
+    assert redone.status_code == 200 and redone.json()["audio"] == reply.json()["audio"]
 
 
 def test_the_options_are_derived_again_and_undo_puts_back_both_files(own):

@@ -449,10 +449,16 @@ def test_double_clicking_a_word_retypes_its_text_or_its_phonemes(page, shot):
     assert not page.locator("#word-editor").count() and (shot / "edits.usda").read_bytes() == before
     word_block(page, palm["index"]).dblclick()
     page.fill("#word-text", "calm")
+    heard = state(page)["audio"]
+    peaks = "window.usdfaceStudio.state.waveform.peaks.reduce((a, b) => a + b, 0)"
+    level = page.evaluate(peaks)
     count = edit_count(page)
     page.keyboard.press("Enter")
     assert wait_for_edit(page, count)["status"] == 200
     assert not page.locator("#word-editor").count()
+    # the word was spoken again into another dialogue file: the page shows and plays that one
+    assert state(page)["audio"] != heard
+    page.wait_for_function(f"{peaks} !== {level}", timeout=10_000)
     bay = next(w for w in state(page)["words"] if w["word"].lower() == "bay")
     word_block(page, bay["index"]).dblclick()
     page.fill("#word-phonemes", "B AY")

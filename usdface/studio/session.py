@@ -74,6 +74,7 @@ class ShotSession:
         self._undo: list[_Step] = []
         self._redo: list[_Step] = []
         self._waveform: dict[str, Any] | None = None
+        self._waveform_of: Path | None = None  # the audio file _waveform was made from (a retyped TTS word changes it)
         self._glb: bytes | None = None
 
     # -- reading -----------------------------------------------------------
@@ -99,7 +100,7 @@ class ShotSession:
 
     def _refresh(self) -> None:
         """Pick up layers written by other processes (a CLI edit or bake)."""
-        for path in (self.paths.edits, self.paths.track, self.paths.anim):
+        for path in (self.paths.shot, self.paths.edits, self.paths.track, self.paths.anim):
             layer = Sdf.Layer.Find(str(path.resolve()))
             if layer is not None:
                 layer.Reload()
@@ -127,6 +128,7 @@ class ShotSession:
         return {
             "version": self.version(),
             "shot": self.paths.folder.name,
+            "audio": _audio_name(self.audio_path()),
             "fps": fps,
             "duration": composed.info.duration,
             "frames": int(weights.shape[0]),
@@ -149,11 +151,12 @@ class ShotSession:
         }
 
     def waveform(self, duration: float) -> dict[str, Any]:
-        """Peak levels of the dialogue, ``WAVEFORM_RATE`` per second, as 0..255."""
-        if self._waveform is None:
+        """Peak levels of the dialogue, ``WAVEFORM_RATE`` per second, as 0..255 (made again only when the audio file changes)."""
+        path = self.audio_path()
+        if self._waveform is None or path != self._waveform_of:
             from ..speech.audio import load_audio
 
-            path = self.audio_path()
+            self._waveform_of = path
             peaks: list[int] = []
             if path is not None:
                 audio = load_audio(path)
@@ -316,6 +319,11 @@ class ShotSession:
         layer = Sdf.Layer.Find(str(self.paths.edits.resolve()))
         if layer is not None:
             layer.Reload(force=True)
+
+
+def _audio_name(path: Path | None) -> str:
+    """What the page knows the dialogue by: its file's name (a word spoken again makes another file), '' for none."""
+    return path.name if path is not None else ""
 
 
 def _sha(content: bytes) -> str:

@@ -42,8 +42,10 @@ function decodeWeights(state) {
 
 function adopt(state) {
   const track = S.tracks[state.track];
-  if (!state.waveform) state.waveform = track.state ? track.state.waveform : { rate: 200, peaks: [] };  // sent with the first state
+  const before = track.state;
+  if (!state.waveform) state.waveform = before ? before.waveform : { rate: 200, peaks: [] };  // sent with the first state
   track.state = state;
+  if (before && before.audio !== state.audio) newAudio(track, state.track);  // a word spoken again: another dialogue file
   track.weights = decodeWeights(state);
   if (state.track === S.track) {
     if (S.preview) S.preview.setWeights(state.channels, track.weights, state.frames);
@@ -910,9 +912,10 @@ function bindControls() {
 
 // Each track's dialogue: an audio element to play, and decoded samples for the scrubbing grains.
 async function loadAudio(track, i) {
-  const response = await fetch(`api/audio?track=${i}`);
+  const response = await fetch(`api/audio?track=${i}`, { cache: "no-store" });
   if (!response.ok) { say(`${track.name} has no audio file`); return; }
   const blob = await response.blob();
+  if (track.audio.src) URL.revokeObjectURL(track.audio.src);
   track.audio.src = URL.createObjectURL(blob);
   track.audio.preload = "auto";
   track.audioReady = true;
@@ -921,6 +924,14 @@ async function loadAudio(track, i) {
   } catch (error) {
     track.buffer = null;  // scrubbing stays silent; playback still works
   }
+}
+
+// The track's dialogue changed (a TTS word spoken again, or its undo): its waveform and its sound again.
+async function newAudio(track, i) {
+  const { status, data } = await api(`state?track=${i}`);
+  if (status === 200 && data.version === track.state.version) track.state.waveform = data.waveform;
+  await loadAudio(track, i);
+  drawCanvases();
 }
 
 async function loadFace() {
