@@ -209,9 +209,10 @@ class ShotSession:
 
     def _put_back(self, edits: bytes, track: bytes) -> None:
         """After a refused shot action: the two files as they were, if it wrote either."""
-        for path, content in ((self.paths.track, track), (self.paths.edits, edits)):
-            if path.read_bytes() != content:
-                atomic_write_bytes(path, content)
+        with edit_lock(self.paths):
+            for path, content in ((self.paths.track, track), (self.paths.edits, edits)):
+                if path.read_bytes() != content:
+                    atomic_write_bytes(path, content)
         self._discard_unsaved()
         self._refresh()
 
