@@ -507,6 +507,8 @@ def test_the_options_are_derived_again_and_undo_puts_back_both_files(own):
     state = http.get("api/state").json()
     assert state["options"]["reduction"] == 3 and 2 in state["choices"]["reduction"]
     before = {name: (folder / name).read_bytes() for name in ("edits.usda", "track.usda")}
+    stale = http.post("api/edit", json={"version": "0" * 64, "action": {"type": "options", "reduction": 1}})
+    assert stale.status_code == 409 and {name: (folder / name).read_bytes() for name in before} == before
     reply = post(http, state, {"type": "options", "reduction": 1, "modifier": 0.8})
     assert reply.status_code == 200, reply.text
     after = {name: (folder / name).read_bytes() for name in ("edits.usda", "track.usda")}
