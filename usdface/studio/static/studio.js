@@ -106,12 +106,16 @@ async function send(path, body, label, track = S.track) {
   try {
     const version = S.tracks[track].state.version;
     const { status, data } = await api(path, { version, track, ...body });
+    const answered = performance.now();
     if (status === 200) {
       adopt(data);
       $("conflict").hidden = true;
+      const adopted = performance.now();
       await new Promise((resolve) => requestAnimationFrame(() => { drawFace(); resolve(); }));
       const ms = performance.now() - began;
-      S.lastEdit = { seq: ++S.sequence, status, version: data.version, ms, label, track };
+      // where the time went: the request and its JSON, taking the state in (weights, rows), the frame drawn
+      const phases = { request: answered - began, adopt: adopted - answered, draw: performance.now() - adopted };
+      S.lastEdit = { seq: ++S.sequence, status, version: data.version, ms, label, track, phases };
       say(data.notice ? `saved: ${label} (${ms.toFixed(0)} ms); ${data.notice}` : `saved: ${label} (${ms.toFixed(0)} ms)`);
     } else {
       if (status === 409) { $("conflict").hidden = false; S.conflictTrack = track; }
