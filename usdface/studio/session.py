@@ -46,8 +46,6 @@ from .actions import SHOT_ACTIONS, apply_action
 WAVEFORM_RATE = 200  # peak values per second of audio
 # What the options panel offers (reduction levels as ``usdface speak --reduction`` takes them).
 CHOICES = {"reduction": [1, 2, 3, 4], "interpolation": list(interpolators()), "visemes": list(viseme_sets())}
-# Command-line wording some messages from below still carry, and what the page calls the same thing.
-PAGE_WORDS = {"retime with --trim": "turn on \u201ctrim neighbours\u201d", "--trim": "\u201ctrim neighbours\u201d"}
 # The export menu: every interchange format that can be written, with the extension its download gets.
 EXPORT_FORMATS = [{"name": a.name, "title": a.title, "suffix": a.suffixes[0]} for a in adapters() if a.can_export]
 
@@ -237,13 +235,9 @@ class ShotSession:
             return chosen.export_bytes(self.paths.folder), f"{self.paths.folder.name}{chosen.suffixes[0]}"
 
     def public(self, message: str) -> str:
-        """``message`` for the page: the shot folder's absolute path replaced by the shot's name, flags by the page's words."""
-        folder = str(self.paths.folder)
-        message = message.replace(folder, self.paths.folder.name)
-        message = message.replace(str(self.paths.folder.parent) + os.sep, "")
-        for flag, words in PAGE_WORDS.items():
-            message = message.replace(flag, words)
-        return message
+        """``message`` for the page: the shot folder's absolute path replaced by the shot's name."""
+        message = message.replace(str(self.paths.folder), self.paths.folder.name)
+        return message.replace(str(self.paths.folder.parent) + os.sep, "")
 
     def undo(self, version: str) -> dict[str, Any]:
         """Put edits.usda back as it was before the last studio edit."""
