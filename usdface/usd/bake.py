@@ -47,6 +47,8 @@ OVERLAP_TOLERANCE = 1e-6
 RANGE_TOLERANCE = 1e-3
 # Audio files whose loudness envelope is kept in memory (one shot per studio; a batch bakes each shot once).
 LOUDNESS_CACHE_FILES = 4
+# anim.usdc layers kept in memory for writing again (the studio's shots; a batch writes each once).
+ANIM_CACHE_FILES = 2
 
 
 @dataclass(frozen=True)
@@ -224,7 +226,49 @@ def compute_weights(composed: ComposedTrack, channels: Sequence[str], fps: float
 
 
 def write_anim_layer(path: str | os.PathLike[str], channels: Sequence[str], weights: np.ndarray, fps: float) -> Path:
-    """Write ``anim.usdc``: the SkelAnimation with one weight sample per frame."""
+    """Write ``anim.usdc``: the SkelAnimation with one weight sample per frame.
+
+    The layer last written to each of the latest :data:`ANIM_CACHE_FILES`
+    paths is kept in memory; writing the same path again with the same
+    channels, rate and frame count sets only the frames whose weights
+    changed (an edit changes a few), then writes the whole file as before.
+    """
+    target = str(Path(path).resolve())
+    weights = np.ascontiguousarray(weights, dtype=np.float32)
+    attribute = ANIM_PRIM.AppendProperty("blendShapeWeights")
+    with _ANIM_LOCK:
+        kept = _ANIM_LAYERS.pop(target, None)
+        if kept is not None and kept.channels == tuple(channels) and kept.fps == fps and kept.weights.shape == weights.shape:
+            # Bitwise, so a -0.0 becoming 0.0 is written as a fresh layer would write it.
+            changed = np.flatnonzero((kept.weights.view(np.uint32) != weights.view(np.uint32)).any(axis=1))
+            write_float_array_samples(kept.layer, attribute, changed, weights[changed], clear_existing=False)
+            layer = kept.layer
+        else:
+            layer = _new_anim_layer(channels, fps)
+            write_float_array_samples(layer, attribute, np.arange(weights.shape[0]), weights)
+        written = save_layer(layer, path)
+        _ANIM_LAYERS[target] = _AnimLayer(layer, tuple(channels), fps, weights.copy())
+        while len(_ANIM_LAYERS) > ANIM_CACHE_FILES:
+            del _ANIM_LAYERS[next(iter(_ANIM_LAYERS))]
+    return written
+
+
+@dataclass(frozen=True, eq=False)
+class _AnimLayer:
+    """An anonymous layer as last written to a path, and what it holds."""
+
+    layer: Sdf.Layer
+    channels: tuple[str, ...]
+    fps: float
+    weights: np.ndarray
+
+
+_ANIM_LAYERS: dict[str, _AnimLayer] = {}
+_ANIM_LOCK = threading.Lock()
+
+
+def _new_anim_layer(channels: Sequence[str], fps: float) -> Sdf.Layer:
+    """An anonymous usdc layer with the SkelAnimation and its blend-shape names, no weights yet."""
     layer = Sdf.Layer.CreateAnonymous(".usdc")
     layer.timeCodesPerSecond = fps
     layer.framesPerSecond = fps
@@ -235,8 +279,7 @@ def write_anim_layer(path: str | os.PathLike[str], channels: Sequence[str], weig
         anim.typeName = "SkelAnimation"
         shapes = Sdf.AttributeSpec(anim, "blendShapes", Sdf.ValueTypeNames.TokenArray, Sdf.VariabilityUniform)
         shapes.default = list(channels)
-    write_float_array_samples(layer, ANIM_PRIM.AppendProperty("blendShapeWeights"), np.arange(weights.shape[0]), weights)
-    return save_layer(layer, path)
+    return layer
 
 
 def bake_stage(stage: Usd.Stage, paths: ShotPaths, composed: ComposedTrack | None = None, audio: Audio | None = None) -> BakeResult:
