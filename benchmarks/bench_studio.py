@@ -45,8 +45,12 @@ def _open(browser, url: str):
     return page
 
 
-def _page_latencies(page, repeat: int) -> list[float]:
-    """Edits made with the page's own intensity control; the page times request to rendered weights."""
+def _page_latencies(page, repeat: int) -> list[dict]:
+    """Edits made with the page's own intensity control; the page times request to rendered weights.
+
+    Each is the page's ``lastEdit``: ``ms`` in all and its ``phases`` (the
+    request and its JSON, taking the state in, the frame drawn).
+    """
     shown = page.evaluate("window.usdfaceStudio.state")
     marker = next(m for m in shown["markers"] if m["active"] and m["wordIndex"] >= 0 and m["reduction"] != "dropped")
     page.locator(f'.marker[data-name="{marker["name"]}"]').click()
@@ -61,8 +65,16 @@ def _page_latencies(page, repeat: int) -> list[float]:
         result = page.evaluate("window.usdfaceStudio.lastEdit")
         if result["status"] != 200:
             raise RuntimeError(f"the studio refused a benchmark edit: {result}")
-        times.append(result["ms"])
+        times.append(result)
     return times
+
+
+def _page_metrics(edits: list[dict]) -> dict[str, float]:
+    """The median of the page's times, in all and per phase."""
+    metrics = {"page_ms": statistics.median(e["ms"] for e in edits)}
+    for phase in ("request", "adopt", "draw"):
+        metrics[f"page_{phase}_ms"] = statistics.median(e["phases"][phase] for e in edits)
+    return metrics
 
 
 def _server_latencies(studio: Studio, repeat: int) -> list[float]:
@@ -160,17 +172,17 @@ def run(quick: bool) -> list[Row]:
                 shot = usdface.speak(_line(seconds), Path(tmp) / f"shot{seconds}")
                 with Studio(shot) as studio:
                     page = _open(browser, studio.url)
-                    page_ms = statistics.median(_page_latencies(page, repeat))
+                    shown = _page_metrics(_page_latencies(page, repeat))
                     fps = _fps(page) if seconds == 10 else None
                     page.close()
                     server_ms = statistics.median(_server_latencies(studio, repeat))
                     session_ms = statistics.median(_session_latencies(studio, repeat))
                     frames, duration = studio.session.state()["frames"], studio.session.state()["duration"]
-                metrics = {"page_ms": page_ms, "http_ms": server_ms, "session_ms": session_ms, "frames": frames}
+                metrics = {**shown, "http_ms": server_ms, "session_ms": session_ms, "frames": frames}
                 if fps is not None:
                     metrics["preview_fps"] = fps
                 rows.append(Row("studio", f"built-in head, {duration:.1f} s line at 24 fps: edit -> new weights in the page",
-                                metrics=metrics, ratios={"page/goal": page_ms / goal, "http/goal": server_ms / goal},
+                                metrics=metrics, ratios={"page/goal": shown["page_ms"] / goal, "http/goal": server_ms / goal},
                                 note=f"median of {repeat} intensity edits each way (the page; HTTP alone; ShotSession.edit in process); "
                                      f"goal <= {goal:.0f} ms; fps while playing, SwiftShader WebGL"))
             retype, duration, words = _retype_seconds(Path(tmp) / "retype", repeat)
@@ -188,7 +200,7 @@ def run(quick: bool) -> list[Row]:
                     started = time.perf_counter()
                     page = _open(browser, studio.url)
                     load_s = time.perf_counter() - started
-                    page_ms = statistics.median(_page_latencies(page, repeat))
+                    page_ms = _page_metrics(_page_latencies(page, repeat))["page_ms"]
                     fps = _fps(page)
                     page.close()
                 rows.append(Row("studio", "ICT-FaceKit head (26,877 points, 53 shapes), 10 s line: preview",
