@@ -14,6 +14,7 @@ from usdface import ShotOptions, interchange, speak
 from usdface.interchange.livelink import CURVES, read_csv
 from usdface.interchange.model import ShotTrack
 from usdface.testing import assert_stage_valid
+from usdface.usd.edits import ShotEditor
 from usdface.usd.shot import ShotPaths
 
 FIXTURES = Path(__file__).parent / "fixtures" / "interchange"
@@ -147,3 +148,15 @@ def test_livelink_capture_becomes_an_animation_layer(ict_shot, tmp_path):
     anim_layer = Sdf.Layer.FindOrOpen(str(copy / "anim.usdc"))
     np.testing.assert_array_equal(np.asarray(anim_layer.QueryTimeSample("/Shot/Face/Anim.blendShapeWeights", 1)), baked[1])
     assert stage.GetPrimAtPath("/Shot/Face/Anim")
+
+
+def test_word_spans_stay_in_time_order_after_a_word_is_moved(tmp_path):
+    shot = speak("Bob and Pam met by the palm bay.", tmp_path / "shot", options=ShotOptions(expressions=False))
+    editor = ShotEditor(shot)
+    editor.move_word(3, shift=0.015, trim=True)  # onto the dropped marker of the word before it
+    editor.save()
+    words = ShotTrack.from_shot(shot).words()
+    assert [w.text for w in words] == ["bob", "and", "pam", "met", "by", "the", "palm", "bay"]
+    assert all(a.end <= b.start for a, b in zip(words, words[1:]))
+    grid = interchange.adapter("textgrid").export_bytes(ShotPaths.of(shot).folder).decode()
+    assert grid.count('text = "met"') == 1

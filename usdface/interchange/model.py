@@ -92,7 +92,13 @@ class ShotTrack:
         return fill_rest(merge_repeats(converted), target.rest, self.duration)
 
     def words(self) -> list[Word]:
-        """The words in order, each spanning its markers (dropped ones included)."""
+        """The words in time order, each spanning its markers (dropped ones included).
+
+        Spans never overlap: a word moved by hand onto a neighbour's dropped
+        marker starts where the word before it ends (and a word left no time
+        is left out). Words a word edit added have higher indices than the
+        words after them, so the order is by time, not by index.
+        """
         spans: dict[int, list[float | str]] = {}
         for marker in self.all_markers:
             if marker.word_index < 0 or not marker.word:
@@ -100,7 +106,12 @@ class ShotTrack:
             span = spans.setdefault(marker.word_index, [marker.word, marker.start, marker.end])
             span[1] = min(float(span[1]), marker.start)
             span[2] = max(float(span[2]), marker.end)
-        return [Word(str(text), float(start), float(end), index) for index, (text, start, end) in sorted(spans.items())]
+        words: list[Word] = []
+        for index, (text, start, end) in sorted(spans.items(), key=lambda item: (float(item[1][1]), item[0])):
+            start = max(float(start), words[-1].end) if words else float(start)
+            if float(end) - start > 1e-6:
+                words.append(Word(str(text), start, float(end), index))
+        return words
 
 
 @dataclass(frozen=True)
