@@ -593,6 +593,9 @@ def test_several_shots_are_tracks_with_their_own_edits_and_history(shot, tmp_pat
         wrong = post(http, first, {"type": "restore", "marker": marker["name"]}, track=1)  # track 0's version sent for track 1
         assert wrong.status_code == 409
         assert post(http, first, {"type": "delete", "marker": marker["name"]}, track=2).status_code == 400
+        for named in ("2", "\u00b2", "-1", "1.0", "x"):  # a superscript two is a digit to str.isdigit, not to int
+            for route in ("api/state", "api/audio", "api/face.glb"):
+                assert http.get(route, params={"track": named}).status_code == 400, (route, named)
         undone = http.post("api/undo", json={"version": reply.json()["version"], "track": 1})
         assert undone.status_code == 200 and track_json(voices[1])[marker["name"]]["active"]
     (tmp_path / "a").mkdir()
@@ -600,6 +603,27 @@ def test_several_shots_are_tracks_with_their_own_edits_and_history(shot, tmp_pat
     same = [shutil.copytree(shot, tmp_path / side / "line") for side in ("a", "b")]
     with Studio(same) as running, httpx.Client(base_url=running.url, timeout=60) as http:
         assert http.get("api/state").json()["tracks"] == ["a/line", "b/line"]
+
+
+def test_a_content_length_of_other_digits_is_refused(studio):
+    """A superscript two is a digit to str.isdigit but not a number of bytes: 4xx, not 500."""
+    head = (f"POST /{studio.token}/api/edit HTTP/1.1\r\nHost: localhost:{studio.port}\r\nContent-Type: application/json\r\n"
+            "Content-Length: \u00b2\r\n\r\n")
+    with socket.create_connection(("127.0.0.1", studio.port), timeout=60) as sock:
+        sock.sendall(head.encode("latin-1"))
+        answer = sock.recv(4096).decode("latin-1")
+    assert answer.startswith("HTTP/1.1 4"), answer
+
+
+def test_a_paste_carries_a_bounded_number_of_markers(shot, client):
+    from usdface.studio.actions import MAX_PASTE
+
+    state = client.get("api/state").json()
+    before = (shot / "edits.usda").read_bytes()
+    copied = [{"viseme": "AA", "offset": 0.0, "duration": 0.05}] * (MAX_PASTE + 1)
+    reply = post(client, state, {"type": "paste", "start": 0.1, "markers": copied})
+    assert reply.status_code == 400 and str(MAX_PASTE) in reply.json()["error"]
+    assert (shot / "edits.usda").read_bytes() == before
 
 
 def test_markers_carry_their_confidence_and_the_flag(shot, client):

@@ -41,9 +41,11 @@ from ..errors import EditError
 from ..usd.edits import DEFAULT_RAMP_S, ShotEditor
 from ..visemes.markers import VisemeMarker
 
-# The longest word text or pronunciation, and the most markers, one request may carry.
+# The longest word text or pronunciation, the most markers one request moves, and the most it pastes
+# (each pasted marker is one insert, checked against the whole track).
 MAX_TEXT = 200
-MAX_ITEMS = 5_000
+MAX_ITEMS = 2_000
+MAX_PASTE = 200
 
 
 def _text(action: Mapping[str, Any], field: str) -> str:
@@ -195,8 +197,8 @@ def _paste(editor: ShotEditor, action: Mapping[str, Any]) -> str:
     """
     start, trim = _number(action, "start"), _flag(action, "trim")
     copied = action.get("markers")
-    if not isinstance(copied, list) or not 0 < len(copied) <= MAX_ITEMS or not all(isinstance(c, Mapping) for c in copied):
-        raise EditError(f"paste needs 'markers' as a list of 1 to {MAX_ITEMS} objects with viseme, offset and duration")
+    if not isinstance(copied, list) or not 0 < len(copied) <= MAX_PASTE or not all(isinstance(c, Mapping) for c in copied):
+        raise EditError(f"paste needs 'markers' as a list of 1 to {MAX_PASTE} objects with viseme, offset and duration")
     fields = [{**c, "type": "paste"} for c in copied]
     pasted = [(_text(c, "viseme"), start + _number(c, "offset"), _number(c, "duration"), _number(c, "intensity", 1.0)) for c in fields]
     if trim:

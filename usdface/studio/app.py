@@ -59,7 +59,7 @@ def _track(value: object, count: int, query: bool = False) -> int:
     """The track a request names (a query string's digits, or a JSON integer in a body), 0 when it names none."""
     if value is None:
         return 0
-    if query and isinstance(value, str) and value.isdigit() and len(value) < 6:
+    if query and isinstance(value, str) and value.isascii() and value.isdigit() and len(value) < 6:
         value = int(value)
     if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value < count:
         shown = repr(value)[:40]
@@ -72,7 +72,7 @@ async def _read_limited(request: Request) -> bytes:
     """The request body, refused before reading when its Content-Length is over the limit, and while streaming."""
     declared = request.headers.get("content-length")
     if declared is not None:
-        if not declared.isdigit():
+        if not (declared.isascii() and declared.isdigit()):
             raise EditError(f"the Content-Length header {declared[:40]!r} is not a number of bytes")
         if int(declared) > MAX_BODY_BYTES:
             raise BodyTooLargeError(f"the request body is {int(declared):,} bytes; the studio reads at most {MAX_BODY_BYTES:,}")

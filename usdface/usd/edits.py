@@ -329,7 +329,8 @@ class ShotEditor:
         if not unique:
             raise EditError("choose at least one marker to move")
         prims = [self._marker_prim(name) for name in unique]
-        moved = {c.marker.name: c.marker for c in track.markers if c.marker.name in unique}
+        wanted = set(unique)
+        moved = {c.marker.name: c.marker for c in track.markers if c.marker.name in wanted}
         limit = track.info.duration
         for name in unique:
             marker = moved[name]
