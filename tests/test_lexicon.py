@@ -109,6 +109,15 @@ def test_add_entry_refuses_and_leaves_the_file(tmp_path):
         add_entry(path, "Zyxthor", "Z IH1 K S TH AO0 R")
     french = add_entry(tmp_path / "fr.dict", "Gérard", "ʒeʁaʁ", language="fr")
     assert french.lookup("gérard") == (("ʒ", "e", "ʁ", "a", "ʁ"),)
+    latin1 = tmp_path / "latin1.dict"
+    latin1.write_bytes("GÉRARD  ZH EY0 R AA1 R D\n".encode("latin-1"))
+    with pytest.raises(InputFileError, match="cannot read"):
+        add_entry(latin1, "Zyxthor", "Z IH1 K S TH AO0 R")
+    assert run(["lexicon", "add", "Zyxthor", "Z", "IH1", "--lexicon", str(latin1)]) == 66
+
+
+def test_a_tab_separates_a_word_from_its_phones():
+    assert parse_lexicon("ZYXTHOR\tZ IH1 K S TH AO0 R\n").lookup("zyxthor") == (ZYXTHOR,)
 
 
 # -- espeak-ng speaks it, the aligner uses it ----------------------------------------------------

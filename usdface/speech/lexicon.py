@@ -183,7 +183,7 @@ def _parse_line(line: str, language: str, where: str) -> tuple[str, int, Pronunc
     content = line.split("#", 1)[0].strip()
     if not content or content.startswith(";;;"):
         return None
-    head, _, rest = content.partition(" ")
+    head, _, rest = content.replace("\t", " ").partition(" ")
     if not rest.strip():
         raise InputFileError(f"{where}: {head!r} has no pronunciation (write WORD, two spaces, then its phones)")
     alternate = 1
@@ -216,13 +216,17 @@ def _one_word(word: str, language: str) -> bool:
 def read_lexicon(path: str | os.PathLike[str], language: str = DEFAULT_LANGUAGE) -> Lexicon:
     """The lexicon in the file at ``path`` (an :class:`InputFileError` when missing, unreadable or bad)."""
     file = Path(path)
+    return parse_lexicon(_read_text(file), language, str(file))
+
+
+def _read_text(file: Path) -> str:
+    """The text of a lexicon file (UTF-8, a byte-order mark allowed); an :class:`InputFileError` when missing or unreadable."""
     try:
-        text = file.read_text(encoding="utf-8-sig")
+        return file.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise InputFileError(f"no lexicon file {file}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputFileError(f"cannot read the lexicon {file}: {exc}") from None
-    return parse_lexicon(text, language, str(file))
 
 
 def add_entry(path: str | os.PathLike[str], word: str, phonemes: str | Iterable[str], language: str = DEFAULT_LANGUAGE) -> Lexicon:
@@ -233,7 +237,7 @@ def add_entry(path: str | os.PathLike[str], word: str, phonemes: str | Iterable[
     were. The file is replaced atomically.
     """
     file = Path(path)
-    text = file.read_text(encoding="utf-8-sig") if file.is_file() else ""
+    text = _read_text(file) if file.exists() else ""
     parse_lexicon(text, language, str(file))  # refuse to rewrite a file that does not read
     pronunciation = parse_pronunciation(phonemes if isinstance(phonemes, str) else " ".join(phonemes), language)
     if not _one_word(word, language):
