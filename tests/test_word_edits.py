@@ -9,6 +9,7 @@ markers outside the word's stretch) as it was before the edit.
 
 from __future__ import annotations
 
+import logging
 import shutil
 
 import numpy as np
@@ -17,8 +18,8 @@ import soundfile
 from pxr import Sdf, UsdMedia
 
 from usdface.cli import run
-from usdface.errors import EditError
-from usdface.pipeline import ShotOptions, speak, sync
+from usdface.errors import AudioError, EditError
+from usdface.pipeline import ShotOptions, edited_audio, speak, sync
 from usdface.rework import rederive, retype_word
 from usdface.speech import synthesize
 from usdface.usd.edits import ShotEditor
@@ -177,6 +178,19 @@ def test_speaking_the_line_again_keeps_the_word_edit(spoken):
     assert _played(spoken) == played
 
 
+def test_a_recording_over_a_spoken_word_edit_is_warned_about_and_a_broken_edit_audio_refused(spoken, caplog):
+    assert run(["edit", "word", str(spoken.folder), str(WRONG), "--text", "five"]) == 0
+    duration = soundfile.info(spoken.dialogue).duration
+    with caplog.at_level(logging.WARNING, logger="usdface.pipeline"):
+        assert edited_audio(spoken, duration, spoken=True) == spoken.folder / _played(spoken)
+        assert not caplog.records  # the same spoken line again: the edit's audio still fits it
+        edited_audio(spoken, duration, spoken=False)  # a recording synced into the folder
+    assert any("instead of the recording" in record.getMessage() for record in caplog.records)
+    (spoken.folder / _played(spoken)).write_bytes(b"not a wav")
+    with pytest.raises(AudioError, match="cannot be read"):
+        speak(TYPED, spoken.folder, options=OPTIONS)
+
+
 def test_flite_speech_is_refused_with_the_reason(made, tmp_path):
     paths = _copy(made, "flite", tmp_path)
     before = paths.edits.read_bytes()
@@ -285,3 +299,15 @@ def test_a_viseme_chosen_by_hand_becomes_the_new_sets_nearest(recorded):
     assert any("w000_p00 AA -> " in warning for warning in result.warnings)
     shown = {c.marker.name: c.marker.viseme for c in _composed(recorded).markers}
     assert shown["w000_p00"] == convert("AA", "fd16", "madsen4") != "AA"
+
+
+def test_a_stretch_too_short_to_speak_into_is_refused(spoken):
+    from usdface import rework
+
+    editor = ShotEditor(spoken.shot)
+    before = list(spoken.folder.iterdir())
+    with pytest.raises(EditError, match="too short"):
+        rework._spoken_again(editor, editor.track().info, "five", 0.5, 0.505, None)
+    with pytest.raises(EditError, match="too short"):  # a stretch past the end of the audio
+        rework._spoken_again(editor, editor.track().info, "five", editor.duration + 1.0, editor.duration + 2.0, None)
+    assert list(spoken.folder.iterdir()) == before

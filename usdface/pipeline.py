@@ -25,7 +25,7 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .errors import InputFileError, OptionError
+from .errors import AudioError, InputFileError, OptionError
 from .progress import stage
 from .textfile import existing_file
 
@@ -218,18 +218,19 @@ def build_shot(track: PhonemeTrack, paths: ShotPaths, options: ShotOptions, audi
     )
     with stage(f"writing {len(markers):,} markers and baking {track.duration:,.1f} s of weights"):
         write_track_layer(paths.track, info, markers, expressions, phones=track.segments)
-        write_shot_layers(paths, face, edited_audio(paths, track.duration) or audio, track.duration, options.fps)
+        write_shot_layers(paths, face, edited_audio(paths, track.duration, spoken=track.source == "tts") or audio, track.duration, options.fps)
         for warning in track.warnings:
             log.warning("%s", warning)
         bake(paths.shot, written=markers, audio=loaded)
     return paths.shot
 
 
-def edited_audio(paths: ShotPaths, duration: float) -> Path | None:
+def edited_audio(paths: ShotPaths, duration: float, spoken: bool = True) -> Path | None:
     """The audio a person's word edits play in place of the generated audio (the track audio ``edits.usda`` names), if any.
 
     A line spoken again keeps playing it, as it keeps every other edit; one
-    of another length is warned about.
+    of another length, or a recording synced into the folder (``spoken``
+    False) that it now hides, is warned about.
     """
     if not paths.edits.is_file():
         return None
@@ -248,10 +249,17 @@ def edited_audio(paths: ShotPaths, duration: float) -> Path | None:
     path = paths.folder / value.path
     import soundfile
 
-    length = soundfile.info(str(path)).duration
+    try:
+        length = soundfile.info(str(path)).duration
+    except (soundfile.LibsndfileError, RuntimeError) as exc:
+        raise AudioError(f"edits.usda plays {path.name}, which cannot be read ({exc}); remove the word edits that made it "
+                         "or put the file back") from exc
     if abs(length - duration) > 1e-3:
         log.warning("edits.usda plays %s (%.3f s), made by word edits of an earlier take of this line (%.3f s); "
                     "retype the words again or remove the edits to hear the new take", path.name, length, duration)
+    elif not spoken:
+        log.warning("edits.usda plays %s, made by word edits of a spoken take of this line, instead of the recording; "
+                    "remove those word edits to hear the recording", path.name)
     return path
 
 

@@ -58,6 +58,8 @@ ESPEAK_RATES = (80.0, 450.0)
 #: A word spoken again is re-spoken at a new rate until its speech is within this share of the stretch.
 FIT_TOLERANCE = 0.04
 FIT_ATTEMPTS = 3
+#: The shortest stretch a word is spoken again into: two aligner frames.
+MIN_STRETCH_S = 0.02
 #: The name of the edited audio a TTS shot's word edits write: ``edits-<first hex digits of its SHA-256>.wav``.
 EDITED_AUDIO_STEM = "edits-"
 
@@ -251,6 +253,9 @@ def _spoken_again(editor: ShotEditor, info: TrackInfo, text: str, start: float, 
     except (soundfile.LibsndfileError, RuntimeError, ValueError) as exc:
         raise EditError(f"cannot read the shot's audio {source.name}: {exc}") from exc
     first, last = int(round(start * rate)), min(int(round(end * rate)), pcm.shape[0])
+    if last - first < MIN_STRETCH_S * rate:
+        raise EditError(f"the word's stretch ({start:.3f}-{end:.3f} s) is too short to speak {text!r} into "
+                        f"(under {MIN_STRETCH_S * 1000:.0f} ms of audio); move its neighbours apart first")
     samples, segments = fitted_speech(text, voice, last - first, rate, lexicon)
     spliced = pcm.copy()
     spliced[first:last] = samples[:, None]

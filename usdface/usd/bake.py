@@ -168,8 +168,9 @@ def file_loudness(path: Path, fps: float) -> np.ndarray:
 
     An edit re-bakes without touching the audio, so a process making many
     edits of one shot (the studio) reads and resamples it once. The file is
-    known by its device, inode, modification time and size, whatever path
-    names it.
+    known by its device, inode, modification and change times and size,
+    whatever path names it (a copy that keeps the modification time still
+    changes the change time).
 
     >>> import tempfile, soundfile
     >>> wav = Path(tempfile.mkdtemp()) / "line.wav"
@@ -185,7 +186,7 @@ def file_loudness(path: Path, fps: float) -> np.ndarray:
         status = path.stat()
     except OSError:
         return _read_loudness(path, fps)  # load_audio reports the missing file
-    key = (status.st_dev, status.st_ino, status.st_mtime_ns, status.st_size, float(fps))
+    key = (status.st_dev, status.st_ino, status.st_mtime_ns, status.st_ctime_ns, status.st_size, float(fps))
     level = _LOUDNESS.get(key)
     if level is None:
         level = _read_loudness(path, fps)
@@ -196,7 +197,7 @@ def file_loudness(path: Path, fps: float) -> np.ndarray:
     return level
 
 
-_LOUDNESS: dict[tuple[int, int, int, int, float], np.ndarray] = {}
+_LOUDNESS: dict[tuple[int, int, int, int, int, float], np.ndarray] = {}
 _LOUDNESS_LOCK = threading.Lock()
 
 
