@@ -393,7 +393,7 @@ def rederive(shot: str | os.PathLike[str], reduction: int | None = None, interpo
     """
     from .pipeline import ShotOptions
     from .usd.bake import bake
-    from .usd.edits import ShotEditor
+    from .usd.edits import ShotEditor, edit_lock
     from .usd.layers import save_layer_text
     from .usd.track_prims import read_track, write_track_layer
     from .visemes import markers_from_phonemes, resolve_reduction
@@ -412,19 +412,20 @@ def rederive(shot: str | os.PathLike[str], reduction: int | None = None, interpo
                        modifier=float(options.modifier))
     line = PhonemeTrack(phones, info.duration, _source(info.source), info.engine, info.transcript, language=info.language)
     markers = markers_from_phonemes(line, viseme_set=viseme_set, reduction=level)
-    before = paths.track.read_bytes()
-    try:
-        write_track_layer(paths.track, new_info, markers, generated.expressions, phones=() if generated.rebuilt else phones)
-        editor.rederive_word_edits()
-        converted = _converted_visemes(editor, info.viseme_set, viseme_set)
-        if editor.layer.dirty:
-            editor.save()
-        else:
-            bake(paths.shot, written=markers)
-    except BaseException:
-        save_layer_text(before.decode("utf-8"), paths.track)
-        editor.discard()
-        raise
+    with edit_lock(paths):  # no other edit or derivation pairs its edits with this track.usda
+        before = paths.track.read_bytes()
+        try:
+            write_track_layer(paths.track, new_info, markers, generated.expressions, phones=() if generated.rebuilt else phones)
+            editor.rederive_word_edits()
+            converted = _converted_visemes(editor, info.viseme_set, viseme_set)
+            if editor.layer.dirty:
+                editor.save()
+            else:
+                bake(paths.shot, written=markers)
+        except BaseException:
+            save_layer_text(before.decode("utf-8"), paths.track)
+            editor.discard()
+            raise
     if converted:
         warnings.append(f"{len(converted)} viseme choices are not in {viseme_set} and show its nearest visemes now: "
                         + ", ".join(converted))

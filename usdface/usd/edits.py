@@ -100,10 +100,14 @@ def edits_version(shot: str | os.PathLike[str] | ShotPaths) -> str:
 
 @contextlib.contextmanager
 def edit_lock(paths: ShotPaths, timeout: float = LOCK_TIMEOUT_S) -> Iterator[None]:
-    """Hold the shot's edit lock (``.edits.usda.lock``, released by the OS if the holder dies)."""
-    lock = filelock.FileLock(paths.folder / ".edits.usda.lock", timeout=timeout)
+    """Hold the shot's edit lock (``.edits.usda.lock``, released by the OS if the holder dies).
+
+    The lock is re-entrant in a thread: a command that holds it (deriving the
+    track again) can save edits, which take it too.
+    """
+    lock = filelock.FileLock(paths.folder.resolve() / ".edits.usda.lock", is_singleton=True)
     try:
-        lock.acquire()
+        lock.acquire(timeout=timeout)
     except filelock.Timeout as exc:
         raise EditConflictError(f"another edit of this shot has been saving for over {timeout:g} s; nothing was written, try again") from exc
     try:
