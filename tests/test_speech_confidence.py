@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -56,7 +57,8 @@ def test_the_score_moves_no_boundary(spoken):
     other = refine.refine_segments(audio.samples, audio.sample_rate, unrefined, {}, ConfidenceModel(2.0, {"shift_ms": -1.0}))
     assert [(s.start, s.end) for s in scored] == [(s.start, s.end) for s in unrefined] == [(s.start, s.end) for s in other]
     assert scored == refine.refine_segments(audio.samples, audio.sample_rate, unrefined, {})  # deterministic
-    assert all(s.confidence == pytest.approx(0.8808, abs=1e-4) for s in other[1:])  # nothing moved: the intercept alone
+    intercept_alone = 1.0 / (1.0 + math.exp(-2.0))  # nothing moved (shift 0): the logistic of the intercept alone
+    assert all(s.confidence == pytest.approx(intercept_alone, abs=1e-4) for s in other[1:])
 
 
 def test_speech_synthesis_keeps_full_confidence(tmp_path):
