@@ -83,6 +83,10 @@ class EditError(UsdFaceError):
     """An edit to a viseme track is invalid (unknown marker, overlap, bad time)."""
 
 
+class OverlapError(EditError):
+    """Two shown markers of an edited track overlap: an edit that trims the neighbours would make room."""
+
+
 class EditConflictError(EditError):
     """``edits.usda`` changed since it was read, or another edit is being saved: nothing was written."""
 

@@ -218,15 +218,13 @@ TRIM_HINT = "; or pass --trim to shorten the neighbours"
 
 def _trimmable_edit(shot: Path, change: Callable[[ShotEditor], T], trim: bool) -> T:
     """:func:`_apply_edit` of an edit that moves markers: an overlap refused without ``--trim`` names the flag."""
-    from ..errors import EditConflictError
+    from ..errors import OverlapError
 
     try:
         return _apply_edit(shot, change)
-    except EditConflictError:
-        raise
-    except EditError as exc:
-        if not trim and "overlap" in str(exc) and "--trim" not in str(exc):
-            raise EditError(f"{exc}{TRIM_HINT}") from exc
+    except OverlapError as exc:
+        if not trim:
+            raise OverlapError(f"{exc}{TRIM_HINT}") from exc
         raise
 
 

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pxr import Sdf, Usd, UsdSkel
 
-from ..errors import EditError, VisemeSetError
+from ..errors import EditError, OverlapError, VisemeSetError
 from ..expressions import expression_weights
 from ..fileio import remove_stale_temporaries
 from ..interpolation import viseme_weights
@@ -104,7 +104,7 @@ def check_markers(composed: ComposedTrack) -> list[VisemeMarker]:
             baked.append(marker)
     for earlier, later in zip(baked, baked[1:]):
         if later.start < earlier.start + earlier.duration - OVERLAP_TOLERANCE:
-            raise EditError(
+            raise OverlapError(
                 f"markers {described(earlier)} and {described(later)} overlap: {earlier.name} runs to "
                 f"{earlier.start + earlier.duration:.3f} s, {later.name} starts at {later.start:.3f} s; "
                 "retime or delete one of them, or trim the neighbours"
