@@ -119,7 +119,6 @@ def test_the_refinement_fit_finds_vowel_onsets_and_keeps_its_limits():
     models = calibration_fit.fit_refinement(takes, {})
     onset = models["unitary"]
     assert onset.detector != "none"
-    assert onset.reliability == 1.0
     assert set(models) <= {"unitary", "plosive", "nasal", "silence"}  # no pair has 80 boundaries
     segments = calibration_fit.corrected_segments(takes[0].phones, {})
     refined = refine.refine_segments(_bursts(), RATE, segments, models)
@@ -175,8 +174,8 @@ def test_a_fitted_calibration_round_trips_through_the_reader(tmp_path):
 
 
 def test_fitted_refinement_models_round_trip_through_the_reader(tmp_path):
-    models = {"nasal": BoundaryModel("spectrum", 0.02, 0.01, 2.0, -0.003, 0.982),
-              "unitary>liquid": BoundaryModel("none", 0.02, 0.01, 1.0, -0.002, 0.542)}
+    models = {"nasal": BoundaryModel("spectrum", 0.02, 0.01, 2.0, -0.003),
+              "unitary>liquid": BoundaryModel("none", 0.02, 0.01, 1.0, -0.002)}
     path = tmp_path / "refine.toml"
     path.write_text(calibrate.refine_toml(models, "2026-01-01"))
     assert refine.boundary_models(path) == models

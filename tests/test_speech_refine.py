@@ -131,7 +131,6 @@ def test_the_shipped_models_load_and_name_known_classes():
         assert set(key.split(">")) <= classes
         assert model.detector in refine.DETECTORS
         assert 0 <= model.search_s <= MAX_SHIFT_S + 1e-9 and abs(model.offset_s) <= MAX_SHIFT_S
-        assert 0 < model.reliability <= 1
 
 
 def test_unknown_detectors_are_refused():

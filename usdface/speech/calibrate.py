@@ -262,8 +262,7 @@ def refine_toml(models: Mapping[str, refine.BoundaryModel], stamp: str) -> str:
     for key, model in sorted(models.items(), key=lambda kv: (">" in kv[0], kv[0])):
         name = f'"{key}"' if ">" in key else key
         lines.append(f'{name} = {{ detector = "{model.detector}", search_ms = {model.search_s * 1000:g}, '
-                     f"context_ms = {model.context_s * 1000:g}, penalty = {model.penalty:g}, offset_ms = {model.offset_s * 1000 + 0.0:g}, "
-                     f"reliability = {model.reliability:g} }}")
+                     f"context_ms = {model.context_s * 1000:g}, penalty = {model.penalty:g}, offset_ms = {model.offset_s * 1000 + 0.0:g} }}")
     body = "\n".join(lines)
     return f"""# Acoustic refinement of aligned phone boundaries (usdface.speech.refine).
 #
@@ -285,8 +284,7 @@ def refine_toml(models: Mapping[str, refine.BoundaryModel], stamp: str) -> str:
 # a grid of the detectors that mark the class's start (REFINE_ALLOWED in
 # usdface.speech.calibration_fit) by the gain in starts within 20 ms over the
 # unrefined boundary, averaged per engine ("none" with no offset: left alone; a pair without a
-# gain is absent and takes its class's model). reliability: the share of
-# training starts the model placed within 20 ms (per engine, then averaged).
+# gain is absent and takes its class's model).
 [boundary]
 {body}
 """

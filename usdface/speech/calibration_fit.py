@@ -259,8 +259,7 @@ def fit_refinement(takes: Iterable[Take], start_models: Mapping[str, StartModel]
     10 ms) over leaving the boundary where the start correction put it,
     averaged per engine so no engine outweighs another. A class pair gets its
     own model with at least REFINE_MIN_PAIR boundaries and a gain; a class
-    without a gain gets ``"none"`` (left alone). Each model carries its
-    reliability: the share of the training starts it places within 20 ms.
+    without a gain gets ``"none"`` (left alone).
     """
     models: dict[str, refine.BoundaryModel] = {}
     for key, rows in _boundary_table(takes, start_models, stop_engines).items():
@@ -271,7 +270,7 @@ def fit_refinement(takes: Iterable[Take], start_models: Mapping[str, StartModel]
         allowed = {search: np.stack([a[search] for a in rows.allowed]) for search in REFINE_SEARCHES_S}
         engines = [np.array(rows.engine) == e for e in sorted(set(rows.engine))]
         base = _hits(start, truth)
-        best = (1e-9, refine.BoundaryModel("none"), np.clip(start, low, high))
+        best = (1e-9, refine.BoundaryModel("none"))
         trials = [(refine.BoundaryModel("none"), start)]
         for detector in REFINE_ALLOWED.get(key.split(">")[-1], refine.DETECTORS[1:]):
             for context in REFINE_CONTEXTS_S:
@@ -285,12 +284,11 @@ def fit_refinement(takes: Iterable[Take], start_models: Mapping[str, StartModel]
             gain = _hits(where, truth) - base
             value = float(np.mean([gain[e].mean() for e in engines]))
             if value > best[0] + 1e-9:
-                best = (value, replace(model, offset_s=offset), where)
-        _, chosen, where = best
+                best = (value, replace(model, offset_s=offset))
+        _, chosen = best
         if ">" in key and chosen.detector == "none" and not chosen.offset_s:
             continue  # the class model serves this pair
-        within = np.abs(where - truth) < HIT_S
-        models[key] = replace(chosen, reliability=round(float(np.mean([within[e].mean() for e in engines])), 3))
+        models[key] = chosen
     return models
 
 

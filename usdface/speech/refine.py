@@ -75,7 +75,6 @@ class BoundaryModel:
     each side of a candidate time, ``search_s`` how far from the aligner's
     boundary candidates lie, ``penalty`` the detector units (dB) one 10 ms
     of movement costs, and ``offset_s`` the seconds added after.
-    ``reliability`` is the share of training starts it placed within 20 ms.
     """
 
     detector: str = "none"
@@ -83,7 +82,6 @@ class BoundaryModel:
     context_s: float = 0.01
     penalty: float = 1.0
     offset_s: float = 0.0
-    reliability: float = 1.0  # the share of such starts the fit placed within 20 ms of the truth
 
     def __post_init__(self) -> None:
         if self.detector not in DETECTORS:
@@ -188,7 +186,6 @@ def _load_models(path: Path) -> dict[str, BoundaryModel]:
             context_s=float(values.get("context_ms", 10.0)) / 1000,
             penalty=float(values.get("penalty", 1.0)),
             offset_s=float(values.get("offset_ms", 0.0)) / 1000,
-            reliability=float(values.get("reliability", 1.0)),
         )
     return models
 
