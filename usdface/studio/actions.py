@@ -39,7 +39,6 @@ from typing import Any
 
 from ..errors import EditError
 from ..usd.edits import DEFAULT_RAMP_S, ShotEditor
-from ..visemes.markers import VisemeMarker
 
 # The longest word text or pronunciation, the most markers one request moves, and the most it pastes
 # (each pasted marker is one insert, checked against the whole track).
@@ -122,11 +121,6 @@ def _insert(editor: ShotEditor, action: Mapping[str, Any]) -> str:
     return f"insert {name}"
 
 
-def _shown(editor: ShotEditor) -> list[VisemeMarker]:
-    """The markers that take room on the track: active, not dropped, held for some time."""
-    return [m for m in editor.track().active_markers() if m.reduction != "dropped" and m.duration > 0]
-
-
 def _index(action: Mapping[str, Any], field: str) -> int:
     value = action.get(field)
     if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value < 1_000_000:
@@ -203,7 +197,7 @@ def _paste(editor: ShotEditor, action: Mapping[str, Any]) -> str:
     pasted = [(_text(c, "viseme"), start + _number(c, "offset"), _number(c, "duration"), _number(c, "intensity", 1.0)) for c in fields]
     if trim:
         begin, end = min(at for _, at, _, _ in pasted), max(at + length for _, at, length, _ in pasted)
-        for other in _shown(editor):
+        for other in editor.track().shown_markers():
             if begin <= other.start and other.start + other.duration <= end:
                 editor.delete(other.name)
     for viseme, at, length, intensity in sorted(pasted, key=lambda p: p[1]):

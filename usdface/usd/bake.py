@@ -100,7 +100,7 @@ def check_markers(composed: ComposedTrack) -> list[VisemeMarker]:
         _check_span(f"marker {described(marker)}", marker.start, marker.duration, length)
         if not 0.0 <= marker.intensity <= 1.0:
             raise EditError(f"marker {described(marker)} has intensity {marker.intensity:g}; it must be within 0..1")
-        if marker.reduction != "dropped" and marker.duration > 0:
+        if marker.takes_room:
             baked.append(marker)
     for earlier, later in zip(baked, baked[1:]):
         if later.start < earlier.start + earlier.duration - OVERLAP_TOLERANCE:

@@ -238,7 +238,7 @@ class ShotEditor:
         markers as they stand now, when the caller has them.
         """
         current = self.track().active_markers() if markers is None else markers
-        baked = [m for m in current if m.reduction != "dropped" and m.duration > 0]
+        baked = [m for m in current if m.takes_room]
         moved = [m for m in baked if m.name in names]
         if not moved:  # markers that take no room overlap nothing
             return
@@ -564,7 +564,7 @@ class ShotEditor:
 
     def _fitted(self, start: float, duration: float, trim: bool) -> float:
         """The longest duration up to ``duration`` that a marker inserted at ``start`` has room for."""
-        baked = [m for m in self.track().active_markers() if m.reduction != "dropped" and m.duration > 0]
+        baked = self.track().shown_markers()
         limit = min(duration, self.duration - start)
         later = [m for m in baked if m.start >= start]
         if later:
@@ -708,7 +708,7 @@ def unique_name(stage: Usd.Stage, stem: str) -> str:
 
 
 def _span_of(markers: Sequence[VisemeMarker], index: int) -> tuple[float, float]:
-    shown = [m for m in markers if m.reduction != "dropped" and m.duration > 0]
+    shown = [m for m in markers if m.takes_room]
     if not shown:
         raise EditError(f"word {index} has no marker shown on the track (they are dropped or take no time); restore one first")
     return min(m.start for m in shown), max(m.end for m in shown)

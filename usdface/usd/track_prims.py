@@ -155,6 +155,10 @@ class ComposedTrack:
         """Markers that are not deleted, in start order."""
         return sorted((c.marker for c in self.markers if c.active), key=lambda m: m.start)
 
+    def shown_markers(self) -> list[VisemeMarker]:
+        """Markers that take room on the track (active, not dropped, held for some time), in start order."""
+        return [m for m in self.active_markers() if m.takes_room]
+
 
 _TRACK_ATTRIBUTES = (
     ("visemeSet", Sdf.ValueTypeNames.Token, "viseme_set"),

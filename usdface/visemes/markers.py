@@ -100,6 +100,11 @@ class VisemeMarker:
     def is_dropped(self) -> bool:
         return self.reduction == "dropped"
 
+    @property
+    def takes_room(self) -> bool:
+        """Shown on the track: not dropped and held for some time (what a bake shows and an edit must not overlap)."""
+        return not self.is_dropped and self.duration > 0
+
     def to_record(self) -> dict[str, object]:
         """A plain dict (JSON/TSV form); ``phoneme`` joins the phonemes with spaces."""
         record = asdict(self)
