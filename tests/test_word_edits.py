@@ -139,6 +139,13 @@ def test_pronunciation_is_used_and_stored_in_the_lexicon(recorded, tmp_path, cap
     assert "FYVE" in lexicon.read_text() and "F AY V" in lexicon.read_text()
     assert run(["edit", "word", str(recorded.folder), "1", "--phonemes", "F AA DH ZZ"]) != 0
     assert "ZZ" in capsys.readouterr().err
+    before = recorded.edits.read_bytes()
+    folder_as_lexicon = tmp_path / "a-folder.dict"
+    folder_as_lexicon.mkdir()
+    assert run(["edit", "word", str(recorded.folder), "1", "--phonemes", "F AA DH ER", "--lexicon", str(folder_as_lexicon)]) == 73
+    assert run(["edit", "word", str(recorded.folder), "1", "--phonemes", "F AA DH ER",
+                "--lexicon", str(tmp_path / "absent" / "names.dict")]) == 73
+    assert recorded.edits.read_bytes() == before  # a lexicon that cannot take the entry: the edit is not made either
 
 
 def test_tts_word_is_spoken_again_into_a_new_audio_file(spoken):

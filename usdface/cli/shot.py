@@ -256,6 +256,8 @@ def edit_word(
 
     loaded, word = None, text
     if lexicon is not None:
+        if phonemes is not None:
+            _check_writable(lexicon)  # before the edit, so a lexicon that cannot take the entry changes nothing
         paths = ShotPaths.of(shot)
         composed = read_track(open_shot(paths.shot), generated_layer=str(paths.track.resolve()))
         word = rework.word_text(composed, index) if text is None else text
@@ -266,6 +268,19 @@ def edit_word(
         add_entry(lexicon, word, phonemes, language=composed.info.language)
         typer.echo(f"{lexicon}: {word} {phonemes}", err=True)
     typer.echo(" ".join(replaced.added))
+
+
+def _check_writable(lexicon: Path) -> None:
+    """Refuse (OutputError) a lexicon file that cannot be written: a folder, or in a folder or file without write access."""
+    import os
+
+    from ..errors import OutputError
+    from ..fileio import check_output_path
+
+    check_output_path(lexicon, folder=False)
+    folder = lexicon.parent if str(lexicon.parent) else Path(".")
+    if not folder.is_dir() or not os.access(folder, os.W_OK) or (lexicon.exists() and not os.access(lexicon, os.W_OK)):
+        raise OutputError(f"the lexicon {lexicon} cannot be written (its folder must exist and both be writable); nothing was changed")
 
 
 @edit_app.command("range")
