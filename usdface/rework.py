@@ -397,6 +397,7 @@ def rederive(shot: str | os.PathLike[str], reduction: int | None = None, interpo
     from .usd.layers import save_layer_text
     from .usd.track_prims import read_track, write_track_layer
     from .visemes import markers_from_phonemes, resolve_reduction
+    from .visemes.reduction import LADDER
 
     editor = ShotEditor(shot, expected_version=expected_version)
     paths = editor.paths
@@ -404,7 +405,7 @@ def rederive(shot: str | os.PathLike[str], reduction: int | None = None, interpo
     info, phones, warnings = generated.info, generated.phones, list(generated.warnings)
     level = info.reduction if reduction is None else reduction
     chosen = visemes if visemes is not None else (
-        "fd16" if reduction is not None and info.viseme_set in ("fd16", "fd10", "madsen4") else info.viseme_set)
+        "fd16" if reduction is not None and info.viseme_set in LADDER else info.viseme_set)
     options = ShotOptions(visemes=chosen, reduction=level, interpolation=interpolation or info.interpolation,
                           modifier=info.modifier if modifier is None else modifier)
     viseme_set = resolve_reduction(chosen, level).viseme_set

@@ -39,6 +39,7 @@ from typing import Any
 
 from ..errors import EditError
 from ..usd.edits import DEFAULT_RAMP_S, ShotEditor
+from ..visemes.reduction import LEVEL_SETS
 
 # The longest word text or pronunciation, the most markers one request moves, and the most it pastes
 # (each pasted marker is one insert, checked against the whole track).
@@ -257,8 +258,8 @@ def parse_options(action: Mapping[str, Any]) -> Options:
     from ..visemes import viseme_sets
 
     reduction = action.get("reduction")
-    if reduction is not None and (not isinstance(reduction, int) or isinstance(reduction, bool) or not 1 <= reduction <= 4):
-        raise EditError(f"options needs 'reduction' as a level 1 to 4; got {_shown_value(reduction)}")
+    if reduction is not None and (not isinstance(reduction, int) or isinstance(reduction, bool) or reduction not in LEVEL_SETS):
+        raise EditError(f"options needs 'reduction' as a level {min(LEVEL_SETS)} to {max(LEVEL_SETS)}; got {_shown_value(reduction)}")
     modifier = _optional(action, "modifier")
     if modifier is not None and not 0.0 <= modifier <= 1.0:
         raise EditError(f"options needs 'modifier' within 0..1; got {modifier:g}")

@@ -41,11 +41,12 @@ from ..usd.shot import AUDIO_PRIM, ShotPaths, open_shot
 from ..usd.track_prims import ComposedTrack, read_track
 from ..visemes import viseme_set, viseme_sets
 from ..visemes.markers import VisemeMarker
+from ..visemes.reduction import LEVEL_SETS
 from .actions import SHOT_ACTIONS, apply_action
 
 WAVEFORM_RATE = 200  # peak values per second of audio
 # What the options panel offers (reduction levels as ``usdface speak --reduction`` takes them).
-CHOICES = {"reduction": [1, 2, 3, 4], "interpolation": list(interpolators()), "visemes": list(viseme_sets())}
+CHOICES = {"reduction": sorted(LEVEL_SETS), "interpolation": list(interpolators()), "visemes": list(viseme_sets())}
 # The export menu: every interchange format that can be written, with the extension its download gets.
 EXPORT_FORMATS = [{"name": a.name, "title": a.title, "suffix": a.suffixes[0]} for a in adapters() if a.can_export]
 

@@ -217,7 +217,7 @@ class ShotEditor:
                 raise EditError("duration must be > 0 s; got 0 (delete the marker instead)")
             prim.GetAttribute("duration").Set(self._check_duration(duration))
         if trim:
-            self._trim_neighbours(name)
+            self._trim_around({name})
 
     def _check_shown(self, name: str) -> None:
         composed = next(c for c in self.track().markers if c.marker.name == name)
@@ -225,9 +225,6 @@ class ShotEditor:
             state = "deleted" if not composed.active else "dropped by the reduction pass"
             raise EditError(f"{name} is {state}, so it takes no room on the track: restore it first to trim its neighbours, "
                             "or retime it without trimming")
-
-    def _trim_neighbours(self, name: str) -> None:
-        self._trim_around({name})
 
     def _trim_around(self, names: Collection[str], markers: Sequence[VisemeMarker] | None = None) -> None:
         """Shorten the shown markers outside ``names`` that overlap the shown markers of ``names``.
