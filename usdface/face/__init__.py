@@ -8,21 +8,31 @@
 - :class:`FaceEvaluator` — deformed points for many frames from a face stage
 - :mod:`usdface.visemes.recipes` — fd16 visemes and expressions as ARKit weights
 
+The names load on first use, so importing one module of the package (such
+as :mod:`usdface.face.builtin_asset`, which puts the cached built-in face
+into a shot) loads neither the adaptation nor the authoring code.
+
 The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, DigiPen Institute of Technology, 2008.
 """
 
 from __future__ import annotations
 
-from ..visemes.names import EXPRESSION_SHAPES, FD16_VISEMES, PART_KINDS, REST_VISEME
-from ..visemes.recipes import arkit_name, expression_recipes, recipes_for_channels, viseme_recipes
-from .adapt import adapt
-from .authoring import write_face_asset
-from .builtin import builtin_face, builtin_variants
-from .evaluator import FaceEvaluator, MeshData
-from .ict import import_ict
-from .landmarks import FaceProbe
-from .model import FaceModel, FacePart, FaceTarget, Inbetween, PartLook
-from .transfer import check_same_topology, sparse_offsets, specialise
+import sys
+from importlib import import_module
+from types import ModuleType
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..visemes.names import EXPRESSION_SHAPES, FD16_VISEMES, PART_KINDS, REST_VISEME
+    from ..visemes.recipes import arkit_name, expression_recipes, recipes_for_channels, viseme_recipes
+    from .adapt import adapt
+    from .authoring import write_face_asset
+    from .builtin import builtin_face, builtin_variants
+    from .evaluator import FaceEvaluator, MeshData
+    from .ict import import_ict
+    from .landmarks import FaceProbe
+    from .model import FaceModel, FacePart, FaceTarget, Inbetween, PartLook
+    from .transfer import check_same_topology, sparse_offsets, specialise
 
 __all__ = [
     "EXPRESSION_SHAPES",
@@ -50,3 +60,38 @@ __all__ = [
     "viseme_recipes",
     "write_face_asset",
 ]
+
+# public name -> the module that defines it (relative to this package)
+_LAZY = {
+    **dict.fromkeys(("EXPRESSION_SHAPES", "FD16_VISEMES", "PART_KINDS", "REST_VISEME"), "..visemes.names"),
+    **dict.fromkeys(("arkit_name", "expression_recipes", "recipes_for_channels", "viseme_recipes"), "..visemes.recipes"),
+    "adapt": ".adapt",
+    "write_face_asset": ".authoring",
+    "builtin_face": ".builtin",
+    "builtin_variants": ".builtin",
+    "FaceEvaluator": ".evaluator",
+    "MeshData": ".evaluator",
+    "import_ict": ".ict",
+    "FaceProbe": ".landmarks",
+    **dict.fromkeys(("FaceModel", "FacePart", "FaceTarget", "Inbetween", "PartLook"), ".model"),
+    **dict.fromkeys(("check_same_topology", "sparse_offsets", "specialise"), ".transfer"),
+}
+
+
+def __getattr__(name: str) -> object:
+    """Import the module of a public name on first use."""
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+class _Package(ModuleType):
+    """Keeps ``adapt`` the function when its module of the same name loads."""
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if isinstance(value, ModuleType) and _LAZY.get(name) == f".{name}":
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

@@ -14,28 +14,22 @@ The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, 
 from __future__ import annotations
 
 import functools
-import hashlib
 import tomllib
 from collections.abc import Mapping
 from importlib import resources
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..cache import load_entry, store_entry
 from ..errors import FaceModelError
+from .builtin_key import model_cache_key
 from .model import FaceModel
 from .storage import model_from_arrays, model_to_arrays
 from .transfer import specialise
 
 if TYPE_CHECKING:
     from .builtin_geometry import HeadSpec
-
-#: The modules (in this package) the generic head is generated from, besides this one.
-_SOURCES = ("builtin_geometry.py", "builtin_targets.py", "model.py", "topology.py", "transfer.py", "../visemes/names.py")
-_DATA_FILES = ("builtin_head.toml", "builtin_sculpt.toml", "builtin_targets.toml")
-
 
 @functools.cache
 def builtin_variants() -> tuple[Mapping[str, float | str], ...]:
@@ -60,17 +54,6 @@ def generic_builtin_face(use_cache: bool = True) -> FaceModel:
     if use_cache:
         store_entry(key, model_to_arrays(face))
     return face
-
-
-def model_cache_key() -> str:
-    """Changes whenever the code or data the head is generated from changes."""
-    digest = hashlib.sha1()
-    here = Path(__file__)
-    for source in (*(here.parent / name for name in _SOURCES), here):
-        digest.update(source.read_bytes())
-    for name in _DATA_FILES:
-        digest.update((resources.files("usdface.face") / "data" / name).read_bytes())
-    return f"builtin-{digest.hexdigest()[:20]}"
 
 
 def builtin_face(variant: int = 0, modifier: float = 1.0) -> FaceModel:

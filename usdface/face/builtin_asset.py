@@ -20,6 +20,7 @@ from importlib import resources
 from pathlib import Path
 
 from ..cache import file_entry, place_file, store_file
+from .builtin_key import model_cache_key
 
 log = logging.getLogger(__name__)
 
@@ -33,8 +34,6 @@ def asset_key(variant: int) -> str:
     """The cache key of a variant's face asset (changes with its code, data, numpy and USD)."""
     import numpy
     from pxr import Usd
-
-    from .builtin import model_cache_key
 
     digest = hashlib.sha1(f"{variant}\0{numpy.__version__}\0{Usd.GetVersion()}\0{model_cache_key()}".encode())
     here = Path(__file__).parent
