@@ -70,3 +70,39 @@ def test_the_speech_functions_keep_their_names_when_their_modules_load():
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
     assert result.stdout.split() == ["usdface.speech.align.align", "usdface.speech.engines.engines",
                                      "usdface.speech.recognize.recognize", "usdface.speech.align.align"]
+
+
+# What a `usdface sync` process has no use for: the other commands' modules and the face code beyond the cached asset.
+NOT_FOR_SYNC = (
+    *(f"usdface.cli.{name}" for name in ("batch", "env", "face", "interchange", "languages", "lexicon", "phonemes", "render", "studio")),
+    *(f"usdface.face.{name}" for name in ("adapt", "authoring", "builtin", "evaluator", "ict", "landmarks", "model")),
+)
+
+
+def test_a_sync_process_loads_neither_the_other_commands_nor_the_face_code(user_cache, tmp_path):
+    from usdface.face.builtin_asset import builtin_face_asset
+    from usdface.speech import synthesize
+
+    builtin_face_asset(0)  # the cached face, as every sync after the first finds it
+    line = tmp_path / "line.wav"
+    synthesize("Hello there.", out_wav=line)
+    script = (
+        "import sys\n"
+        "from usdface.cli import run\n"
+        f"status = run(['sync', {str(line)!r}, '--transcript', 'Hello there.', '--out', {str(tmp_path / 'shot')!r}])\n"
+        f"print(status, *sorted(m for m in sys.modules if m in {NOT_FOR_SYNC!r}))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert result.stdout.splitlines()[-1] == "0", result.stdout + result.stderr
+    assert (tmp_path / "shot" / "anim.usdc").is_file()
+
+
+@pytest.mark.parametrize(("argv", "commands"), [
+    ([], None), (["--help"], None), (["syn"], None), (["-v", "sync", "take.wav"], ("sync",)), (["edit", "retime", "--help"], ("edit",)),
+])
+def test_a_run_builds_only_the_command_its_arguments_name(argv, commands):
+    from usdface.cli import COMMANDS, command_line, named_commands
+
+    assert named_commands(argv) == (commands or tuple(COMMANDS))
+    app = command_line()
+    assert sorted([group.name for group in app.registered_groups] + [command.name for command in app.registered_commands]) == sorted(COMMANDS)

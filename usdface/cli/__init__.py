@@ -17,6 +17,8 @@ import sys
 import tempfile
 import time
 import traceback
+from collections.abc import Iterable, Sequence
+from importlib import import_module
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -25,42 +27,59 @@ import typer
 from .. import __version__
 from ..errors import UsdFaceError
 from ..progress import reporting
-from . import batch as _batch
-from . import env as _env
-from . import face as _face
-from . import interchange as _interchange
-from . import languages as _languages
-from . import lexicon as _lexicon
-from . import phonemes as _phonemes
-from . import render as _render
-from . import shot as _shot
-from . import studio as _studio
 
 if TYPE_CHECKING:
     from rich.progress import TaskID
 
-app = typer.Typer(
-    name="usdface",
-    help="Speech to facial animation authored as Pixar USD.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-)
-app.command("env")(_env.env)
-app.command("languages")(_languages.languages)
-app.add_typer(_face.face_app, name="face")
-app.command("render")(_render.render)
-app.command("phonemes")(_phonemes.phonemes)
-app.command("speak")(_shot.speak)
-app.command("sync")(_shot.sync)
-app.command("track")(_shot.track)
-app.command("bake")(_shot.bake)
-app.add_typer(_shot.edit_app, name="edit")
-app.command("export")(_interchange.export)
-app.command("import")(_interchange.import_)
-app.command("batch")(_batch.batch)
-app.add_typer(_lexicon.lexicon_app, name="lexicon")
-app.command("studio")(_studio.studio)
+# Each command, in the order help lists them: the module of this package that
+# defines it and its function (or, for a group, its typer.Typer).
+COMMANDS: dict[str, tuple[str, str]] = {
+    "env": ("env", "env"),
+    "languages": ("languages", "languages"),
+    "face": ("face", "face_app"),
+    "render": ("render", "render"),
+    "phonemes": ("phonemes", "phonemes"),
+    "speak": ("shot", "speak"),
+    "sync": ("shot", "sync"),
+    "track": ("shot", "track"),
+    "bake": ("shot", "bake"),
+    "edit": ("shot", "edit_app"),
+    "export": ("interchange", "export"),
+    "import": ("interchange", "import_"),
+    "batch": ("batch", "batch"),
+    "lexicon": ("lexicon", "lexicon_app"),
+    "studio": ("studio", "studio"),
+}
+
+
+def command_line(commands: Iterable[str] = COMMANDS) -> typer.Typer:
+    """The ``usdface`` app with ``commands`` (default: all); only their modules are imported."""
+    app = typer.Typer(
+        name="usdface",
+        help="Speech to facial animation authored as Pixar USD.",
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+    )
+    for name in commands:
+        module, attribute = COMMANDS[name]
+        target = getattr(import_module(f".{module}", __name__), attribute)
+        if isinstance(target, typer.Typer):
+            app.add_typer(target, name=name)
+        else:
+            app.command(name)(target)
+    app.callback()(_root)
+    return app
+
+
+def named_commands(argv: Sequence[str]) -> tuple[str, ...]:
+    """The commands a run of ``argv`` may need: the one it names, else all (for the usage and its errors).
+
+    The root options take no values, so the first argument that is not an
+    option names the command.
+    """
+    first = next((argument for argument in argv if not argument.startswith("-")), None)
+    return (first,) if first in COMMANDS else tuple(COMMANDS)
 
 
 def _version(value: bool) -> None:
@@ -69,7 +88,6 @@ def _version(value: bool) -> None:
         raise typer.Exit()
 
 
-@app.callback()
 def _root(
     version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version and exit."),
     verbose: int = typer.Option(0, "--verbose", "-v", count=True, help="More log output (-v info, -vv debug)."),
@@ -132,8 +150,10 @@ def run(argv: list[str] | None = None) -> int:
     """Run the command line on ``argv`` (default: ``sys.argv[1:]``) and return its exit status."""
     global _verbosity
     _verbosity = 0
+    argv = sys.argv[1:] if argv is None else argv
     progress = reporting(TerminalProgress()) if sys.stderr.isatty() else contextlib.nullcontext()
     try:
+        app = command_line(named_commands(argv))
         with progress:
             result = app(args=argv, prog_name="usdface", standalone_mode=False)
         if result == EXIT_INTERRUPTED:  # typer returns Ctrl-C as this exit status
