@@ -82,6 +82,11 @@ def is_phoneme(name: str) -> bool:
     return name == SILENCE or name in _classes() or ipa.is_ipa_phone(name)
 
 
+def is_canonical(name: str) -> bool:
+    """Whether ``name`` is a canonical phoneme or ``SIL``: an ARPAbet name, which no IPA phone is."""
+    return name in _classes()
+
+
 def phoneme_class(phoneme: str) -> PhonemeClass:
     """The articulation class of a canonical phoneme (``SIL`` is silence) or of an IPA phone."""
     known = _classes().get(phoneme)

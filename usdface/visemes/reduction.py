@@ -58,7 +58,7 @@ from dataclasses import dataclass
 
 from .. import ipa
 from ..errors import VisemeSetError
-from ..phonemes import PhonemeClass, phoneme_class
+from ..phonemes import PhonemeClass, is_canonical, phoneme_class
 from ..track import PhonemeSegment
 
 UNITARY, DIPHTHONG, GLIDE = PhonemeClass.UNITARY, PhonemeClass.DIPHTHONG, PhonemeClass.GLIDE
@@ -70,7 +70,9 @@ BILABIALS = frozenset({"M", "B", "P"})
 
 def is_bilabial(phone: str) -> bool:
     """Whether the lips close for a canonical phoneme or an IPA phone (M B P, ɓ, mʲ, pf ...)."""
-    return phone in BILABIALS or (ipa.is_ipa_phone(phone) and ipa.features(phone).is_bilabial)
+    return phone in BILABIALS or (not is_canonical(phone) and ipa.is_ipa_phone(phone) and ipa.features(phone).is_bilabial)
+
+
 LADDER = ("fd16", "fd10", "madsen4")
 LEVEL_SETS = {1: "fd16", 2: "fd10", 3: "fd10", 4: "madsen4"}
 
