@@ -1,10 +1,15 @@
 """`usdface batch` over a manifest of recorded lines vs running `usdface sync` once per line as a process.
 
-The lines are short English sentences (one to two seconds each) spoken by
-the project's TTS (``usdface.speech.synthesize``, espeak-ng), cached under
-``benchmarks/.cache/batch/`` with their transcripts. Every row is a ``sync``
-row (recording + transcript -> shot) on the shared built-in face, so both
-sides do the same work per line:
+Two sets of lines, both spoken by the project's TTS
+(``usdface.speech.synthesize``, espeak-ng) and cached under
+``benchmarks/.cache/batch/`` with their transcripts:
+
+- ``short``: 24 short English sentences (one to two seconds each);
+- ``5 s``: 24 lines of about five seconds, two of the sync benchmark's
+  sentences each (``bench_sync.LINES``), spoken at three rates.
+
+Every row is a ``sync`` row (recording + transcript -> shot) on the shared
+built-in face, so both sides do the same work per line:
 
 - ``per_process``: ``python -m usdface sync take.wav --transcript ... -o shot``
   once per line, one after the other (interpreter start, imports, acoustic
@@ -13,8 +18,9 @@ sides do the same work per line:
   process (workers keep the acoustic model loaded; the built-in face is written once).
 
 ``audio_per_wall`` is seconds of dialogue per second of wall time (higher is
-faster); ``speedup`` is the per-process wall time over the batch's, measured
-in the same run. ``quick=True`` uses 6 lines instead of 24.
+faster; the goal for the 5 s lines is >= 50 on 2 cores); ``speedup`` is the
+per-process wall time over the batch's, measured in the same run.
+``quick=True`` uses 6 lines of each set instead of 24.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from .bench_sync import LINES
 from .harness import HERE, Row
 
 CACHE = HERE / ".cache" / "batch"
@@ -36,25 +43,41 @@ SENTENCES = (
     "Move the blue map.", "Hello there, Mike.", "We leave at dawn.", "Put it on the table.",
     "Nobody saw the fox.", "Turn left at the bridge.", "That is my coat.", "Bring two cups of tea.",
 )
+# two of the sync benchmark's sentences, spoken at these rates (words per minute), make a line of about 5 s
+LONG_PAIRS = tuple(f"{a} {b}" for a, b in zip(LINES[0:16:2], LINES[1:16:2], strict=True))
+LONG_RATES_WPM = (195, 210, 225)
 
 
-def _lines(count: int) -> list[tuple[Path, str, float]]:
-    """(wav, transcript, seconds) of ``count`` cached lines."""
+def short_lines(count: int) -> list[tuple[Path, str, float]]:
+    """(wav, transcript, seconds) of ``count`` cached short lines."""
+    return [_line(SENTENCES[n % len(SENTENCES)], 150 + 15 * (n // len(SENTENCES))) for n in range(count)]
+
+
+def five_second_lines(count: int) -> list[tuple[Path, str, float]]:
+    """(wav, transcript, seconds) of ``count`` cached lines of about 5 s."""
+    return [_line(LONG_PAIRS[n % len(LONG_PAIRS)], LONG_RATES_WPM[(n // len(LONG_PAIRS)) % len(LONG_RATES_WPM)]) for n in range(count)]
+
+
+def _line(text: str, rate: int) -> tuple[Path, str, float]:
+    import soundfile
+
     from usdface.speech import synthesize
 
     CACHE.mkdir(parents=True, exist_ok=True)
-    lines = []
-    for number in range(count):
-        text = SENTENCES[number % len(SENTENCES)]
-        rate = 150 + 15 * (number // len(SENTENCES))
-        key = hashlib.sha256(f"{text}|{rate}".encode()).hexdigest()[:12]
-        wav = CACHE / f"line-{key}.wav"
-        if not wav.is_file():
-            synthesize(text, wav, rate=rate)
-        import soundfile
+    key = hashlib.sha256(f"{text}|{rate}".encode()).hexdigest()[:12]
+    wav = CACHE / f"line-{key}.wav"
+    if not wav.is_file():
+        synthesize(text, wav, rate=rate)
+    return wav, text, float(soundfile.info(str(wav)).duration)
 
-        lines.append((wav, text, float(soundfile.info(str(wav)).duration)))
-    return lines
+
+def write_manifest(path: Path, lines: list[tuple[Path, str, float]]) -> Path:
+    """A batch manifest of sync rows, one per line."""
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["name", "audio", "transcript"])
+        writer.writerows([f"l{n:03d}", str(wav), text] for n, (wav, text, _) in enumerate(lines))
+    return path
 
 
 def _usdface(*args: str) -> list[str]:
@@ -68,25 +91,28 @@ def _run(command: list[str]) -> float:
 
 
 def run(quick: bool) -> list[Row]:
-    lines = _lines(6 if quick else 24)
+    count = 6 if quick else 24
+    rows = []
+    for label, lines in (("", short_lines(count)), ("5 s lines, ", five_second_lines(count))):
+        rows += _case(label, lines)
+    return rows
+
+
+def _case(label: str, lines: list[tuple[Path, str, float]]) -> list[Row]:
     audio = sum(seconds for _, _, seconds in lines)
     work = Path(tempfile.mkdtemp(prefix="usdface-bench-batch-"))
     try:
         per_process = sum(_run(_usdface("sync", str(wav), "--transcript", text, "-o", str(work / "single" / f"l{n:03d}")))
                           for n, (wav, text, _) in enumerate(lines))
-        manifest = work / "lines.csv"
-        with manifest.open("w", newline="") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(["name", "audio", "transcript"])
-            writer.writerows([f"l{n:03d}", str(wav), text] for n, (wav, text, _) in enumerate(lines))
+        manifest = write_manifest(work / "lines.csv", lines)
         rows = [
-            Row("batch", f"per_process x{len(lines)}", {"audio_s": audio, "wall_s": per_process, "audio_per_wall": audio / per_process},
+            Row("batch", f"{label}per_process x{len(lines)}", {"audio_s": audio, "wall_s": per_process, "audio_per_wall": audio / per_process},
                 note="usdface sync once per line, sequentially"),
         ]
         for workers in (1, 2):
             wall = _run(_usdface("batch", str(manifest), "-o", str(work / f"batch{workers}"), "--workers", str(workers)))
             rows.append(Row(
-                "batch", f"batch_w{workers} x{len(lines)}",
+                "batch", f"{label}batch_w{workers} x{len(lines)}",
                 {"audio_s": audio, "wall_s": wall, "audio_per_wall": audio / wall},
                 {"speedup": per_process / wall},
                 note=f"one usdface batch process, {workers} worker(s), {os.cpu_count()} CPUs",

@@ -89,6 +89,18 @@ def test_failing_rows_are_reported_and_the_rest_go_on(tmp_path, recordings):
 
 
 @pytest.mark.slow
+def test_two_workers_make_the_tracks_one_makes(tmp_path, recordings):
+    rows = [{"name": f"take{n}", "audio": str(wav), "transcript": line} for n, (wav, line) in enumerate(recordings)]
+    manifest = _manifest(tmp_path / "lines.csv", rows)
+    one = run_batch(manifest, tmp_path / "one", workers=1)
+    two = run_batch(manifest, tmp_path / "two", workers=2)  # each worker scores on one thread
+    assert {r.status for r in (*one.rows, *two.rows)} == {"done"}
+    for row in rows:
+        for layer in ("track.usda", "anim.usdc"):
+            assert (tmp_path / "two" / row["name"] / layer).read_bytes() == (tmp_path / "one" / row["name"] / layer).read_bytes()
+
+
+@pytest.mark.slow
 def test_rows_run_on_a_dask_cluster(tmp_path, recordings):
     distributed = pytest.importorskip("distributed")
     wav, line = recordings[1]

@@ -227,9 +227,13 @@ def test_senone_scores_match_a_direct_computation(model, monkeypatch):
         for j in rng.integers(0, senones.size, 8):
             assert scores[t, j] == pytest.approx(_reference_score(model, frames[t], senones[j]), rel=1e-3)
     assert np.array_equal(scores[:, -3:], scores[:, -15:-12])
-    # the one-thread path gives the same numbers
-    monkeypatch.setattr(am, "_workers", lambda: 1)
-    assert np.allclose(model.senone_scores(frames, senones), scores, rtol=1e-5, atol=1e-3)
+    # scored on one thread (a batch's worker), the numbers are the same to the bit
+    monkeypatch.setattr(am, "_threads", None)
+    am.scoring_threads(1)
+    assert np.array_equal(model.senone_scores(frames, senones), scores)
+    am.scoring_threads(None)
+    with pytest.raises(ValueError):
+        am.scoring_threads(0)
     assert model.senone_scores(frames[:0], senones).shape == (0, senones.size)
     assert model.senone_scores(frames, senones[:0]).shape == (frames.shape[0], 0)
     with pytest.raises(am.SpeechEngineError):
@@ -299,3 +303,18 @@ def test_exp_below_peak_is_numpys_exp_of_each_row_less_its_largest_down_to_minus
         _scoring.exp_below_peak(values, np.empty(3, dtype=np.float32))
     with pytest.raises((BufferError, ValueError)):
         _scoring.exp_below_peak(values[:, :, ::2], np.empty((5, 7), dtype=np.float32))
+
+
+def test_one_blas_thread_holds_while_any_thread_is_inside_and_restores_after():
+    from threadpoolctl import threadpool_info
+
+    def blas_threads() -> list[int]:
+        return [info["num_threads"] for info in threadpool_info() if info["user_api"] == "blas"]
+
+    before = blas_threads()
+    with am.one_blas_thread() as limited:
+        assert limited == bool(before)
+        with am.one_blas_thread():
+            assert set(blas_threads()) <= {1}
+        assert set(blas_threads()) <= {1}  # the outer one still holds
+    assert blas_threads() == before

@@ -231,12 +231,18 @@ def _shot_options(row: BatchRow, shared_face: str | None):
 _warm = False
 
 
-def warm_worker() -> None:
-    """Load the acoustic model once per worker process; later rows reuse it."""
+def warm_worker(shared: bool = False) -> None:
+    """Load the acoustic model once per worker process; later rows reuse it.
+
+    A ``shared`` worker, one of several on the same CPUs, scores on one
+    thread: the CPUs are already shared out between the workers.
+    """
     global _warm
     if not _warm:
-        from .speech.acoustic_model import load_model
+        from .speech.acoustic_model import load_model, scoring_threads
 
+        if shared:
+            scoring_threads(1)
         load_model()
         _warm = True
 
@@ -345,7 +351,7 @@ def _run_local(rows: Sequence[BatchRow], face: str | None, workers: int) -> Iter
         for row in rows:
             yield run_row(row, face)
         return
-    with ProcessPoolExecutor(workers, initializer=warm_worker) as pool:
+    with ProcessPoolExecutor(workers, initializer=warm_worker, initargs=(True,)) as pool:
         futures = [pool.submit(run_row, row, face) for row in rows]
         try:
             for future in as_completed(futures):

@@ -202,11 +202,13 @@ class AcousticModel:
             plan.streams.append((offset, size, np.take(self._gauss[f], columns, axis=0), self._mixture[f]))
             offset += size
         scores = np.empty((x.shape[0], sorted_senones.size), dtype=np.float32)
-        size = min(_BLOCK_FRAMES, max(_MIN_SPLIT_FRAMES, -(-x.shape[0] // _workers())))
+        # The blocks are those of the machine's thread count, however many threads score them:
+        # BLAS products of other sizes round differently.
+        size = min(_BLOCK_FRAMES, max(_MIN_SPLIT_FRAMES, -(-x.shape[0] // _default_workers())))
         blocks = [(start, min(start + size, x.shape[0])) for start in range(0, x.shape[0], size)]
-        with _single_threaded_blas() as limited:
-            if limited and len(blocks) > 1:  # frame blocks in threads, each with a one-thread BLAS
-                list(_pool().map(lambda span: plan.score(x[span[0] : span[1]], scores[span[0] : span[1]]), blocks))
+        with one_blas_thread() as limited:
+            if limited and len(blocks) > 1 and _workers() > 1:  # frame blocks in threads, each with a one-thread BLAS
+                list(_pool(_workers()).map(lambda span: plan.score(x[span[0] : span[1]], scores[span[0] : span[1]]), blocks))
             else:
                 for a, b in blocks:
                     plan.score(x[a:b], scores[a:b])
@@ -244,12 +246,33 @@ class _ScoringPlan:
         out += np.take(peak_total, self.senone_books, axis=1)
 
 
-@functools.cache
+_threads: int | None = None  # set by scoring_threads
+
+
+def scoring_threads(count: int | None) -> None:
+    """Score on ``count`` threads from now on (None: the default, two where the process may use two CPUs).
+
+    A process that is one of several decoding side by side (a batch's
+    workers) scores on one: the CPUs are already shared out.
+    """
+    global _threads
+    if count is not None and count < 1:
+        raise ValueError(f"scoring threads must be >= 1, got {count}")
+    _threads = count
+
+
 def _workers() -> int:
+    return _threads or _default_workers()
+
+
+@functools.cache
+def _default_workers() -> int:
     return max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)))
 
 
 _BLAS_LOCK = threading.Lock()
+_blas_users = 0  # threads inside one_blas_thread
+_blas_limiter = None  # what restores the BLAS's own thread count when the last of them leaves
 
 
 @functools.cache
@@ -262,24 +285,38 @@ def _blas():
 
 
 @contextmanager
-def _single_threaded_blas() -> Iterator[bool]:
-    """Scoring's products are small: the BLAS's own threads would spin on the cores scoring uses. Use one.
+def one_blas_thread() -> Iterator[bool]:
+    """numpy's BLAS on one thread while any thread is inside; yields whether there is a BLAS to limit.
 
-    Yields whether that was done (then the caller may use its own threads).
+    Decoding's products are small: the BLAS's own threads would spin on the
+    cores that scoring's threads, or a batch's other workers, decode on. And
+    a product's rounding depends on how many threads share it, so on one
+    thread an alignment is the same on every machine.
     """
-    blas = _blas() if _workers() > 1 else None
+    global _blas_users, _blas_limiter
+    blas = _blas()
     if blas is None:
         yield False
         return
-    with _BLAS_LOCK, blas.limit(limits=1):
+    with _BLAS_LOCK:
+        if not _blas_users:
+            _blas_limiter = blas.limit(limits=1)
+        _blas_users += 1
+    try:
         yield True
+    finally:
+        with _BLAS_LOCK:
+            _blas_users -= 1
+            if not _blas_users and _blas_limiter is not None:
+                _blas_limiter.restore_original_limits()
+                _blas_limiter = None
 
 
 @functools.cache
-def _pool():
+def _pool(workers: int):
     from concurrent.futures import ThreadPoolExecutor
 
-    return ThreadPoolExecutor(max_workers=_workers(), thread_name_prefix="senone-scores")
+    return ThreadPoolExecutor(max_workers=workers, thread_name_prefix="senone-scores")
 
 
 # A forked process has none of its parent's threads: it makes its own pool.

@@ -43,7 +43,7 @@ from ..progress import advance, stage
 from ..track import NO_STRESS, SILENCE, PhonemeSegment, PhonemeTrack
 from . import adaptation, g2p, sphinx, viterbi
 from . import text as text_module
-from .acoustic_model import AcousticModel, load_model
+from .acoustic_model import AcousticModel, load_model, one_blas_thread
 from .audio import Audio, load_audio
 from .calibration import calibration, corrected_times
 from .chunking import HOP_S, Chunk, has_speech, silent_frames, speech_chunks
@@ -135,8 +135,9 @@ def align_audio(audio: Audio, transcript: str, workers: int | None = None, lexic
     silent = silent_frames(audio)
     if not has_speech(audio, silent):
         return silent_track(audio, "alignment", spoken)
-    pieces = _decode_pieces(audio, speech_chunks(audio, silent=silent), words, silent, pronunciation_lists(words, lexicon))
-    return _track(audio, pieces, words, spoken, (os.cpu_count() or 1) if workers is None else workers, lexicon)
+    with one_blas_thread():  # the refinement too
+        pieces = _decode_pieces(audio, speech_chunks(audio, silent=silent), words, silent, pronunciation_lists(words, lexicon))
+        return _track(audio, pieces, words, spoken, (os.cpu_count() or 1) if workers is None else workers, lexicon)
 
 
 def pronunciation_lists(words: Sequence[str], lexicon: Lexicon | None = None) -> list[tuple[tuple[str, ...], ...]]:
@@ -342,31 +343,33 @@ def _align_piece(model: AcousticModel, features: np.ndarray, offered: Sequence[s
     """
     if not offered:
         return None, ""
-    graph = viterbi.transcript_graph(lexicon, offered, prefix=prefix, model=model)
-    scores = viterbi.state_scores(graph, features, model)
-    try:
+    with one_blas_thread():
+        graph = viterbi.transcript_graph(lexicon, offered, prefix=prefix, model=model)
+        scores = viterbi.state_scores(graph, features, model)
+        try:
+            path, _ = viterbi.search(graph, scores)
+        except SpeechEngineError as exc:
+            return None, str(exc)
+        said = viterbi.words_said(graph, path)
+        if not said:
+            return None, ""
+        scored = tuple(viterbi.phones_of_path(graph, path, scores))
+        adapted, log_jacobian = adaptation.adapt(features, graph.senones[path], model)
+        if said < len(offered):
+            graph = viterbi.transcript_graph(lexicon[:said], offered[:said], model=model)
+        scores = viterbi.state_scores(graph, adapted, model, offset=log_jacobian)
         path, _ = viterbi.search(graph, scores)
-    except SpeechEngineError as exc:
-        return None, str(exc)
-    said = viterbi.words_said(graph, path)
-    if not said:
-        return None, ""
-    scored = tuple(viterbi.phones_of_path(graph, path, scores))
-    adapted, log_jacobian = adaptation.adapt(features, graph.senones[path], model)
-    if said < len(offered):
-        graph = viterbi.transcript_graph(lexicon[:said], offered[:said], model=model)
-    scores = viterbi.state_scores(graph, adapted, model, offset=log_jacobian)
-    path, _ = viterbi.search(graph, scores)
-    return Alignment(tuple(viterbi.phones_of_path(graph, path, scores)), scored, tuple(offered[:said])), ""
+        return Alignment(tuple(viterbi.phones_of_path(graph, path, scores)), scored, tuple(offered[:said])), ""
 
 
 def _recognise(model: AcousticModel, loop: viterbi.Graph, features: np.ndarray) -> list[sphinx.Phone]:
     """Free phone recognition of some frames (the match test's reference)."""
     if not len(features):
         return []
-    scores = viterbi.state_scores(loop, features, model)
-    path, _ = viterbi.search(loop, scores)
-    return viterbi.phones_of_path(loop, path, scores)
+    with one_blas_thread():
+        scores = viterbi.state_scores(loop, features, model)
+        path, _ = viterbi.search(loop, scores)
+        return viterbi.phones_of_path(loop, path, scores)
 
 
 def _shifted(phone: sphinx.Phone, frames: int) -> sphinx.Phone:
