@@ -72,10 +72,12 @@ def test_the_speech_functions_keep_their_names_when_their_modules_load():
                                      "usdface.speech.recognize.recognize", "usdface.speech.align.align"]
 
 
-# What a `usdface sync` process has no use for: the other commands' modules and the face code beyond the cached asset.
+# What a `usdface sync` process has no use for: the other commands' modules, the face code beyond the cached asset
+# and the Python modules of the USD schemas a shot uses (usdface.usd.names spells their names).
 NOT_FOR_SYNC = (
     *(f"usdface.cli.{name}" for name in ("batch", "env", "face", "interchange", "languages", "lexicon", "phonemes", "render", "studio")),
     *(f"usdface.face.{name}" for name in ("adapt", "authoring", "builtin", "evaluator", "ict", "landmarks", "model")),
+    "pxr.UsdGeom", "pxr.UsdMedia", "pxr.UsdSkel",
 )
 
 

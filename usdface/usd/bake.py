@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from pxr import Sdf, Usd, UsdSkel
+from pxr import Sdf, Usd
 
 from ..errors import EditError, OverlapError, VisemeSetError
 from ..expressions import expression_weights
@@ -30,6 +30,7 @@ from ..visemes import viseme_set
 from ..visemes.drive import drive_matrix
 from ..visemes.markers import VisemeMarker
 from ..visemes.recipes import arkit_name, recipes_for_channels, viseme_recipes
+from . import names
 from .layers import save_layer
 from .shot import ANIM_PRIM, FACE_PRIM, ShotPaths, frame_count, open_shot
 from .timesamples import write_float_array_samples
@@ -66,9 +67,10 @@ class BakeResult:
 def face_channels(stage: Usd.Stage, face: Sdf.Path = FACE_PRIM) -> tuple[str, ...]:
     """The blend-shape names of every bound mesh under ``face``, first-seen order."""
     channels: dict[str, None] = {}
+    binding = names.schema_type(names.BINDING_API)
     for prim in Usd.PrimRange(stage.GetPrimAtPath(face)):
-        if prim.HasAPI(UsdSkel.BindingAPI):
-            for name in UsdSkel.BindingAPI(prim).GetBlendShapesAttr().Get() or ():
+        if prim.HasAPI(binding):
+            for name in prim.GetAttribute(names.SKEL_BLEND_SHAPES).Get() or ():
                 channels.setdefault(str(name), None)
     return tuple(channels)
 

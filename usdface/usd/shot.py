@@ -24,11 +24,12 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from pxr import Sdf, Tf, Usd, UsdGeom, UsdMedia, UsdSkel
+from pxr import Sdf, Tf, Usd
 
 from .. import __version__
 from ..errors import FaceModelError, OutputError, StageError
 from ..fileio import atomic_write_text, check_output_path, remove_stale_temporaries
+from . import names
 from .layers import check_sublayers, open_stage, save_layer
 
 SHOT_PRIM = Sdf.Path("/Shot")
@@ -161,16 +162,17 @@ def _inspect_unchanged_face_asset(path: Path, resolved: Path, size: int, mtime_n
 def _inspect_face_asset(path: Path) -> FaceAssetInfo:
     stage = open_stage(path, Usd.Stage.LoadNone)
     root = stage.GetDefaultPrim()
-    if not root or not root.IsA(UsdSkel.Root):
+    if not root or not root.IsA(names.schema_type(names.SKEL_ROOT)):
         raise StageError(f"{path}: the default prim must be a SkelRoot (found {root.GetPath() if root else 'none'})")
-    skeletons = [prim.GetPath() for prim in Usd.PrimRange(root) if prim.IsA(UsdSkel.Skeleton)]
+    skeleton, mesh = names.schema_type(names.SKELETON), names.schema_type(names.MESH)
+    skeletons = [prim.GetPath() for prim in Usd.PrimRange(root) if prim.IsA(skeleton)]
     if not skeletons:
         raise StageError(f"{path}: no Skeleton under {root.GetPath()}")
     for prim in Usd.PrimRange(root):
-        if prim.IsA(UsdGeom.Mesh):
+        if prim.IsA(mesh):
             _check_mesh_can_be_evaluated(path, prim)
     return FaceAssetInfo(
-        Path(path), root.GetPath(), skeletons[0], UsdGeom.GetStageUpAxis(stage), UsdGeom.GetStageMetersPerUnit(stage)
+        Path(path), root.GetPath(), skeletons[0], names.stage_up_axis(stage), names.stage_meters_per_unit(stage)
     )
 
 
@@ -178,20 +180,21 @@ def _check_mesh_can_be_evaluated(path: Path, prim: Usd.Prim) -> None:
     """Refuse a mesh whose rest points, or the blend shapes it binds, cannot be evaluated (NaN, offsets that do not fit)."""
     import numpy as np
 
-    points = np.asarray(UsdGeom.Mesh(prim).GetPointsAttr().Get() or [], dtype=np.float64)
+    points = np.asarray(prim.GetAttribute(names.POINTS).Get() or [], dtype=np.float64)
     if not np.isfinite(points).all():
         raise FaceModelError(f"{path}: the points of {prim.GetPath()} are not all finite (NaN or infinity)")
     count = len(points)
-    for target in UsdSkel.BindingAPI(prim).GetBlendShapeTargetsRel().GetTargets():
-        shape = UsdSkel.BlendShape(prim.GetStage().GetPrimAtPath(target))
-        if not shape:
+    blend_shape = names.schema_type(names.BLEND_SHAPE)
+    for target in prim.GetRelationship(names.SKEL_BLEND_SHAPE_TARGETS).GetTargets():
+        shape = prim.GetStage().GetPrimAtPath(target)
+        if not (shape and shape.IsA(blend_shape)):
             raise FaceModelError(f"{path}: {prim.GetPath()} binds {target}, which is not a BlendShape")
-        indices = shape.GetPointIndicesAttr().Get()
+        indices = shape.GetAttribute(names.POINT_INDICES).Get()
         indices = np.asarray(indices if indices is not None else [], dtype=np.int64)
         if indices.size and (indices.min() < 0 or indices.max() >= count):
             raise FaceModelError(f"{path}: the pointIndices of {target} fall outside the {count} points of {prim.GetPath()}")
         expected = indices.size if indices.size else count
-        offsets = [shape.GetOffsetsAttr().Get(), *(inbetween.GetOffsets() for inbetween in shape.GetInbetweens())]
+        offsets = [shape.GetAttribute(names.OFFSETS).Get(), *names.inbetween_offsets(shape)]
         for values in offsets:
             values = np.asarray(values if values is not None else [], dtype=np.float64)
             if len(values) != expected:
@@ -223,8 +226,8 @@ def shot_layer_text(paths: ShotPaths, face: FaceAssetInfo, audio: Path, duration
     layer.startTimeCode = 0
     layer.endTimeCode = end
     layer.customLayerData = {LAYER_DATA_KEY: {"kind": "shot", "version": __version__}}
-    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, face.up_axis)
-    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, face.meters_per_unit)
+    layer.pseudoRoot.SetInfo(names.UP_AXIS, face.up_axis)
+    layer.pseudoRoot.SetInfo(names.METERS_PER_UNIT, face.meters_per_unit)
 
     shot = Sdf.PrimSpec(layer, SHOT_PRIM.name, Sdf.SpecifierDef, "Xform")
     shot.kind = "assembly"
@@ -232,14 +235,14 @@ def shot_layer_text(paths: ShotPaths, face: FaceAssetInfo, audio: Path, duration
     face_prim.referenceList.Prepend(Sdf.Reference(_relative(face.path, paths.folder), face.root))
     skeleton = Sdf.CreatePrimInLayer(layer, FACE_PRIM.AppendPath(face.skeleton.MakeRelativePath(face.root)))
     skeleton.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=["SkelBindingAPI"]))
-    source = Sdf.RelationshipSpec(skeleton, UsdSkel.Tokens.skelAnimationSource, custom=False)
+    source = Sdf.RelationshipSpec(skeleton, names.SKEL_ANIMATION_SOURCE, custom=False)
     source.targetPathList.explicitItems = [ANIM_PRIM]
 
     audio_prim = Sdf.PrimSpec(shot, AUDIO_PRIM.name, Sdf.SpecifierDef, "SpatialAudio")
-    _uniform(audio_prim, UsdMedia.Tokens.filePath, Sdf.ValueTypeNames.Asset, Sdf.AssetPath(_relative(audio, paths.folder)))
-    _uniform(audio_prim, UsdMedia.Tokens.auralMode, Sdf.ValueTypeNames.Token, UsdMedia.Tokens.nonSpatial)
-    _uniform(audio_prim, UsdMedia.Tokens.startTime, Sdf.ValueTypeNames.TimeCode, Sdf.TimeCode(0))
-    _uniform(audio_prim, UsdMedia.Tokens.endTime, Sdf.ValueTypeNames.TimeCode, Sdf.TimeCode(end))
+    _uniform(audio_prim, names.FILE_PATH, Sdf.ValueTypeNames.Asset, Sdf.AssetPath(_relative(audio, paths.folder)))
+    _uniform(audio_prim, names.AURAL_MODE, Sdf.ValueTypeNames.Token, names.NON_SPATIAL)
+    _uniform(audio_prim, names.START_TIME, Sdf.ValueTypeNames.TimeCode, Sdf.TimeCode(0))
+    _uniform(audio_prim, names.END_TIME, Sdf.ValueTypeNames.TimeCode, Sdf.TimeCode(end))
     return layer.ExportToString()
 
 
@@ -290,7 +293,7 @@ def follow_track_audio(stage: Usd.Stage, paths: ShotPaths) -> bool:
     track = stage.GetPrimAtPath(TRACK_PRIM)
     named = track.GetAttribute("audio").Get() if track else None
     root = stage.GetRootLayer()
-    spec = root.GetAttributeAtPath(AUDIO_PRIM.AppendProperty(UsdMedia.Tokens.filePath))
+    spec = root.GetAttributeAtPath(AUDIO_PRIM.AppendProperty(names.FILE_PATH))
     if not isinstance(named, Sdf.AssetPath) or not named.path or spec is None:
         return False
     wanted = os.path.normpath(paths.folder / named.path)
