@@ -24,6 +24,7 @@ synthesizer's) more closely: on the held-out voices of
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 
@@ -76,16 +77,18 @@ def _stream_transform(extended: np.ndarray, precision: np.ndarray, precision_mea
     """Rows ``[b_i, a_i]`` of one stream's transform from its statistics (starting from the identity)."""
     frames, size = precision.shape
     ridge = _RIDGE * np.eye(size + 1)
-    inverses = [np.linalg.inv((extended * precision[:, i:i + 1]).T @ extended + ridge) for i in range(size)]
+    inverses = np.linalg.inv(np.stack([(extended * precision[:, i:i + 1]).T @ extended + ridge for i in range(size)]))
     targets = [precision_mean[:, i] @ extended for i in range(size)]
     rows = np.hstack([np.zeros((size, 1)), np.eye(size)])
+    square = rows[:, 1:]
+    cofactor = np.zeros(size + 1)
     for _ in range(ROW_PASSES):
         for i in range(size):
-            square = rows[:, 1:]
-            cofactor = np.concatenate([[0.0], np.linalg.det(square) * np.linalg.inv(square).T[i]])
-            quadratic = cofactor @ inverses[i] @ cofactor
-            linear = cofactor @ inverses[i] @ targets[i]
-            root = np.sqrt(linear * linear + 4.0 * quadratic * frames)
+            cofactor[1:] = np.linalg.inv(square)[:, i]
+            cofactor[1:] *= np.linalg.det(square)
+            weighted = cofactor @ inverses[i]
+            quadratic, linear = float(weighted @ cofactor), float(weighted @ targets[i])
+            root = math.sqrt(linear * linear + 4.0 * quadratic * frames)
             candidates = ((-linear + root) / (2 * quadratic), (-linear - root) / (2 * quadratic))
             alpha = max(candidates, key=lambda a: frames * np.log(abs(a * quadratic + linear)) - 0.5 * a * a * quadratic)
             rows[i] = (alpha * cofactor + targets[i]) @ inverses[i]
