@@ -54,7 +54,9 @@ from usdface.speech import (
     adaptation,
     calibrate,
     confidence,
+    lip_closures,
     refine,
+    rendering,
     sphinx,
     viterbi,
 )
@@ -65,7 +67,6 @@ from usdface.speech.audio import load_audio
 from usdface.speech.calibration import DATA_FILE, StartModel, corrected_times
 from usdface.speech.calibration_fit import STOP_CLASSES, MatchTrial, Sums
 from usdface.track import PhonemeSegment, PhonemeTrack
-from usdface.visemes import viseme_set
 
 from .harness import Row
 
@@ -200,8 +201,6 @@ def _separation(right: list[Sums], wrong: list[Sums], power: float) -> float:
 CACHE = Path(__file__).resolve().parent / ".cache" / "speech_accuracy"
 LOVO_VOICES = calibrate.ALIGNMENT_VOICES
 QUICK_VOICES = (("flite", "slt"), ("flite", "awb"), ("espeak-ng", "en-us"))
-CLOSED = viseme_set("madsen4")
-CLOSED_FPS = 100
 
 
 @dataclass(frozen=True, eq=False)
@@ -244,8 +243,10 @@ def _take(engine: str, voice: str, sentence: str, train: bool) -> Take | None:
     if not data["phones"]:
         return None
     audio = load_audio(wav)
-    return Take(engine, voice, PhonemeTrack.from_json(data["truth"]), tuple(sphinx.Phone(**p) for p in data["phones"]),
-                refine.features(audio.samples, audio.sample_rate), sentence, train, wav)
+    truth, levels = PhonemeTrack.from_json(data["truth"]), rendering.hop_levels(audio.samples, audio.sample_rate)
+    return Take(engine, voice, truth, tuple(sphinx.Phone(**p) for p in data["phones"]),
+                refine.features(audio.samples, audio.sample_rate), sentence, train, wav, levels=levels,
+                lips=fitting.lip_truth(truth, engine, levels, audio.sample_rate), sample_rate=audio.sample_rate)
 
 
 def _takes(quick: bool) -> tuple[list[Take], int]:
@@ -263,34 +264,31 @@ def _takes(quick: bool) -> tuple[list[Take], int]:
     return takes, failed
 
 
-def _closed(segments, times: np.ndarray) -> np.ndarray:
-    """Whether the lips are closed (Madsen-4 ``closed``) at each of ``times``."""
-    starts = np.array([s.start for s in segments])
-    index = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(segments) - 1)
-    closed = np.array([CLOSED.phoneme_to_viseme.get(s.phoneme) == CLOSED.closed for s in segments])
-    ends = np.array([s.end for s in segments])
-    return closed[index] & (times < ends[index])
+def _start_errors(takes: list[Take], segments: dict[int, list[PhonemeSegment]], lips: bool) -> tuple[np.ndarray, list[str]]:
+    """|ours - true start| of every matched start, and its class, against the lips' truth or the engine's own times."""
+    errors, classes = [], []
+    for take in takes:
+        ours = segments[id(take)]
+        for index, true_start in fitting.matched_starts([s.phoneme for s in ours], take.lip_track if lips else take.truth):
+            errors.append(abs(ours[index].start - true_start))
+            classes.append(phonemes.phoneme_class(ours[index].phoneme).value)
+    return np.array(errors), classes
 
 
 def _summary(takes: list[Take], segments: dict[int, list[PhonemeSegment]]) -> dict[str, float]:
-    """Within 20 / 50 ms (all matched starts, and those not of stops), closed recall and precision at 100 fps, boundaries."""
-    errors, classes, truth_closed, hits, ours_closed = [], [], 0, 0, 0
-    for take in takes:
-        ours = segments[id(take)]
-        for index, true_start in fitting.matched_starts([s.phoneme for s in ours], take.truth):
-            errors.append(ours[index].start - true_start)
-            classes.append(phonemes.phoneme_class(ours[index].phoneme).value)
-        times = (np.arange(int(take.truth.duration * CLOSED_FPS)) + 0.5) / CLOSED_FPS
-        truth = _closed(take.truth.segments, times)
-        said = _closed(ours, times)
-        truth_closed += int(truth.sum())
-        ours_closed += int(said.sum())
-        hits += int((truth & said).sum())
-    error = np.abs(np.array(errors))
+    """Within 20 / 50 ms (all matched starts, and those not of stops) and closed recall and precision at 100 fps, against
+    the lips' truth (espeak-ng stops from their closure's silence; ``*_engine_pct``: the engine's own phone times)."""
+    error, classes = _start_errors(takes, segments, lips=True)
+    engine_error, _ = _start_errors(takes, segments, lips=False)
     other = error[[c not in STOP_CLASSES for c in classes]]
+    recall, precision = fitting.closed_scores((t.lip_track, segments[id(t)]) for t in takes)
+    engine_recall, engine_precision = fitting.closed_scores((t.truth, segments[id(t)]) for t in takes)
     return {"within20_pct": float((error < 0.02).mean() * 100), "within50_pct": float((error < 0.05).mean() * 100),
-            "closed_recall_pct": 100.0 * hits / max(truth_closed, 1), "closed_precision_pct": 100.0 * hits / max(ours_closed, 1),
             "nonstop_within20_pct": float((other < 0.02).mean() * 100),
+            "closed_recall_pct": recall, "closed_precision_pct": precision,
+            "within20_engine_pct": float((engine_error < 0.02).mean() * 100),
+            "within50_engine_pct": float((engine_error < 0.05).mean() * 100),
+            "closed_recall_engine_pct": engine_recall, "closed_precision_engine_pct": engine_precision,
             "boundaries": float(error.size)}
 
 
@@ -330,8 +328,8 @@ def _pipeline_track(take: Take) -> PhonemeTrack:
     import importlib
 
     align, calibration, chunking = (importlib.import_module(f"usdface.speech.{m}") for m in ("align", "calibration", "chunking"))
-    key = _source_key(align, sphinx, chunking, calibration, refine, confidence)
-    data = b"|".join(f.read_bytes() for f in (DATA_FILE, refine.DATA_FILE, confidence.DATA_FILE))
+    key = _source_key(align, sphinx, chunking, calibration, refine, confidence, lip_closures, rendering)
+    data = b"|".join(f.read_bytes() for f in (DATA_FILE, refine.DATA_FILE, confidence.DATA_FILE, lip_closures.DATA_FILE))
     key = hashlib.sha1(f"{key}|{data!r}|{take.wav.name}".encode()).hexdigest()[:16]
     path = take.wav.parent / f"track-{key}.json"
     if path.is_file():
@@ -387,6 +385,19 @@ def own_voice_rows(takes: list[Take]) -> list[Row]:
     return rows
 
 
+def shipped_closures_row(takes: list[Take]) -> Row:
+    """The English lip closures fitted on every voice's lists 1, 3, 5 (what ``data/lip_closures.toml``'s ``[english]`` holds)."""
+    fit = [t for t in takes if t.train]
+    start_models = fitting.fit_start_models(fit)
+    refine_models = fitting.fit_refinement(fit, start_models)
+    below_db, shifts = fitting.fit_english_closures(fit, {id(t): _refined(t, start_models, refine_models) for t in fit})
+    metrics = {"closure_below_db": below_db if below_db is not None else float("nan"),
+               **{f"release_ms_{kind}_{context}": value * 1000 for (kind, context), value in shifts.items()}}
+    return Row("speech_accuracy", f"English lip closures fitted on all {len({t.speaker for t in fit})} voices", metrics=metrics,
+               note="the fit usdface/speech/data/lip_closures.toml's [english] holds: silence threshold (dB under the "
+                    "loudest hops) and bilabial end shifts (ms) per closure class and context")
+
+
 def leave_one_voice_out(quick: bool) -> list[Row]:
     """The per held-out voice rows, the own-voice rows and the shipped pipeline's rows."""
     takes, failed = _takes(quick)
@@ -406,11 +417,16 @@ def leave_one_voice_out(quick: bool) -> list[Row]:
             "refit": {id(t): fitting.corrected_segments(t.phones, start_models) for t in test},
             "refined": {id(t): _refined(t, start_models, refine_models, scorer) for t in test},
         }
+        below_db, shifts = fitting.fit_english_closures(fit, {id(t): _refined(t, start_models, refine_models) for t in fit})
+        columns["closures"] = {id(t): lip_closures.english_closures(columns["refined"][id(t)], t.levels, t.sample_rate,
+                                                                     below_db, shifts) for t in test}
         metrics = {}
         for name, segments in columns.items():
             summary = _summary(test, segments)
             metrics.update({f"{name}_{k}": v for k, v in summary.items() if k != "boundaries"})
         metrics["boundaries"] = summary["boundaries"]
+        metrics["closure_below_db"] = below_db if below_db is not None else float("nan")
+        metrics.update({f"release_ms_{kind}_{context}": value * 1000 for (kind, context), value in shifts.items()})
         values, missed = _scored_starts(test, columns["refined"])
         metrics.update({**_flag_metrics(values, missed, values < scorer.flag_below), "flag_below": scorer.flag_below})
         pooled.append((values, missed, values < scorer.flag_below))
@@ -419,11 +435,16 @@ def leave_one_voice_out(quick: bool) -> list[Row]:
             ratios={"refined/raw within20": metrics["refined_within20_pct"] / metrics["raw_within20_pct"]},
             note="fitted without this voice; raw = decoder, before = linear start model on flite slt, awb, rms (the "
                  "previous calibration), refit = linear start model on the other voices, refined = refit + acoustic "
-                 "refinement; flag_* = boundary confidence (fitted on the other voices) under its flag_below: "
+                 "refinement, closures = refined + English lip closures (a bilabial stop from its closure's silence, "
+                 "closure_below_db; end shifts release_ms_*; fitted on the other voices); closed_* against the lips' "
+                 "truth (espeak-ng stops from their closure's silence), closed_*_engine_* against the engine's phone "
+                 "times; flag_* = boundary confidence (fitted on the other voices) under its flag_below: "
                  "AUC, share flagged, % off by >= 20 ms when flagged / not, their ratio; goal >= 90 / 97 % within "
-                 "20 / 50 ms, >= 90 % closed recall; confidence goal AUC >= 0.75, ratio >= 3, <= 15 % flagged",
+                 "20 / 50 ms, >= 90 % closed recall; restated goals: non-stop starts >= 90 % within 20 ms, all >= 97 % "
+                 "within 50 ms, closed recall >= 92 %, precision >= 85 %; confidence goal AUC >= 0.75, ratio >= 3, <= 15 % flagged",
         ))
-    means = {k: float(np.mean([r.metrics[k] for r in rows])) for k in rows[0].metrics if k != "boundaries"}
+    keys = dict.fromkeys(k for r in rows for k in r.metrics if k != "boundaries")
+    means = {k: float(np.nanmean([r.metrics.get(k, np.nan) for r in rows])) for k in keys}
     rows.append(Row("speech_accuracy", f"held-out voices, mean of {len(rows)}", metrics={**means, "unaligned_takes": float(failed)},
                     note="mean over the held-out voice rows"))
     values, missed, flagged = (np.concatenate(parts) for parts in zip(*pooled))
@@ -431,6 +452,7 @@ def leave_one_voice_out(quick: bool) -> list[Row]:
                     metrics=_flag_metrics(values, missed, flagged),
                     note="every held-out start together, each scored and flagged by the fit without its voice; "
                          "goal AUC >= 0.75, ratio >= 3, <= 15 % flagged"))
+    rows.append(shipped_closures_row(takes))
     rows += own_voice_rows(takes)
     rows += pipeline_rows(takes)
     return rows

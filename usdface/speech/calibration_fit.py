@@ -3,7 +3,8 @@
 Pure functions from measurements to parameters: the per-class start
 correction of :mod:`usdface.speech.calibration`, the boundary models of
 :mod:`usdface.speech.refine`, the boundary confidence of
-:mod:`usdface.speech.confidence` and the transcript match test's limits.
+:mod:`usdface.speech.confidence`, the English lip closures of
+:mod:`usdface.speech.lip_closures` and the transcript match test's limits.
 :mod:`usdface.speech.calibrate` measures TTS voices and writes what these
 return into the data files; ``benchmarks/bench_speech_accuracy.py`` fits
 them leaving one voice out.
@@ -20,9 +21,13 @@ import numpy as np
 
 from .. import phonemes
 from ..track import SILENCE, PhonemeSegment, PhonemeTrack
+from ..visemes import viseme_set
 from . import confidence, refine
 from .align import scaled_gap
+from .audio import SAMPLE_RATE
 from .calibration import Calibration, StartModel, corrected_times
+from .lip_closures import bilabial, english_closures, english_ipa, release_class, release_context
+from .rendering import silence_starts
 from .sphinx import FRAME_S, Phone
 
 CLASSES = tuple(c.value for c in phonemes.PhonemeClass)
@@ -71,6 +76,24 @@ CONFIDENCE_MIN_PAIR = 150  # fitting starts a class pair needs for its own weigh
 # score gap by (see usdface.speech.align.scaled_gap).
 MATCH_POWER = 0.25
 
+# Where the lips close. espeak-ng writes a stop's closure as silence before
+# the stop's phoneme event (its synthesizer pauses, then marks the phoneme),
+# so for the lips a stop after a phone starts where that silence starts:
+# hops LIP_TRUTH_BELOW_DB under the loudest (their 99th percentile). Its
+# voice variants leave a floor in the silence (30 to 75 dB down): at 25 dB
+# the closures found last 40-43 ms in every voice, as in the plain voices,
+# whose silence is digital; at the 35 dB of usdface.speech.rendering only
+# 55-69 % of the +f2 and nyc+f4 closures are found. flite labels stops from
+# their closure already. Lip closure is scored at CLOSED_FPS frames (Madsen-4
+# ``closed``).
+LIP_TRUTH_BELOW_DB = 25.0
+CLOSED_FPS = 100
+# The English closures' silence threshold is chosen among these (and none) by
+# the mean closed F1 of the fitting voices; an end shift (class, context)
+# needs MIN_RELEASE_CLOSURES closures, else it is 0.
+CLOSURE_BELOW_DB_GRID = (20.0, 25.0, 30.0, 35.0, 40.0)
+MIN_RELEASE_CLOSURES = 10
+
 Sums = tuple[float, float, int] | None  # alignment score, recognition score, frames; None: nothing aligned
 
 
@@ -83,10 +106,19 @@ class Take:
     truth: PhonemeTrack
     phones: tuple[Phone, ...]
     features: refine.Features
+    # the audio's rendering.hop_levels, and the truth as the lips have it (lip_truth); None: the truth itself
+    levels: np.ndarray | None = field(default=None, kw_only=True)
+    lips: PhonemeTrack | None = field(default=None, kw_only=True)
+    sample_rate: int = field(default=SAMPLE_RATE, kw_only=True)
 
     @property
     def speaker(self) -> str:
         return f"{self.engine} {self.voice}"
+
+    @property
+    def lip_track(self) -> PhonemeTrack:
+        """The truth with its lip closures where the lips close (:func:`lip_truth`)."""
+        return self.truth if self.lips is None else self.lips
 
 
 @dataclass(frozen=True)
@@ -422,3 +454,91 @@ def fit_calibration(alignment: Mapping[str, StartModel], flite: Sequence[Clip], 
         confidence_width=round(max(0.05, (float(np.median(right_gaps)) - threshold) / 4), 2),
         recognition_confidence=round(found, 2),
     )
+
+
+def lip_truth(truth: PhonemeTrack, engine: str, levels: np.ndarray, sample_rate: int = SAMPLE_RATE) -> PhonemeTrack:
+    """An engine's phone times with each espeak-ng stop after a phone starting where its closure's silence starts.
+
+    See :data:`LIP_TRUTH_BELOW_DB`; ``levels`` are the audio's
+    :func:`usdface.speech.rendering.hop_levels`. Other engines' truth is
+    returned as it is.
+    """
+    if engine != "espeak-ng":
+        return truth
+    stops = {p for p in phonemes.inventory() if phonemes.phoneme_class(p).value in STOP_CLASSES}
+    moved = silence_starts(truth.segments, levels, sample_rate, LIP_TRUTH_BELOW_DB, stops.__contains__)
+    return replace(truth, segments=tuple(moved))
+
+
+def closed_frames(segments: Sequence[PhonemeSegment], duration: float) -> np.ndarray:
+    """Whether the lips are closed (Madsen-4 ``closed``) in each :data:`CLOSED_FPS` frame of ``duration`` seconds."""
+    madsen = viseme_set("madsen4")
+    times = (np.arange(int(duration * CLOSED_FPS)) + 0.5) / CLOSED_FPS
+    if not segments:
+        return np.zeros(times.size, dtype=bool)
+    starts = np.array([s.start for s in segments])
+    index = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(segments) - 1)
+    closed = np.array([madsen.phoneme_to_viseme.get(s.phoneme) == madsen.closed for s in segments])
+    ends = np.array([s.end for s in segments])
+    return closed[index] & (times < ends[index])
+
+
+def closed_scores(pairs: Iterable[tuple[PhonemeTrack, Sequence[PhonemeSegment]]]) -> tuple[float, float]:
+    """Closed recall and precision (%) of aligned segments against their truth, over all frames of ``pairs``."""
+    truth_closed = ours_closed = both = 0
+    for truth, ours in pairs:
+        expected, found = closed_frames(truth.segments, truth.duration), closed_frames(ours, truth.duration)
+        truth_closed, ours_closed, both = truth_closed + int(expected.sum()), ours_closed + int(found.sum()), both + int((expected & found).sum())
+    return 100.0 * both / max(truth_closed, 1), 100.0 * both / max(ours_closed, 1)
+
+
+def closed_f1(pairs: Iterable[tuple[PhonemeTrack, Sequence[PhonemeSegment]]]) -> float:
+    """The closed class's F1 (%): recall and precision weighed alike."""
+    recall, precision = closed_scores(pairs)
+    return 2.0 * recall * precision / max(recall + precision, 1e-9)
+
+
+def release_errors(pairs: Iterable[tuple[PhonemeTrack, Sequence[PhonemeSegment]]]) -> dict[tuple[str, str], list[float]]:
+    """Signed end errors (ours - truth) of the matched English bilabial closures touching the next phone, per (class, context)."""
+    found: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for truth, ours in pairs:
+        ends = {s.start: s.end for s in truth.segments}
+        for index, true_start in matched_starts([s.phoneme for s in ours], truth):
+            segment = ours[index]
+            if segment.is_silence or index + 1 >= len(ours) or abs(segment.end - ours[index + 1].start) > 1e-9:
+                continue
+            phone = english_ipa(segment.phoneme)
+            kind = release_class(phone) if bilabial(phone) else None
+            if kind is not None:
+                after = ours[index + 1]
+                found[(kind, release_context(SILENCE if after.is_silence else english_ipa(after.phoneme)))].append(segment.end - ends[true_start])
+    return found
+
+
+def fit_english_closures(takes: Sequence[Take], refined: Mapping[int, Sequence[PhonemeSegment]]) -> tuple[float | None, dict[tuple[str, str], float]]:
+    """:mod:`usdface.speech.lip_closures`' English silence threshold and end shifts, fitted on ``takes`` (by ``id``: their ``refined`` segments).
+
+    The threshold is the one of :data:`CLOSURE_BELOW_DB_GRID` (or none)
+    whose closures give the best mean closed F1 over the takes' voices
+    against :func:`lip_truth`; then each (class, context) end shift is minus
+    the median end error of at least :data:`MIN_RELEASE_CLOSURES` closures.
+    """
+    voices = list(dict.fromkeys(t.speaker for t in takes))
+
+    def placed(below_db: float | None) -> dict[int, list[PhonemeSegment]]:
+        return {id(t): english_closures(refined[id(t)], _levels(t), t.sample_rate, below_db, {}) for t in takes}
+
+    def score(segments: Mapping[int, Sequence[PhonemeSegment]]) -> float:
+        return float(np.mean([closed_f1((t.lip_track, segments[id(t)]) for t in takes if t.speaker == v) for v in voices]))
+
+    below_db = max((None, *CLOSURE_BELOW_DB_GRID), key=lambda db: score(placed(db)))
+    moved = placed(below_db)
+    errors = release_errors((t.lip_track, moved[id(t)]) for t in takes)
+    shifts = {key: -float(np.median(values)) for key, values in sorted(errors.items()) if len(values) >= MIN_RELEASE_CLOSURES}
+    return below_db, shifts
+
+
+def _levels(take: Take) -> np.ndarray:
+    if take.levels is None:
+        raise ValueError(f"the take of {take.speaker} has no audio levels to place lip closures by")
+    return take.levels

@@ -1,6 +1,9 @@
 """Lip closures placed by the signal and the phones' features, in any language, after an alignment.
 
-A stop after a pause starts at its release (:func:`stop_releases`); an m
+In English (:func:`english_closures`) a bilabial stop after a phone starts
+where the silence of its closure starts, and each lip closure's end moves
+by a few milliseconds for its class and what follows, both fitted on
+English voices. In other languages a stop after a pause starts at its release (:func:`stop_releases`); an m
 that opens into a vowel or approximant ends at the strongest rise of the
 level from its murmur, up to :data:`MURMUR_WINDOW_S` later
 (:func:`murmur_releases`); and each lip closure's end moves by a few
@@ -23,7 +26,7 @@ import numpy as np
 from .. import ipa
 from ..track import SILENCE, PhonemeSegment
 from .audio import frame_levels_db
-from .rendering import CLOSURE_HOP_S, MAX_CLOSURE_S
+from .rendering import CLOSURE_HOP_S, MAX_CLOSURE_S, silence_starts
 
 DATA_FILE = Path(__file__).resolve().parent / "data" / "lip_closures.toml"
 _FITTED = tomllib.loads(DATA_FILE.read_text(encoding="utf-8"))
@@ -37,6 +40,14 @@ BILABIAL_RELEASE_S: dict[tuple[str, str], float] = {
 # A bilabial nasal's end, where its murmur opens into the next phone, moves to
 # the strongest rise of the level up to this much later (:func:`murmur_releases`).
 MURMUR_WINDOW_S = float(_FITTED["murmur"]["window_s"])
+# English: a bilabial stop's closure is the hops this many dB under the
+# loudest (the 99th percentile) before it; its end moves as in
+# BILABIAL_RELEASE_S, by the English fit (:func:`english_closures`).
+ENGLISH_CLOSURE_BELOW_DB: float | None = _FITTED["english"].get("closure_below_db")
+ENGLISH_RELEASE_S: dict[tuple[str, str], float] = {
+    (closure, context): float(seconds)
+    for closure, contexts in _FITTED["english"]["bilabial_release_s"].items() for context, seconds in contexts.items()
+}
 MURMUR_HOP_S = 0.0025  # the level's hop, and its Hann window of 10 ms
 MURMUR_SPAN = 4  # the rise: the mean level of this many hops after less that of as many before
 
@@ -103,6 +114,16 @@ def stop_releases(segments: Sequence[PhonemeSegment], samples: np.ndarray, sampl
             index += 1
         index += 1
     return result
+
+
+def bilabial_stop(phone: str) -> bool:
+    """Whether ``phone`` starts with a bilabial stop (voiced or not).
+
+    >>> bilabial_stop("p"), bilabial_stop("b"), bilabial_stop("m"), bilabial_stop("t")
+    (True, True, False, False)
+    """
+    first = _onset(phone)
+    return first is not None and _stop(phone) and first.place == "bilabial"
 
 
 def bilabial(phone: str) -> bool:
@@ -250,3 +271,33 @@ def bilabial_releases(segments: Sequence[PhonemeSegment],
             result[index + 1] = replace(after, start=end)
     return result
 
+
+
+def english_ipa(phoneme: str) -> str:
+    """The IPA phone of an English ARPAbet ``phoneme`` (AX and YU, which the aligner never gives, by ``[english.ipa]``).
+
+    >>> english_ipa("P"), english_ipa("AX")
+    ('p', 'ə')
+    """
+    extra = _FITTED["english"]["ipa"]
+    return str(extra[phoneme]) if phoneme in extra else ipa.from_arpabet(phoneme)
+
+
+def english_closures(segments: Sequence[PhonemeSegment], levels: np.ndarray, sample_rate: int,
+                     below_db: float | None = ENGLISH_CLOSURE_BELOW_DB,
+                     shifts: Mapping[tuple[str, str], float] = ENGLISH_RELEASE_S) -> list[PhonemeSegment]:
+    """English (ARPAbet) ``segments`` with their lip closures placed by the signal.
+
+    A bilabial stop after a phone starts where the near-silence before it
+    starts (:func:`usdface.speech.rendering.silence_starts` on the audio's
+    ``levels``, :func:`usdface.speech.rendering.hop_levels`; hops
+    ``below_db`` under the loudest; None leaves the starts): the lips close
+    there, and forced alignment tends to start the stop later. Then each
+    bilabial closure's end moves by ``shifts`` (:func:`bilabial_releases`).
+    See :data:`ENGLISH_CLOSURE_BELOW_DB` and :data:`ENGLISH_RELEASE_S`.
+    """
+    named = [s if s.is_silence else replace(s, phoneme=english_ipa(s.phoneme)) for s in segments]
+    if below_db is not None:
+        named = silence_starts(named, levels, sample_rate, below_db, bilabial_stop)
+    named = bilabial_releases(named, shifts)
+    return [replace(moved, phoneme=segment.phoneme) for segment, moved in zip(segments, named, strict=True)]

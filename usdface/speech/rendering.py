@@ -8,7 +8,7 @@ pause it starts at its release (:func:`closure_starts`).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -63,25 +63,45 @@ def voiceless_stop(phone: str) -> bool:
     return first.kind == ipa.CONSONANT and first.manner == "stop" and not first.voiced
 
 
+def hop_levels(samples: np.ndarray, sample_rate: int) -> np.ndarray:
+    """The level (dB of the mean power) of each :data:`CLOSURE_HOP_S` hop of ``samples``."""
+    hop = max(int(round(CLOSURE_HOP_S * sample_rate)), 1)
+    count = samples.size // hop
+    power = np.mean(samples[: count * hop].astype(np.float64).reshape(count, hop) ** 2, axis=1)
+    return 10.0 * np.log10(power + 1e-12)
+
+
 def closure_starts(segments: Sequence[PhonemeSegment], samples: np.ndarray, sample_rate: int) -> list[PhonemeSegment]:
     """``segments`` with each voiceless stop after a phone starting at its closure (the silence before its release).
 
     espeak-ng's phoneme event for a voiceless stop is at its release; its
     closure is the near-silence (:data:`CLOSURE_BELOW_DB`) at the end of the
     phone before, at most :data:`MAX_CLOSURE_S`, and never more than that
-    phone less 10 ms. After a pause the stop keeps its start.
+    phone less 10 ms. After a pause the stop keeps its start
+    (:func:`silence_starts`).
+    """
+    return silence_starts(segments, hop_levels(samples, sample_rate), sample_rate, CLOSURE_BELOW_DB, voiceless_stop)
+
+
+def silence_starts(segments: Sequence[PhonemeSegment], levels: np.ndarray, sample_rate: int, below_db: float,
+                   closes: Callable[[str], bool]) -> list[PhonemeSegment]:
+    """``segments`` with each phone that ``closes`` after a phone starting where the near-silence before it starts.
+
+    ``levels`` are the audio's :func:`hop_levels`; a hop is near-silent
+    ``below_db`` under the loudest hops (their 99th percentile). The silence
+    is taken from the end of the phone before, at most
+    :data:`MAX_CLOSURE_S` of it and never all but its first 10 ms; a phone
+    after a pause keeps its start.
     """
     hop = max(int(round(CLOSURE_HOP_S * sample_rate)), 1)
-    count = samples.size // hop
+    count = levels.size
     if count == 0:
         return list(segments)
-    power = np.mean(samples[: count * hop].astype(np.float64).reshape(count, hop) ** 2, axis=1)
-    levels = 10.0 * np.log10(power + 1e-12)
-    quiet = levels < float(np.percentile(levels, 99)) - CLOSURE_BELOW_DB
+    quiet = levels < float(np.percentile(levels, 99)) - below_db
     result = list(segments)
     for index in range(1, len(result)):
         segment, before = result[index], result[index - 1]
-        if before.is_silence or abs(before.end - segment.start) > 1e-9 or not voiceless_stop(segment.phoneme):
+        if before.is_silence or abs(before.end - segment.start) > 1e-9 or not closes(segment.phoneme):
             continue
         stop = int(segment.start * sample_rate) // hop
         limit = max(int(math.ceil((before.start + 0.01) * sample_rate / hop)), stop - int(MAX_CLOSURE_S * sample_rate / hop))
@@ -93,4 +113,3 @@ def closure_starts(segments: Sequence[PhonemeSegment], samples: np.ndarray, samp
             result[index] = replace(segment, start=start)
             result[index - 1] = replace(before, end=start)
     return result
-
