@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import importlib
 import json
 import logging
 import os
@@ -60,6 +61,9 @@ OPTION_COLUMNS = ("face", "fps", "visemes", "reduction", "interp", "modifier", "
                   "lexicon")
 COLUMNS = ("name", "text", "audio", "transcript", *OPTION_COLUMNS)
 SUMMARY_COLUMNS = ("row", "name", "kind", "status", "shot", "audio_seconds", "wall_seconds", "error")
+#: The modules a row's shot is made with (imported lazily by the pipeline), imported before the workers fork.
+ROW_MODULES = ("usdface.pipeline", "usdface.speech.dialogue", "usdface.speech.align", "usdface.speech.synthesis", "usdface.usd.bake",
+               "usdface.usd.track_prims", "usdface.visemes", "usdface.expressions", "numpy.fft", "numpy.random")
 
 
 class BatchError(UsdFaceError):
@@ -346,11 +350,26 @@ def _audio_seconds(row: BatchRow) -> float:
         return 0.0
 
 
+def _preload() -> None:
+    """Import what a row runs and load the acoustic model, so that workers forked from this process start warm.
+
+    Each worker would otherwise import it all for itself, on the CPUs the other workers decode on.
+    """
+    for module in ROW_MODULES:
+        importlib.import_module(module)
+    from .speech.acoustic_model import load_model, one_blas_thread
+
+    load_model()
+    with one_blas_thread():  # finds the BLAS library (threadpoolctl)
+        pass
+
+
 def _run_local(rows: Sequence[BatchRow], face: str | None, workers: int) -> Iterator[RowResult]:
     if workers == 1:
         for row in rows:
             yield run_row(row, face)
         return
+    _preload()
     with ProcessPoolExecutor(workers, initializer=warm_worker, initargs=(True,)) as pool:
         futures = [pool.submit(run_row, row, face) for row in rows]
         try:

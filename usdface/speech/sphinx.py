@@ -32,6 +32,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 from typing import ParamSpec, TypeVar
 
 import numpy as np
@@ -77,8 +78,12 @@ class Phone:
         return self.end - self.start
 
 
+@functools.cache
 def version() -> str:
-    """The installed pocketsphinx version."""
+    """The installed pocketsphinx version: its wheel's dist-info folder says it (reading the package metadata takes 30 ms)."""
+    found = list(Path(pocketsphinx.__file__).resolve().parent.parent.glob("pocketsphinx-*.dist-info"))
+    if len(found) == 1:
+        return found[0].name.removeprefix("pocketsphinx-").removesuffix(".dist-info")
     from importlib import metadata
 
     try:
