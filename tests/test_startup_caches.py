@@ -195,3 +195,19 @@ def test_a_fresh_process_reads_only_part_of_the_index(user_cache):
     lines = result.stdout.splitlines()
     assert lines[0].startswith("((('HH', -1), ('AH', 0), ('L', -1), ('OW', 1)), ")
     assert lines[1] == "_CmuIndex 1"
+
+
+def test_a_placed_face_takes_the_kept_inspection_of_the_cached_one(user_cache, tmp_path):
+    from usdface.usd.shot import _inspect_face_asset, _inspect_unchanged_face_asset
+
+    shot = _shot(tmp_path / "shot")
+    face = face_asset(shot, "builtin")
+    kept = file_entry(f"{asset_key(0)}-inspection", ".json")
+    assert kept is not None
+    looked_at = _inspect_unchanged_face_asset.cache_info().misses
+    assert inspect_face_asset(face) == _inspect_face_asset(face)  # the same answer as looking at the file
+    assert _inspect_unchanged_face_asset.cache_info().misses == looked_at  # without looking at it
+    kept.write_text("{not json")  # a damaged inspection is made again
+    other = _shot(tmp_path / "other")
+    assert inspect_face_asset(face_asset(other, "builtin")) == _inspect_face_asset(other.builtin_face)
+    assert file_entry(f"{asset_key(0)}-inspection", ".json") is not None

@@ -14,12 +14,17 @@ stamp and authored again.
 from __future__ import annotations
 
 import hashlib
+import json
 import logging
 import os
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 
+from pxr import Sdf
+
 from ..cache import file_entry, place_file, store_file
+from ..usd.shot import FaceAssetInfo, inspect_face_asset, remember_face_asset
 from .builtin_key import model_cache_key
 
 log = logging.getLogger(__name__)
@@ -50,7 +55,10 @@ def builtin_face_asset(variant: int) -> Path | None:
 
     None when the cache folder cannot be written.
     """
-    key = asset_key(variant)
+    return _builtin_face_asset(variant, asset_key(variant))
+
+
+def _builtin_face_asset(variant: int, key: str) -> Path | None:
     cached = file_entry(key, SUFFIX)
     if cached is not None:
         return cached
@@ -66,9 +74,12 @@ def place_builtin_face(variant: int, target: str | os.PathLike[str]) -> Path:
     """Put built-in ``variant``'s face asset at ``target`` (copied from the cache); returns ``target``.
 
     Where the cache cannot be written the asset is authored at ``target``
-    directly. Either way ``target`` appears atomically.
+    directly. Either way ``target`` appears atomically. The copy's
+    inspection (:func:`~usdface.usd.shot.inspect_face_asset`) is the cached
+    asset's, kept in the cache beside it, so the shot does not inspect it again.
     """
-    cached = builtin_face_asset(variant)
+    key = asset_key(variant)
+    cached = _builtin_face_asset(variant, key)
     if cached is None:
         from .authoring import write_face_asset
         from .builtin import builtin_face
@@ -76,13 +87,29 @@ def place_builtin_face(variant: int, target: str | os.PathLike[str]) -> Path:
         return write_face_asset(builtin_face(variant), target)
     target = place_file(cached, target)
     _reload_if_open(target)
+    remember_face_asset(replace(cached_inspection(key, cached), path=target))
     return target
+
+
+def cached_inspection(key: str, cached: Path) -> FaceAssetInfo:
+    """The inspection of ``cached``, the built-in face asset cached under ``key``: kept in the cache, made when missing."""
+    key = f"{key}-inspection"
+    entry = file_entry(key, ".json")
+    if entry is not None:
+        try:
+            fields = json.loads(entry.read_text(encoding="utf-8"))
+            return FaceAssetInfo(cached, Sdf.Path(fields["root"]), Sdf.Path(fields["skeleton"]), fields["up_axis"],
+                                 fields["meters_per_unit"])
+        except (OSError, ValueError, KeyError, TypeError):
+            log.info("inspecting %s again: its cached inspection cannot be read", cached)
+    info = inspect_face_asset(cached)
+    fields = {"root": str(info.root), "skeleton": str(info.skeleton), "up_axis": info.up_axis, "meters_per_unit": info.meters_per_unit}
+    store_file(key, ".json", lambda temporary: temporary.write_text(json.dumps(fields) + "\n", encoding="utf-8"))
+    return info
 
 
 def _reload_if_open(path: Path) -> None:
     """A layer this process already opened at ``path`` serves the file now there."""
-    from pxr import Sdf
-
     opened = Sdf.Layer.Find(str(path.resolve()))
     if opened is not None:
         opened.Reload(force=True)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import functools
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from pxr import Sdf, Tf, Usd
@@ -143,14 +143,38 @@ def inspect_face_asset(path: str | os.PathLike[str]) -> FaceAssetInfo:
     """Find the SkelRoot and Skeleton of a face asset and its stage units.
 
     The answer is remembered for the file as it is (its size and modification
-    time), so the shots of a batch that share one face inspect it once.
+    time), so the shots of a batch that share one face inspect it once; a
+    face :func:`remember_face_asset` was told about is not inspected at all
+    while it stays as it was.
     """
     path = Path(path)
     try:
         stat = path.stat()
     except OSError:
         return _inspect_face_asset(path)  # reports the missing file
-    return _inspect_unchanged_face_asset(path, path.resolve(), stat.st_size, stat.st_mtime_ns)
+    resolved = path.resolve()
+    known = _known_faces.get((resolved, stat.st_size, stat.st_mtime_ns))
+    if known is not None:
+        return replace(known, path=path)
+    return _inspect_unchanged_face_asset(path, resolved, stat.st_size, stat.st_mtime_ns)
+
+
+# (resolved path, size, modification time) -> the inspection of a face whose bytes are those of an inspected one
+_known_faces: dict[tuple[Path, int, int], FaceAssetInfo] = {}
+KNOWN_FACES_KEPT = 16
+
+
+def remember_face_asset(info: FaceAssetInfo) -> None:
+    """Take ``info`` as the inspection of the file at ``info.path`` as it is now.
+
+    For a copy of a face already inspected (the built-in face placed into a
+    shot from the cache, where its inspection is kept): once the file changes
+    it is inspected again.
+    """
+    stat = info.path.stat()
+    _known_faces[(info.path.resolve(), stat.st_size, stat.st_mtime_ns)] = info
+    while len(_known_faces) > KNOWN_FACES_KEPT:
+        del _known_faces[next(iter(_known_faces))]
 
 
 @functools.lru_cache(maxsize=16)
