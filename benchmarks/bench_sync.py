@@ -27,6 +27,13 @@ is >= 10). ``*_cpu_s`` is the child's user + system CPU time (Rhubarb
 decodes on several threads, ours scores on two), peak memory its maximum resident
 set, both from ``os.wait4``.
 ``quick=True`` runs only the 5 s clip.
+
+The last row is a batch of 5 s lines (the batch benchmark's 24 lines of
+about 5 s with their transcripts, ``bench_batch.five_second_lines``): ours
+is one ``usdface batch MANIFEST --out OUT --workers 2`` process (start-up
+paid once; the goal is >= 50x real time on 2 cores), Rhubarb's is the sum
+over the lines of one Rhubarb process per line, which is how Rhubarb runs
+a batch.
 """
 
 from __future__ import annotations
@@ -113,7 +120,57 @@ def run(quick: bool) -> list[Row]:
             }
             ratios["rhubarb/ours"] = theirs.wall_s / ours.wall_s
         rows.append(Row("sync", f"{name} clip (espeak-ng speech, with transcript), median of {repeat}", metrics, ratios, note))
+    if not quick:
+        rows.append(_batch_row(rhubarb, note))
     return rows
+
+
+def _batch_row(rhubarb: Path | None, note: str, lines: int = 24, repeat: int = 3, workers: int = 2) -> Row:
+    """``usdface batch`` of ``lines`` 5 s lines against Rhubarb once per line, taking turns."""
+    from .bench_batch import five_second_lines
+
+    takes = [Clip(wav, _transcript_file(wav, text), seconds) for wav, text, seconds in five_second_lines(lines)]
+    audio = sum(take.seconds for take in takes)
+    ours_runs, their_runs = [], []
+    for _ in range(repeat):
+        ours_runs.append(_run_batch(takes, workers))
+        if rhubarb is not None:
+            runs = [_run_rhubarb(rhubarb, take) for take in takes]
+            their_runs.append(ChildRun(sum(r.wall_s for r in runs), sum(r.cpu_s for r in runs), max(r.peak_mib for r in runs), ""))
+    ours = median_run(ours_runs)
+    metrics = {"audio_s": audio, "ours_s": ours.wall_s, "ours_x_realtime": audio / ours.wall_s, "ours_cpu_s": ours.cpu_s,
+               "ours_peak_MiB": ours.peak_mib}
+    ratios = {}
+    if rhubarb is not None:
+        theirs = median_run(their_runs)
+        metrics |= {"rhubarb_s": theirs.wall_s, "rhubarb_x_realtime": audio / theirs.wall_s, "rhubarb_cpu_s": theirs.cpu_s,
+                    "rhubarb_peak_MiB": theirs.peak_mib}
+        ratios["rhubarb/ours"] = theirs.wall_s / ours.wall_s
+    case = f"batch of {len(takes)} 5 s lines (espeak-ng speech, with transcripts), median of {repeat}"
+    return Row("sync", case, metrics, ratios, f"ours: one usdface batch process, {workers} workers, goal >= 50x real time; "
+               f"Rhubarb: one process per line; {note.removeprefix('goal: rhubarb/ours >= 10; ')}")
+
+
+def _transcript_file(wav: Path, text: str) -> Path:
+    """A line's transcript beside its recording, for Rhubarb's dialog file."""
+    from usdface.fileio import atomic_write_text
+
+    path = wav.with_suffix(".txt")
+    if not path.is_file() or path.read_text() != text + "\n":
+        atomic_write_text(path, text + "\n")
+    return path
+
+
+def _run_batch(takes: list[Clip], workers: int) -> ChildRun:
+    """One ``usdface batch`` process over a manifest of ``takes``."""
+    from .bench_batch import write_manifest
+
+    with tempfile.TemporaryDirectory() as out:
+        manifest = write_manifest(Path(out) / "lines.csv", [(t.wav, t.transcript.read_text().strip(), t.seconds) for t in takes])
+        child = run_child([str(usdface_command()), "batch", str(manifest), "--out", str(Path(out) / "shots"), "--workers", str(workers)])
+        if len(list(Path(out, "shots").glob("*/shot.usda"))) != len(takes):
+            raise RuntimeError("usdface batch did not write every line's shot")
+    return child
 
 
 def make_clip(seconds: float) -> Clip:
