@@ -390,12 +390,13 @@ def shipped_closures_row(takes: list[Take]) -> Row:
     fit = [t for t in takes if t.train]
     start_models = fitting.fit_start_models(fit)
     refine_models = fitting.fit_refinement(fit, start_models)
-    below_db, shifts = fitting.fit_english_closures(fit, {id(t): _refined(t, start_models, refine_models) for t in fit})
-    metrics = {"closure_below_db": below_db if below_db is not None else float("nan"),
+    below_db, share, shifts = fitting.fit_english_closures(fit, {id(t): _refined(t, start_models, refine_models) for t in fit})
+    metrics = {"closure_below_db": below_db if below_db is not None else float("nan"), "release_share": share,
                **{f"release_ms_{kind}_{context}": value * 1000 for (kind, context), value in shifts.items()}}
     return Row("speech_accuracy", f"English lip closures fitted on all {len({t.speaker for t in fit})} voices", metrics=metrics,
                note="the fit usdface/speech/data/lip_closures.toml's [english] holds: silence threshold (dB under the "
-                    "loudest hops) and bilabial end shifts (ms) per closure class and context")
+                    "loudest hops), the share of closures ending no earlier than the truth, and bilabial end shifts "
+                    "(ms) per closure class and context")
 
 
 def leave_one_voice_out(quick: bool) -> list[Row]:
@@ -417,7 +418,7 @@ def leave_one_voice_out(quick: bool) -> list[Row]:
             "refit": {id(t): fitting.corrected_segments(t.phones, start_models) for t in test},
             "refined": {id(t): _refined(t, start_models, refine_models, scorer) for t in test},
         }
-        below_db, shifts = fitting.fit_english_closures(fit, {id(t): _refined(t, start_models, refine_models) for t in fit})
+        below_db, share, shifts = fitting.fit_english_closures(fit, {id(t): _refined(t, start_models, refine_models) for t in fit})
         columns["closures"] = {id(t): lip_closures.english_closures(columns["refined"][id(t)], t.levels, t.sample_rate,
                                                                      below_db, shifts) for t in test}
         metrics = {}
@@ -426,6 +427,7 @@ def leave_one_voice_out(quick: bool) -> list[Row]:
             metrics.update({f"{name}_{k}": v for k, v in summary.items() if k != "boundaries"})
         metrics["boundaries"] = summary["boundaries"]
         metrics["closure_below_db"] = below_db if below_db is not None else float("nan")
+        metrics["release_share"] = share
         metrics.update({f"release_ms_{kind}_{context}": value * 1000 for (kind, context), value in shifts.items()})
         values, missed = _scored_starts(test, columns["refined"])
         metrics.update({**_flag_metrics(values, missed, values < scorer.flag_below), "flag_below": scorer.flag_below})
@@ -436,7 +438,7 @@ def leave_one_voice_out(quick: bool) -> list[Row]:
             note="fitted without this voice; raw = decoder, before = linear start model on flite slt, awb, rms (the "
                  "previous calibration), refit = linear start model on the other voices, refined = refit + acoustic "
                  "refinement, closures = refined + English lip closures (a bilabial stop from its closure's silence, "
-                 "closure_below_db; end shifts release_ms_*; fitted on the other voices); closed_* against the lips' "
+                 "closure_below_db; end shifts release_ms_* reaching release_share of the ends; fitted on the other voices); closed_* against the lips' "
                  "truth (espeak-ng stops from their closure's silence), closed_*_engine_* against the engine's phone "
                  "times; flag_* = boundary confidence (fitted on the other voices) under its flag_below: "
                  "AUC, share flagged, % off by >= 20 ms when flagged / not, their ratio; goal >= 90 / 97 % within "

@@ -90,9 +90,12 @@ LIP_TRUTH_BELOW_DB = 25.0
 CLOSED_FPS = 100
 # The English closures' silence threshold is chosen among these (and none) by
 # the mean closed F1 of the fitting voices; an end shift (class, context)
-# needs MIN_RELEASE_CLOSURES closures, else it is 0.
+# needs MIN_RELEASE_CLOSURES closures, else it is 0, and moves the ends so
+# that this share of them (one of RELEASE_SHARES, by the same F1) ends no
+# earlier than the truth's: a half is the median.
 CLOSURE_BELOW_DB_GRID = (20.0, 25.0, 30.0, 35.0, 40.0)
 MIN_RELEASE_CLOSURES = 10
+RELEASE_SHARES = (0.5, 0.6, 0.7)
 
 Sums = tuple[float, float, int] | None  # alignment score, recognition score, frames; None: nothing aligned
 
@@ -515,27 +518,34 @@ def release_errors(pairs: Iterable[tuple[PhonemeTrack, Sequence[PhonemeSegment]]
     return found
 
 
-def fit_english_closures(takes: Sequence[Take], refined: Mapping[int, Sequence[PhonemeSegment]]) -> tuple[float | None, dict[tuple[str, str], float]]:
-    """:mod:`usdface.speech.lip_closures`' English silence threshold and end shifts, fitted on ``takes`` (by ``id``: their ``refined`` segments).
+def fit_english_closures(takes: Sequence[Take], refined: Mapping[int, Sequence[PhonemeSegment]]
+                         ) -> tuple[float | None, float, dict[tuple[str, str], float]]:
+    """:mod:`usdface.speech.lip_closures`' English silence threshold, end share and end shifts, fitted on ``takes``.
 
-    The threshold is the one of :data:`CLOSURE_BELOW_DB_GRID` (or none)
-    whose closures give the best mean closed F1 over the takes' voices
-    against :func:`lip_truth`; then each (class, context) end shift is minus
-    the median end error of at least :data:`MIN_RELEASE_CLOSURES` closures.
+    ``refined`` holds each take's (by ``id``) refined segments. The
+    threshold is the one of :data:`CLOSURE_BELOW_DB_GRID` (or none) whose
+    closures give the best mean closed F1 over the takes' voices against
+    :func:`lip_truth`; each (class, context) with at least
+    :data:`MIN_RELEASE_CLOSURES` closures then ends later by the end error
+    that a share of them reaches, the one of :data:`RELEASE_SHARES` with the
+    best mean closed F1 (a half: minus the median end error).
     """
     voices = list(dict.fromkeys(t.speaker for t in takes))
 
-    def placed(below_db: float | None) -> dict[int, list[PhonemeSegment]]:
-        return {id(t): english_closures(refined[id(t)], _levels(t), t.sample_rate, below_db, {}) for t in takes}
+    def placed(segments: Mapping[int, Sequence[PhonemeSegment]], below_db: float | None,
+               shifts: Mapping[tuple[str, str], float]) -> dict[int, list[PhonemeSegment]]:
+        return {id(t): english_closures(segments[id(t)], _levels(t), t.sample_rate, below_db, shifts) for t in takes}
 
     def score(segments: Mapping[int, Sequence[PhonemeSegment]]) -> float:
         return float(np.mean([closed_f1((t.lip_track, segments[id(t)]) for t in takes if t.speaker == v) for v in voices]))
 
-    below_db = max((None, *CLOSURE_BELOW_DB_GRID), key=lambda db: score(placed(db)))
-    moved = placed(below_db)
-    errors = release_errors((t.lip_track, moved[id(t)]) for t in takes)
-    shifts = {key: -float(np.median(values)) for key, values in sorted(errors.items()) if len(values) >= MIN_RELEASE_CLOSURES}
-    return below_db, shifts
+    below_db = max((None, *CLOSURE_BELOW_DB_GRID), key=lambda db: score(placed(refined, db, {})))
+    started = placed(refined, below_db, {})
+    errors = {key: values for key, values in sorted(release_errors((t.lip_track, started[id(t)]) for t in takes).items())
+              if len(values) >= MIN_RELEASE_CLOSURES}
+    candidates = {share: {key: -float(np.quantile(values, 1.0 - share)) for key, values in errors.items()} for share in RELEASE_SHARES}
+    share = max(RELEASE_SHARES, key=lambda s: score(placed(started, None, candidates[s])))
+    return below_db, share, candidates[share]
 
 
 def _levels(take: Take) -> np.ndarray:
