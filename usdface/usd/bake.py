@@ -314,13 +314,16 @@ def bake(shot: str | os.PathLike[str], written: Sequence[VisemeMarker] = (), aud
     no other layer has an opinion on are not read back from the stage.
     ``audio``: the track's audio file as the caller already read it.
     """
-    paths = ShotPaths.of(shot)
+    result = _bake_from_disk(ShotPaths.of(shot), written, audio)
+    write_bake(result)  # after the stage it read is closed, so saving reloads none of its layers
+    return result
+
+
+def _bake_from_disk(paths: ShotPaths, written: Sequence[VisemeMarker], audio: Audio | None) -> BakeResult:
     stage = open_shot(paths.shot)
     remove_stale_temporaries(paths.folder)  # like every writer of a shot folder
     known = {marker.name: as_stored(marker) for marker in written}
     composed = read_track(stage, generated_layer=str(paths.track.resolve()), written=known)
     for orphan in composed.orphans:
         log.warning("orphaned edit %s in %s: its marker is no longer generated (kept)", orphan.path, ", ".join(orphan.layers))
-    result = bake_stage(stage, paths, composed, audio)
-    write_bake(result)
-    return result
+    return bake_stage(stage, paths, composed, audio)
