@@ -243,7 +243,7 @@ def _take(engine: str, voice: str, sentence: str, train: bool) -> Take | None:
     if not data["phones"]:
         return None
     audio = load_audio(wav)
-    truth, levels = PhonemeTrack.from_json(data["truth"]), rendering.hop_levels(audio.samples, audio.sample_rate)
+    truth, levels = PhonemeTrack.from_json(data["truth"]), lip_closures.hop_levels(audio.samples, audio.sample_rate)
     return Take(engine, voice, truth, tuple(sphinx.Phone(**p) for p in data["phones"]),
                 refine.features(audio.samples, audio.sample_rate), sentence, train, wav, levels=levels,
                 lips=fitting.lip_truth(truth, engine, levels, audio.sample_rate), sample_rate=audio.sample_rate)

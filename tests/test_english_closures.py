@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from usdface.speech import calibration_fit, lip_closures, refine, rendering
+from usdface.speech import calibration_fit, lip_closures, refine
 from usdface.speech.calibration_fit import Take
 from usdface.speech.lip_closures import ENGLISH_RELEASE_S, english_closures
 from usdface.speech.sphinx import Phone
@@ -23,7 +23,7 @@ def _sound_silence_sound(silence_from: float, silence_to: float, length: float) 
 
 
 def test_a_bilabial_stop_after_a_phone_starts_where_its_closure_silence_starts():
-    levels = rendering.hop_levels(_sound_silence_sound(0.1, 0.2, 0.4), RATE)
+    levels = lip_closures.hop_levels(_sound_silence_sound(0.1, 0.2, 0.4), RATE)
     late = [PhonemeSegment("AA", 0.0, 0.15), PhonemeSegment("P", 0.15, 0.22), PhonemeSegment("AA", 0.22, 0.4)]
     moved = english_closures(late, levels, RATE, 25.0, {})
     assert moved[1].start == pytest.approx(0.1, abs=0.003) and moved[0].end == moved[1].start
@@ -36,7 +36,7 @@ def test_a_bilabial_stop_after_a_phone_starts_where_its_closure_silence_starts()
 
 
 def test_an_english_closure_end_moves_by_its_class_and_what_it_runs_into():
-    levels = rendering.hop_levels(np.ones(RATE, dtype=np.float32), RATE)  # no silence: only the ends move
+    levels = lip_closures.hop_levels(np.ones(RATE, dtype=np.float32), RATE)  # no silence: only the ends move
     segments = [PhonemeSegment("AA", 0.0, 0.1), PhonemeSegment("B", 0.1, 0.2), PhonemeSegment("UW", 0.2, 0.3),
                 PhonemeSegment("M", 0.3, 0.4), PhonemeSegment("AA", 0.4, 0.5), PhonemeSegment("P", 0.5, 0.6),
                 PhonemeSegment("T", 0.6, 0.7), PhonemeSegment("S", 0.7, 0.8)]
@@ -59,7 +59,7 @@ def test_english_ipa_covers_the_inventory():
 def _take(engine: str, samples: np.ndarray, spans: list[tuple[str, float, float]], aligned: list[tuple[str, float, float]]) -> Take:
     truth = PhonemeTrack(tuple(PhonemeSegment(*span) for span in spans), spans[-1][2], "tts")
     phones = tuple(Phone(name, int(round(start * 100)), int(round(end * 100)), 0.0) for name, start, end in aligned)
-    levels = rendering.hop_levels(samples, RATE)
+    levels = lip_closures.hop_levels(samples, RATE)
     return Take(engine, "test", truth, phones, refine.features(samples, RATE), levels=levels,
                 lips=calibration_fit.lip_truth(truth, engine, levels, RATE))
 
@@ -95,6 +95,24 @@ def test_the_english_closure_fit_finds_the_silence_and_the_median_end_error():
         refined[id(take)] = [PhonemeSegment("AA", 0.0, 0.1 + late), PhonemeSegment("P", 0.1 + late, 0.24),
                              PhonemeSegment("AA", 0.24, 0.5)]
     takes *= 5  # ten closures of the pair, as a shift needs
-    below_db, shifts = calibration_fit.fit_english_closures(takes, refined)
-    assert below_db is not None
+    below_db, share, shifts = calibration_fit.fit_english_closures(takes, refined)
+    assert below_db is not None and share in calibration_fit.RELEASE_SHARES
     assert shifts == {("voiceless", "open"): pytest.approx(0.01)}
+
+
+def test_an_aligned_line_starts_its_bilabial_stops_where_the_lips_close(tmp_path):
+    from usdface.speech import synthesize
+    from usdface.speech.align import align_audio
+    from usdface.speech.audio import load_audio
+
+    text = "Wipe the grease off his dirty face. A pot of tea helps to pass the evening. Hop up the steep path."
+    truth = synthesize(text, tmp_path / "line.wav", engine="espeak-ng", voice="en-us+m3")
+    audio = load_audio(tmp_path / "line.wav")
+    lips = calibration_fit.lip_truth(truth, "espeak-ng", lip_closures.hop_levels(audio.samples, audio.sample_rate))
+    track = align_audio(audio, text, workers=1)
+    ours = [s for i, s in enumerate(track.segments) if s.phoneme == "P" and not track.segments[i - 1].is_silence]
+    expected = [s for i, s in enumerate(lips.segments) if s.phoneme == "P" and not lips.segments[i - 1].is_silence]
+    assert len(ours) == len(expected) >= 5
+    # each closure starts within 15 ms of the silence before espeak-ng's release event, most of them within 3 ms
+    errors = np.array([abs(a.start - b.start) for a, b in zip(ours, expected)])
+    assert errors.max() < 0.015 and np.median(errors) < 0.003

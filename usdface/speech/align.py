@@ -24,7 +24,8 @@ not match, and the result falls back to pocketsphinx's phone recognition
 with a warning (for a sampled piece, or for the whole audio when the samples
 together fail). Phone starts are corrected by the measured per-class bias
 (:mod:`usdface.speech.calibration`), then each boundary is refined against
-the audio (:mod:`usdface.speech.refine`).
+the audio (:mod:`usdface.speech.refine`), then the lip closures are placed
+by the signal (:func:`usdface.speech.lip_closures.english_closures`).
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ from .chunking import HOP_S, Chunk, has_speech, silent_frames, speech_chunks
 from .features import cepstra, model_features
 from .lexicon import Lexicon, aligner_phones
 from .lexicon import stresses as lexicon_stresses
+from .lip_closures import english_closures, hop_levels
 from .recognize import engine_name, finish, recognition_segments, silent_track
 from .refine import refine_segments
 
@@ -197,8 +199,9 @@ def _track(audio: Audio, pieces: Sequence[_Piece], words: Sequence[str], spoken:
         end = piece.chunk.end / audio.sample_rate
         warnings.append(f"the transcript did not match the audio from {piece.chunk.offset:.2f} s to {end:.2f} s; "
                         "phones there were recognised without it")
-    refined = tuple(refine_segments(audio.samples, audio.sample_rate, finish(segments, audio)))
-    return PhonemeTrack(refined, audio.duration, "alignment", engine_name("alignment"),
+    refined = refine_segments(audio.samples, audio.sample_rate, finish(segments, audio))
+    placed = tuple(english_closures(refined, hop_levels(audio.samples, audio.sample_rate), audio.sample_rate))
+    return PhonemeTrack(placed, audio.duration, "alignment", engine_name("alignment"),
                         spoken, audio.path, tuple(warnings))
 
 

@@ -26,8 +26,7 @@ from . import confidence, refine
 from .align import scaled_gap
 from .audio import SAMPLE_RATE
 from .calibration import Calibration, StartModel, corrected_times
-from .lip_closures import bilabial, english_closures, english_ipa, release_class, release_context
-from .rendering import silence_starts
+from .lip_closures import bilabial, english_closures, english_ipa, release_class, release_context, silence_starts
 from .sphinx import FRAME_S, Phone
 
 CLASSES = tuple(c.value for c in phonemes.PhonemeClass)
@@ -109,7 +108,7 @@ class Take:
     truth: PhonemeTrack
     phones: tuple[Phone, ...]
     features: refine.Features
-    # the audio's rendering.hop_levels, and the truth as the lips have it (lip_truth); None: the truth itself
+    # the audio's lip_closures.hop_levels, and the truth as the lips have it (lip_truth); None: the truth itself
     levels: np.ndarray | None = field(default=None, kw_only=True)
     lips: PhonemeTrack | None = field(default=None, kw_only=True)
     sample_rate: int = field(default=SAMPLE_RATE, kw_only=True)
@@ -463,7 +462,7 @@ def lip_truth(truth: PhonemeTrack, engine: str, levels: np.ndarray, sample_rate:
     """An engine's phone times with each espeak-ng stop after a phone starting where its closure's silence starts.
 
     See :data:`LIP_TRUTH_BELOW_DB`; ``levels`` are the audio's
-    :func:`usdface.speech.rendering.hop_levels`. Other engines' truth is
+    :func:`usdface.speech.lip_closures.hop_levels`. Other engines' truth is
     returned as it is.
     """
     if engine != "espeak-ng":

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -26,9 +26,10 @@ import numpy as np
 from .. import ipa
 from ..track import SILENCE, PhonemeSegment
 from .audio import frame_levels_db
-from .rendering import CLOSURE_HOP_S, MAX_CLOSURE_S, silence_starts
 
 DATA_FILE = Path(__file__).resolve().parent / "data" / "lip_closures.toml"
+CLOSURE_HOP_S = 0.0025  # the hop of the levels a closure's silence is found in (hop_levels)
+MAX_CLOSURE_S = 0.2  # the longest closure: a stop longer than this holds a pause
 _FITTED = tomllib.loads(DATA_FILE.read_text(encoding="utf-8"))
 # A bilabial closure (its release_class) running into a phone (its
 # release_context) ends this much later (earlier where negative):
@@ -113,6 +114,46 @@ def stop_releases(segments: Sequence[PhonemeSegment], samples: np.ndarray, sampl
             result.insert(index, PhonemeSegment(SILENCE, segment.start, start))
             index += 1
         index += 1
+    return result
+
+
+def hop_levels(samples: np.ndarray, sample_rate: int) -> np.ndarray:
+    """The level (dB of the mean power) of each :data:`CLOSURE_HOP_S` hop of ``samples``."""
+    hop = max(int(round(CLOSURE_HOP_S * sample_rate)), 1)
+    count = samples.size // hop
+    power = np.mean(samples[: count * hop].astype(np.float64).reshape(count, hop) ** 2, axis=1)
+    return 10.0 * np.log10(power + 1e-12)
+
+
+def silence_starts(segments: Sequence[PhonemeSegment], levels: np.ndarray, sample_rate: int, below_db: float,
+                   closes: Callable[[str], bool]) -> list[PhonemeSegment]:
+    """``segments`` with each phone that ``closes`` after a phone starting where the near-silence before it starts.
+
+    ``levels`` are the audio's :func:`hop_levels`; a hop is near-silent
+    ``below_db`` under the loudest hops (their 99th percentile). The silence
+    is taken from the end of the phone before, at most
+    :data:`MAX_CLOSURE_S` of it and never all but its first 10 ms; a phone
+    after a pause keeps its start.
+    """
+    hop = max(int(round(CLOSURE_HOP_S * sample_rate)), 1)
+    count = levels.size
+    if count == 0:
+        return list(segments)
+    quiet = levels < float(np.percentile(levels, 99)) - below_db
+    result = list(segments)
+    for index in range(1, len(result)):
+        segment, before = result[index], result[index - 1]
+        if before.is_silence or abs(before.end - segment.start) > 1e-9 or not closes(segment.phoneme):
+            continue
+        stop = int(segment.start * sample_rate) // hop
+        limit = max(int(math.ceil((before.start + 0.01) * sample_rate / hop)), stop - int(MAX_CLOSURE_S * sample_rate / hop))
+        first = stop
+        while first - 1 >= limit and first - 1 < count and quiet[first - 1]:
+            first -= 1
+        if first < stop:
+            start = first * hop / sample_rate
+            result[index] = replace(segment, start=start)
+            result[index - 1] = replace(before, end=start)
     return result
 
 
@@ -289,8 +330,8 @@ def english_closures(segments: Sequence[PhonemeSegment], levels: np.ndarray, sam
     """English (ARPAbet) ``segments`` with their lip closures placed by the signal.
 
     A bilabial stop after a phone starts where the near-silence before it
-    starts (:func:`usdface.speech.rendering.silence_starts` on the audio's
-    ``levels``, :func:`usdface.speech.rendering.hop_levels`; hops
+    starts (:func:`silence_starts` on the audio's
+    ``levels``, :func:`hop_levels`; hops
     ``below_db`` under the loudest; None leaves the starts): the lips close
     there, and forced alignment tends to start the stop later. Then each
     bilabial closure's end moves by ``shifts`` (:func:`bilabial_releases`).
