@@ -318,3 +318,37 @@ def test_one_blas_thread_holds_while_any_thread_is_inside_and_restores_after():
             assert set(blas_threads()) <= {1}
         assert set(blas_threads()) <= {1}  # the outer one still holds
     assert blas_threads() == before
+
+
+def _avx2() -> bool:
+    try:
+        return " avx2" in Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not _avx2(), reason="the summation order pinned here is that of the AVX2 loop")
+@pytest.mark.parametrize("accumulate", [False, True])
+def test_mix_sums_every_dot_product_in_the_avx2_loops_order(accumulate):
+    from usdface.speech import _scoring
+
+    def dot(terms: np.ndarray, weights: np.ndarray) -> np.float32:
+        """Eight lanes over the chunks in order, then the lanes: high plus low, those pairs, the last two."""
+        lanes = np.zeros(8, np.float32)
+        for chunk in (weights * terms).astype(np.float32).reshape(-1, 8):
+            lanes = lanes + chunk
+        half = lanes[4:] + lanes[:4]
+        return np.float32((half[3] + half[1]) + (half[2] + half[0]))
+
+    rng = np.random.default_rng(6)
+    frames, books, width, senones = 5, 7, 128, 23  # senones four at a time, and three more
+    terms = np.exp(rng.normal(size=(frames, books, width)) * 4).astype(np.float32)
+    senone_books = np.sort(rng.integers(0, books, senones)).astype(np.int32)
+    senone_rows = rng.integers(0, 50, senones).astype(np.int32)
+    weights = rng.random((50, width)).astype(np.float32)
+    out = rng.random((frames, senones)).astype(np.float32) + 0.5
+    expected = np.array([[dot(terms[f, senone_books[s]], weights[senone_rows[s]]) for s in range(senones)] for f in range(frames)])
+    if accumulate:
+        expected = out * expected
+    _scoring.mix(terms, senone_books, senone_rows, weights, out, accumulate)
+    assert np.array_equal(out, expected)

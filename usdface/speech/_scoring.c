@@ -89,6 +89,54 @@ CLONES static void mix_rows(const float *restrict dens, Py_ssize_t frames, Py_ss
     }
 }
 
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#include <immintrin.h>
+#define INTERLEAVED 1
+
+/* mix_rows's AVX2 clone, four senones at a time: each dot product takes the very steps the clone's loop
+ * takes (one accumulator, a multiply then an add per 8 densities in order, then the same horizontal sum),
+ * so the result is the same to the bit, but four independent sums fill the adder's latency where one waits. */
+__attribute__((target("avx2"))) static inline float horizontal(__m256 sum) {
+    const __m128 s = _mm_add_ps(_mm256_extractf128_ps(sum, 1), _mm256_castps256_ps128(sum));
+    const __m128 u = _mm_add_ps(_mm_movehl_ps(s, s), s);
+    return _mm_cvtss_f32(_mm_add_ps(_mm_shuffle_ps(u, u, 0x55), u));
+}
+
+__attribute__((target("avx2"))) static void mix_rows_interleaved(
+    const float *restrict dens, Py_ssize_t frames, Py_ssize_t books, Py_ssize_t width, const int32_t *restrict senone_books,
+    const int32_t *restrict senone_rows, Py_ssize_t senones, const float *restrict weights, float *restrict out, int accumulate) {
+    for (Py_ssize_t f = 0; f < frames; f++) {
+        const float *frame = dens + f * books * width;
+        float *row = out + f * senones;
+        Py_ssize_t s = 0;
+        for (; s + 4 <= senones; s += 4) {
+            const float *t0 = frame + (Py_ssize_t)senone_books[s] * width, *w0 = weights + (Py_ssize_t)senone_rows[s] * width;
+            const float *t1 = frame + (Py_ssize_t)senone_books[s + 1] * width, *w1 = weights + (Py_ssize_t)senone_rows[s + 1] * width;
+            const float *t2 = frame + (Py_ssize_t)senone_books[s + 2] * width, *w2 = weights + (Py_ssize_t)senone_rows[s + 2] * width;
+            const float *t3 = frame + (Py_ssize_t)senone_books[s + 3] * width, *w3 = weights + (Py_ssize_t)senone_rows[s + 3] * width;
+            __m256 a0 = _mm256_setzero_ps(), a1 = _mm256_setzero_ps(), a2 = _mm256_setzero_ps(), a3 = _mm256_setzero_ps();
+            for (Py_ssize_t k = 0; k < width; k += 8) {
+                a0 = _mm256_add_ps(a0, _mm256_mul_ps(_mm256_loadu_ps(w0 + k), _mm256_loadu_ps(t0 + k)));
+                a1 = _mm256_add_ps(a1, _mm256_mul_ps(_mm256_loadu_ps(w1 + k), _mm256_loadu_ps(t1 + k)));
+                a2 = _mm256_add_ps(a2, _mm256_mul_ps(_mm256_loadu_ps(w2 + k), _mm256_loadu_ps(t2 + k)));
+                a3 = _mm256_add_ps(a3, _mm256_mul_ps(_mm256_loadu_ps(w3 + k), _mm256_loadu_ps(t3 + k)));
+            }
+            const float sums[4] = {horizontal(a0), horizontal(a1), horizontal(a2), horizontal(a3)};
+            for (int j = 0; j < 4; j++)
+                row[s + j] = accumulate ? row[s + j] * sums[j] : sums[j];
+        }
+        for (; s < senones; s++) {
+            const float *t = frame + (Py_ssize_t)senone_books[s] * width, *w = weights + (Py_ssize_t)senone_rows[s] * width;
+            __m256 a = _mm256_setzero_ps();
+            for (Py_ssize_t k = 0; k < width; k += 8)
+                a = _mm256_add_ps(a, _mm256_mul_ps(_mm256_loadu_ps(w + k), _mm256_loadu_ps(t + k)));
+            const float sum = horizontal(a);
+            row[s] = accumulate ? row[s] * sum : sum;
+        }
+    }
+}
+#endif
+
 static int get(PyObject *object, Py_buffer *view, const char *format, int writable, const char *name) {
     int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
     if (PyObject_GetBuffer(object, view, flags) < 0)
@@ -132,9 +180,21 @@ static PyObject *mix(PyObject *self, PyObject *args) {
             PyErr_SetString(PyExc_IndexError, "a senone's codebook or weight row is out of range");
             goto done;
         }
-    Py_BEGIN_ALLOW_THREADS mix_rows(dens->buf, frames, n_books, width, book, row, senones, weights->buf, out->buf,
-                                    accumulate);
+#ifdef INTERLEAVED
+    /* the width is a multiple of 8 (the codebooks' 128 densities) where the clone's loop has no scalar tail */
+    const int interleaved = width > 0 && width % 8 == 0 && __builtin_cpu_supports("avx2");
+#else
+    const int interleaved = 0;
+#endif
+    Py_BEGIN_ALLOW_THREADS
+#ifdef INTERLEAVED
+    if (interleaved)
+        mix_rows_interleaved(dens->buf, frames, n_books, width, book, row, senones, weights->buf, out->buf, accumulate);
+    else
+#endif
+        mix_rows(dens->buf, frames, n_books, width, book, row, senones, weights->buf, out->buf, accumulate);
     Py_END_ALLOW_THREADS result = Py_NewRef(Py_None);
+    (void)interleaved;
 done:
     while (got-- > 0)
         PyBuffer_Release(&views[got]);
