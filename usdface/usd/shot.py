@@ -21,6 +21,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import threading
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -161,6 +162,7 @@ def inspect_face_asset(path: str | os.PathLike[str]) -> FaceAssetInfo:
 
 # (resolved path, size, modification time) -> the inspection of a face whose bytes are those of an inspected one
 _known_faces: dict[tuple[Path, int, int], FaceAssetInfo] = {}
+_KNOWN_FACES_LOCK = threading.Lock()
 KNOWN_FACES_KEPT = 16
 
 
@@ -172,9 +174,10 @@ def remember_face_asset(info: FaceAssetInfo) -> None:
     it is inspected again.
     """
     stat = info.path.stat()
-    _known_faces[(info.path.resolve(), stat.st_size, stat.st_mtime_ns)] = info
-    while len(_known_faces) > KNOWN_FACES_KEPT:
-        del _known_faces[next(iter(_known_faces))]
+    with _KNOWN_FACES_LOCK:
+        _known_faces[(info.path.resolve(), stat.st_size, stat.st_mtime_ns)] = info
+        while len(_known_faces) > KNOWN_FACES_KEPT:
+            del _known_faces[next(iter(_known_faces))]
 
 
 @functools.lru_cache(maxsize=16)
