@@ -1,7 +1,9 @@
 """The ``usdface`` command line.
 
-Each command group lives in its own module and is added to :data:`app`
-here. ``main`` is the one boundary for errors: a
+Each command group lives in its own module, listed in :data:`COMMANDS`;
+a run builds the app (:func:`command_line`) with only the command its
+arguments name, so it imports no other command's module (help, the usage
+and an unknown command get them all). ``main`` is the one boundary for errors: a
 :class:`~usdface.errors.UsdFaceError` becomes a one-line message and its
 class's exit status (the table in :mod:`usdface.errors`), Ctrl-C exits with
 130, and anything unexpected prints a short message with the path of a full
