@@ -96,10 +96,24 @@ def run(quick: bool) -> list[Row]:
     return rows
 
 
+# -X importtime times only the import statement's path: a module loaded by importlib.import_module (the command
+# line's commands, the lazy names of usdface.speech and usdface.face) would be missing. The child loads those
+# through __import__ instead, which it times.
+_TIMED_IMPORTS = """\
+import importlib, importlib.util, sys
+def import_module(name, package=None):
+    full = importlib.util.resolve_name(name, package)
+    __import__(full)
+    return sys.modules[full]
+importlib.import_module = import_module
+from usdface.cli import run
+sys.exit(run(sys.argv[1:]))
+"""
+
+
 def _import_seconds(args: list[str]) -> float:
-    """Sum of the top-level import times ``-X importtime`` reports for ``usdface ARGS``."""
-    code = "import sys; from usdface.cli import run; sys.exit(run(sys.argv[1:]))"
-    done = subprocess.run([sys.executable, "-X", "importtime", "-c", code, *args], capture_output=True, text=True, check=True)
+    """Sum of the top-level import times ``-X importtime`` reports for ``usdface ARGS`` (lazy imports included)."""
+    done = subprocess.run([sys.executable, "-X", "importtime", "-c", _TIMED_IMPORTS, *args], capture_output=True, text=True, check=True)
     total_us = 0
     for line in done.stderr.splitlines():
         fields = line.split("|")
