@@ -30,6 +30,7 @@ by the signal (:func:`usdface.speech.lip_closures.english_closures`).
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
@@ -246,7 +247,7 @@ def _decode_pieces(audio: Audio, chunks: Sequence[Chunk], words: Sequence[str], 
     speech_seconds = [float(np.count_nonzero(~f)) * HOP_S for f in frames_per_chunk]
     words_per_second = len(words) / max(sum(speech_seconds), HOP_S)
     windows = sample_windows(chunks, silent)
-    loop = viterbi.phone_loop(model)
+    loop = _phone_loop(model)
     pieces = []
     cursor = 0
     with stage(f"aligning {len(chunks)} pieces of {audio.duration:,.1f} s of audio", total=len(chunks)):
@@ -325,7 +326,13 @@ def align_phones(audio: Audio, words: Sequence[str]) -> Alignment:
 def recognise_phones(audio: Audio) -> list[sphinx.Phone]:
     """Free phone recognition of all of ``audio`` by the phone loop (the match test's reference)."""
     model = load_model()
-    return _recognise(model, viterbi.phone_loop(model), _features(audio))
+    return _recognise(model, _phone_loop(model), _features(audio))
+
+
+@functools.cache
+def _phone_loop(model: AcousticModel) -> viterbi.Graph:
+    """The match test's free recognition graph, built once per model (1.5 ms a line of a batch)."""
+    return viterbi.phone_loop(model)
 
 
 def _features(audio: Audio) -> np.ndarray:
