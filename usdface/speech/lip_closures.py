@@ -3,14 +3,15 @@
 In English (:func:`english_closures`) a bilabial stop after a phone starts
 where the silence of its closure starts, and each lip closure's end moves
 by a few milliseconds for its class and what follows, both fitted on
-English voices. In other languages a stop after a pause starts at its release (:func:`stop_releases`); an m
-that opens into a vowel or approximant ends at the strongest rise of the
-level from its murmur, up to :data:`MURMUR_WINDOW_S` later
-(:func:`murmur_releases`); and each lip closure's end moves by a few
-milliseconds for its class (nasal, voiced or voiceless stop) and what it
-runs into (a rounded phone, another vowel or approximant, a consonant, a
-pause: :func:`bilabial_releases`). The window and the shifts are fitted
-(``data/lip_closures.toml`` says how, and how they are held out).
+English voices. In other languages a stop after a pause starts at its
+release (:func:`stop_releases`); an m that opens into a vowel or
+approximant ends at the strongest rise of the level from its murmur, up to
+:data:`MURMUR_WINDOW_S` later (:func:`murmur_releases`); and each lip
+closure's end moves by a few milliseconds for its class (nasal, voiced or
+voiceless stop) and what it runs into (a rounded phone, another vowel or
+approximant, a consonant, a pause: :func:`bilabial_releases`). The window
+and the shifts are fitted (``data/lip_closures.toml`` says how, and how
+they are held out).
 """
 
 from __future__ import annotations
@@ -313,7 +314,6 @@ def bilabial_releases(segments: Sequence[PhonemeSegment],
     return result
 
 
-
 def english_ipa(phoneme: str) -> str:
     """The IPA phone of an English ARPAbet ``phoneme`` (AX and YU, which the aligner never gives, by ``[english.ipa]``).
 
@@ -330,10 +330,10 @@ def english_closures(segments: Sequence[PhonemeSegment], levels: np.ndarray, sam
     """English (ARPAbet) ``segments`` with their lip closures placed by the signal.
 
     A bilabial stop after a phone starts where the near-silence before it
-    starts (:func:`silence_starts` on the audio's
-    ``levels``, :func:`hop_levels`; hops
-    ``below_db`` under the loudest; None leaves the starts): the lips close
-    there, and forced alignment tends to start the stop later. Then each
+    starts (:func:`silence_starts` on the audio's ``levels``, its
+    :func:`hop_levels`; hops ``below_db`` under the loudest; None leaves the
+    starts): the lips close there, and forced alignment tends to start the
+    stop later. Then each
     bilabial closure's end moves by ``shifts`` (:func:`bilabial_releases`).
     See :data:`ENGLISH_CLOSURE_BELOW_DB` and :data:`ENGLISH_RELEASE_S`.
     """

@@ -66,8 +66,7 @@ def closure_starts(segments: Sequence[PhonemeSegment], samples: np.ndarray, samp
 
     espeak-ng's phoneme event for a voiceless stop is at its release; its
     closure is the near-silence (:data:`CLOSURE_BELOW_DB`) at the end of the
-    phone before, at most :data:`~usdface.speech.lip_closures.MAX_CLOSURE_S`, and never more than that
-    phone less 10 ms. After a pause the stop keeps its start
-    (:func:`silence_starts`).
+    phone before (:func:`usdface.speech.lip_closures.silence_starts`). After
+    a pause the stop keeps its start.
     """
     return silence_starts(segments, hop_levels(samples, sample_rate), sample_rate, CLOSURE_BELOW_DB, voiceless_stop)
