@@ -22,9 +22,11 @@ after the shot is complete. So a batch that was killed redoes only the rows
 that had not finished. A failing row is reported and the others go on.
 
 Rows run in worker processes (:class:`~concurrent.futures.ProcessPoolExecutor`)
-whose initializer loads the speech decoder once, so it stays warm between
-rows; a Dask scheduler address runs them on a cluster instead (each worker
-warms itself on its first row). The built-in face is put once into
+forked from the batch's process once it has imported what a row runs and
+loaded the acoustic model, so they start warm and stay warm between rows;
+each scores on one thread, since the workers already share out the CPUs. A
+Dask scheduler address runs them on a cluster instead (each worker warms
+itself on its first row). The built-in face is put once into
 ``<out>/faces/`` (copied from the user cache) and shared by the shots that use it. Each finished row is
 reported to a callback (the CLI's progress bar and ``--jsonl`` lines), and
 ``<out>/batch_summary.csv`` lists every row's outcome.
