@@ -19,8 +19,9 @@ built-in face, so both sides do the same work per line:
 
 ``audio_per_wall`` is seconds of dialogue per second of wall time (higher is
 faster; the goal for the 5 s lines is >= 50 on 2 cores); ``speedup`` is the
-per-process wall time over the batch's, measured in the same run.
-``quick=True`` uses 6 lines of each set instead of 24.
+per-process wall time over the batch's (the median of 3 batches of each
+worker count, taking turns), measured in the same run. ``quick=True`` uses
+6 lines of each set instead of 24, and one batch of each.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import csv
 import hashlib
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -91,14 +93,14 @@ def _run(command: list[str]) -> float:
 
 
 def run(quick: bool) -> list[Row]:
-    count = 6 if quick else 24
+    count, repeat = (6, 1) if quick else (24, 3)
     rows = []
     for label, lines in (("", short_lines(count)), ("5 s lines, ", five_second_lines(count))):
-        rows += _case(label, lines)
+        rows += _case(label, lines, repeat)
     return rows
 
 
-def _case(label: str, lines: list[tuple[Path, str, float]]) -> list[Row]:
+def _case(label: str, lines: list[tuple[Path, str, float]], repeat: int) -> list[Row]:
     audio = sum(seconds for _, _, seconds in lines)
     work = Path(tempfile.mkdtemp(prefix="usdface-bench-batch-"))
     try:
@@ -109,10 +111,14 @@ def _case(label: str, lines: list[tuple[Path, str, float]]) -> list[Row]:
             Row("batch", f"{label}per_process x{len(lines)}", {"audio_s": audio, "wall_s": per_process, "audio_per_wall": audio / per_process},
                 note="usdface sync once per line, sequentially"),
         ]
-        for workers in (1, 2):
-            wall = _run(_usdface("batch", str(manifest), "-o", str(work / f"batch{workers}"), "--workers", str(workers)))
+        walls: dict[int, list[float]] = {1: [], 2: []}
+        for round_ in range(repeat):  # the two take turns, so a machine whose speed drifts slows both alike
+            for workers, runs in walls.items():
+                runs.append(_run(_usdface("batch", str(manifest), "-o", str(work / f"batch{workers}-{round_}"), "--workers", str(workers))))
+        for workers, runs in walls.items():
+            wall = statistics.median(runs)
             rows.append(Row(
-                "batch", f"{label}batch_w{workers} x{len(lines)}",
+                "batch", f"{label}batch_w{workers} x{len(lines)}, median of {repeat}",
                 {"audio_s": audio, "wall_s": wall, "audio_per_wall": audio / wall},
                 {"speedup": per_process / wall},
                 note=f"one usdface batch process, {workers} worker(s), {os.cpu_count()} CPUs",
