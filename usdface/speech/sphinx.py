@@ -20,7 +20,6 @@ from __future__ import annotations
 import ctypes
 import functools
 import logging
-import multiprocessing
 import os
 import signal
 import sys
@@ -29,7 +28,7 @@ import threading
 import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import Executor, Future
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -272,6 +271,9 @@ def decoder_pool(workers: int) -> Iterator[Executor]:
 
     Tasks that pass their ``cmn`` give the same results either way.
     """
+    import multiprocessing  # only a pool needs it: most runs never start one
+    from concurrent.futures import ProcessPoolExecutor
+
     if workers <= 0 or multiprocessing.current_process().daemon:
         yield InlineExecutor()  # a daemonic process (a pool's or a cluster's worker) may not start processes
         return
