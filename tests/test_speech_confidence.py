@@ -99,3 +99,15 @@ def test_logistic_regression_recovers_a_known_model():
     intercept, weights = logistic_regression(inputs, labels, l2=0.001)
     assert weights[0] == pytest.approx(1.5, abs=0.15) and weights[1] == pytest.approx(-0.4, abs=0.05)
     assert weights[2] == 0.0 and intercept == pytest.approx(0.5, abs=0.3)
+
+
+def test_the_score_is_the_logistic_of_every_input_times_its_weight():
+    model, rng = confidence_model(), np.random.default_rng(7)
+    names = [p for p in ("AA", "M", "P", "S", "L", "W", "AY", "CH", "SIL", "N")]
+    for _ in range(2000):
+        previous, phoneme = rng.choice(names), rng.choice(names)
+        measures = [float(v) for v in rng.choice([0.0, -0.0, 1.0, float(rng.normal(0, 20))], len(confidence.MEASURES))]
+        inputs = confidence.features(previous, phoneme, measures)
+        value = model.intercept + sum(model.weights.get(n, 0.0) * x for n, x in zip(confidence.feature_names(), inputs))
+        assert model.score(previous, phoneme, measures) == 1.0 / (1.0 + math.exp(-max(min(value, 50.0), -50.0)))
+    assert math.isnan(model.score("AA", "M", [math.nan] * len(confidence.MEASURES)))

@@ -20,7 +20,7 @@ import math
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, cached_property
 from pathlib import Path
 
 from .. import phonemes
@@ -91,9 +91,39 @@ class ConfidenceModel:
         >>> ConfidenceModel(0.0, {"shift_ms": -1.0}).score("AA", "M", [0.0] * len(MEASURES))
         0.5
         """
-        value = self.intercept + sum(self.weights.get(n, 0.0) * x
-                                     for n, x in zip(feature_names(), features(previous, phoneme, measures)))
+        values = [float(m) for m in measures]
+        if not all(map(math.isfinite, values)):
+            total = sum(self.weights.get(n, 0.0) * x for n, x in zip(feature_names(), features(previous, phoneme, values)))
+        else:
+            total = self._weighted_sum(phonemes.phoneme_class(previous).value, phonemes.phoneme_class(phoneme).value, values)
+        value = self.intercept + total
         return 1.0 / (1.0 + math.exp(-max(min(value, 50.0), -50.0)))
+
+    def _weighted_sum(self, before: str, after: str, values: Sequence[float]) -> float:
+        """The weighted sum of :func:`features` for finite ``values``, term by term in its order, leaving out inputs of weight 0.
+
+        An input of weight 0 adds 0 to the sum, and the others are added in
+        the same order, so the sum is the same to the bit.
+        """
+        total = 0.0
+        weights, per_class = self._measure_weights
+        for weight, value in zip(weights, values):
+            if weight:
+                total += weight * value
+        for name in (f"previous_{before}", f"class_{after}", f"pair_{before}>{after}"):
+            weight = self.weights.get(name, 0.0)
+            if weight:
+                total += weight
+        for weight, value in zip(per_class[after], values):
+            if weight:
+                total += weight * value
+        return total
+
+    @cached_property
+    def _measure_weights(self) -> tuple[tuple[float, ...], dict[str, tuple[float, ...]]]:
+        """The weights of the measures, and per class of the phone that starts there, of ``"<measure>*<class>"``."""
+        return (tuple(self.weights.get(m, 0.0) for m in MEASURES),
+                {c: tuple(self.weights.get(f"{m}*{c}", 0.0) for m in MEASURES) for c in CLASSES})
 
 
 def read_model(path: Path) -> ConfidenceModel:
