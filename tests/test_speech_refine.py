@@ -136,3 +136,15 @@ def test_the_shipped_models_load_and_name_known_classes():
 def test_unknown_detectors_are_refused():
     with pytest.raises(ValueError, match="unknown boundary detector"):
         BoundaryModel("zero_crossings")
+
+
+def test_the_boundary_median_is_numpys_to_the_bit():
+    from usdface.speech.refine import _median
+
+    rng = np.random.default_rng(11)
+    for size in (*range(1, 40), 160, 161):
+        values = rng.normal(0.0, 10.0, size)
+        if size % 3 == 0:
+            values = np.round(values)  # ties
+        assert _median(values) == float(np.median(values))
+    assert np.isnan(_median(np.array([1.0, np.nan, 2.0])))

@@ -372,7 +372,7 @@ def boundary_measures(feats: Features, before: Sequence[PhonemeSegment], after: 
         hop = min(max(int(round(start / HOP_S)) - feats.first_hop, 0), last)
         hop0 = min(max(int(round(aligned / HOP_S)) - feats.first_hop, 0), last)
         window = slice(max(hop - local, 0), hop + local + 1)
-        typical = float(np.median(curve[window]))
+        typical = _median(curve[window])
         loudest = float(feats.energy[window].max())
         rise = feats.energy[hop: hop + level]
         fall = feats.energy[max(hop - level, 0): hop]
@@ -390,6 +390,18 @@ def boundary_measures(feats: Features, before: Sequence[PhonemeSegment], after: 
             _log_duration(after[index]),
         )
     return result
+
+
+def _median(values: np.ndarray) -> float:
+    """``np.median`` of a 1-D array, to the bit, by one partial sort (a few times faster on a boundary's 161 values)."""
+    size = values.size
+    if size == 0 or np.isnan(values).any():
+        return float(np.median(values))
+    middle = size // 2
+    if size % 2:
+        return float(np.partition(values, middle)[middle])
+    part = np.partition(values, (middle - 1, middle))
+    return float((part[middle - 1] + part[middle]) / 2.0)
 
 
 def _log_duration(segment: PhonemeSegment) -> float:
