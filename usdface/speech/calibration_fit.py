@@ -26,7 +26,7 @@ from . import confidence, refine
 from .align import scaled_gap
 from .audio import SAMPLE_RATE
 from .calibration import Calibration, StartModel, corrected_times
-from .lip_closures import bilabial, english_closures, english_ipa, release_class, release_context, silence_starts
+from .lip_closures import english_closures, english_ipa, release_class, release_context, silence_starts
 from .sphinx import FRAME_S, Phone
 
 CLASSES = tuple(c.value for c in phonemes.PhonemeClass)
@@ -509,8 +509,7 @@ def release_errors(pairs: Iterable[tuple[PhonemeTrack, Sequence[PhonemeSegment]]
             segment = ours[index]
             if segment.is_silence or index + 1 >= len(ours) or abs(segment.end - ours[index + 1].start) > 1e-9:
                 continue
-            phone = english_ipa(segment.phoneme)
-            kind = release_class(phone) if bilabial(phone) else None
+            kind = release_class(english_ipa(segment.phoneme))
             if kind is not None:
                 after = ours[index + 1]
                 found[(kind, release_context(SILENCE if after.is_silence else english_ipa(after.phoneme)))].append(segment.end - ends[true_start])
