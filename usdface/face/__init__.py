@@ -17,10 +17,9 @@ The thesis: Tunde Adegbola, *Facial Animation and Speech Synthesis*, MS thesis, 
 
 from __future__ import annotations
 
-import sys
-from importlib import import_module
-from types import ModuleType
 from typing import TYPE_CHECKING
+
+from ..lazy import load_on_first_use
 
 if TYPE_CHECKING:
     from ..visemes.names import EXPRESSION_SHAPES, FD16_VISEMES, PART_KINDS, REST_VISEME
@@ -78,20 +77,4 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> object:
-    """Import the module of a public name on first use."""
-    if name in _LAZY:
-        return getattr(import_module(_LAZY[name], __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-class _Package(ModuleType):
-    """Keeps ``adapt`` the function when its module of the same name loads."""
-
-    def __setattr__(self, name: str, value: object) -> None:
-        if isinstance(value, ModuleType) and _LAZY.get(name) == f".{name}":
-            value = getattr(value, name)
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package
+load_on_first_use(__name__)

@@ -15,10 +15,9 @@ as :mod:`usdface.speech.audio`) loads neither an engine nor the aligner.
 
 from __future__ import annotations
 
-import sys
-from importlib import import_module
-from types import ModuleType
 from typing import TYPE_CHECKING
+
+from ..lazy import load_on_first_use
 
 if TYPE_CHECKING:
     from .align import align
@@ -43,34 +42,18 @@ __all__ = [
 ]
 
 _LAZY = {
-    "Lexicon": "lexicon",
-    "read_lexicon": "lexicon",
-    "Mark": "synthesis",
-    "SpeechEngine": "synthesis",
-    "Synthesis": "synthesis",
-    "align": "align",
-    "phonemes_for_audio": "dialogue",
-    "engines": "engines",
-    "get_engine": "engines",
-    "synthesize": "engines",
-    "recognize": "recognize",
+    "Lexicon": ".lexicon",
+    "read_lexicon": ".lexicon",
+    "Mark": ".synthesis",
+    "SpeechEngine": ".synthesis",
+    "Synthesis": ".synthesis",
+    "align": ".align",
+    "phonemes_for_audio": ".dialogue",
+    "engines": ".engines",
+    "get_engine": ".engines",
+    "synthesize": ".engines",
+    "recognize": ".recognize",
 }
 
 
-def __getattr__(name: str) -> object:
-    """Import the module of a public name on first use."""
-    if name in _LAZY:
-        return getattr(import_module(f".{_LAZY[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-class _Package(ModuleType):
-    """Keeps ``align``, ``engines`` and ``recognize`` the functions when their modules of the same name load."""
-
-    def __setattr__(self, name: str, value: object) -> None:
-        if isinstance(value, ModuleType) and _LAZY.get(name) == name:
-            value = getattr(value, name)
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package
+load_on_first_use(__name__)
